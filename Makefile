@@ -1,0 +1,43 @@
+# npts_ros: `make demo` runs the main job on the sample bag, `make test` runs the tests.
+# Both create .venv with everything needed; nothing has to be installed by hand.
+
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+# Every ROS process started from here stays on loopback, on its own domain.
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+export ROS_DOMAIN_ID ?= 57
+
+.PHONY: all venv test test-unit test-ros demo bench modes clean
+
+all: test
+
+venv: $(STAMP)
+
+$(STAMP): setup.py setup.cfg requirements.txt package.xml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -r requirements.txt -e .
+	touch $(STAMP)
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+test-unit: $(STAMP)
+	$(PY) -m pytest -q -m 'not ros'
+
+test-ros: $(STAMP)
+	$(PY) -m pytest -q -m ros
+
+demo: $(STAMP)
+	$(PY) -m npts_ros demo
+
+modes: $(STAMP)
+	$(PY) -m npts_ros modes
+
+bench: $(STAMP)
+	$(PY) -m bench
+
+clean:
+	rm -rf $(VENV) build install log *.egg-info .pytest_cache
