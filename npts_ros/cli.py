@@ -1,0 +1,75 @@
+"""
+Command-line dispatcher: ``python -m npts_ros <tool> ...`` and the console scripts.
+
+Each tool lives in its own module and exposes ``add_arguments(parser)`` and ``run(args)``;
+this module only wires them up and turns :class:`~npts_ros.errors.NptsError` (a user
+mistake: bad file, bad parameter, bad bag) into one line on stderr and exit status 2, and
+Ctrl-C into exit status 130, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from npts_ros.errors import NptsError
+
+#: tool name -> (module, one-line help)
+TOOLS: dict[str, tuple[str, str]] = {
+    'modes': ('npts_ros.tools.modes', 'modal analysis of the NPTS model (Eq. 31)'),
+    'estimator': ('npts_ros.node', 'the live estimator node (same as ros2 run npts_ros estimator)'),
+    'replay': ('npts_ros.tools.replay', 'replay a bag offline (report) or live (publish)'),
+    'synth': ('npts_ros.tools.synth', 'synthesise a road bag (ISO 8608 road, half-car, IMU)'),
+    'fit': ('npts_ros.tools.fit', 'fit stiffness and damping to measured PSDs'),
+    'demo': ('npts_ros.tools.demo', 'the main job on the bundled sample bag'),
+}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``python -m npts_ros <tool> [options]``."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ('-h', '--help') or argv[0] not in TOOLS:
+        width = max(map(len, TOOLS))
+        lines = [f'  {name:<{width}}  {help_}' for name, (_, help_) in TOOLS.items()]
+        text = 'usage: python -m npts_ros <tool> [options]\n\ntools:\n' + '\n'.join(lines)
+        if argv and argv[0] not in ('-h', '--help'):
+            print(f'npts_ros: unknown tool {argv[0]!r}\n{text}', file=sys.stderr)
+            return 2
+        print(text)
+        return 0 if argv else 2
+    return run_tool(argv[0], argv[1:])
+
+
+def run_tool(name: str, argv: Sequence[str]) -> int:
+    """Parse ``argv`` for tool ``name`` and run it with the one-line error policy."""
+    module_name, help_ = TOOLS[name]
+    module = importlib.import_module(module_name)
+    if hasattr(module, 'main') and not hasattr(module, 'run'):
+        return int(module.main(list(argv)) or 0)
+    parser = argparse.ArgumentParser(prog=f'python -m npts_ros {name}', description=help_)
+    module.add_arguments(parser)
+    args = parser.parse_args(list(argv))
+    try:
+        return int(module.run(args) or 0)
+    except NptsError as err:
+        print(f'npts_ros {name}: error: {err}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f'npts_ros {name}: interrupted', file=sys.stderr)
+        return 130
+
+
+def _entry(name: str):
+    def entry() -> None:
+        sys.exit(run_tool(name, sys.argv[1:]))
+    entry.__name__ = f'{name}_main'
+    entry.__doc__ = f'Console script ``{name}``: {TOOLS[name][1]}.'
+    return entry
+
+
+modes_main = _entry('modes')
+replay_main = _entry('replay')
+synth_main = _entry('synth')
+fit_main = _entry('fit')

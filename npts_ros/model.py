@@ -1,0 +1,241 @@
+"""
+Linear pitch-plane model of the NPTS (paper Eq. 31, left-hand side) driven by a floor IMU.
+
+Generalised coordinates (paper Sec. IV): ``q1`` NPTS vertical displacement, ``q2`` NPTS pitch
+angle, ``q3`` neonate displacement relative to the NPTS. The paper works in SAE vehicle axes
+(x forward, y right, z down); ROS data follow REP 103 (x forward, y left, z up).
+
+A floor IMU measures accelerations and rates, not floor displacement, so the model is written
+in coordinates relative to the floor, ``w = q - [z, theta, 0]`` (springs and dampers see only
+``w`` and ``w'``, paper Eq. 16)::
+
+    M w'' + C w' + K w = -M[:, 0] z'' - M[:, 1] theta'' + [0, Iy x'' / r, 0]
+
+The absolute pitch rate ``q2' = w2' + theta'`` is a state, so the floor pitch acceleration is
+never needed. States ``[w1, w2, w3, w1', q2', w3']``, inputs ``[z'', theta', x'']``, outputs
+``[q1'', q2'', q1'' + q3'' - f q2'']`` (NPTS CoM vertical, NPTS pitch, neonate vertical
+acceleration; the last from paper Eq. 2 linearised), all absolute and gravity-free.
+
+The surge moment ``Iy x'' / (r + z - q1)`` of Eq. 29 is linearised to ``Iy x'' / r``, the
+paper's choice, kept here.
+
+Axes: :func:`state_space` returns the system in REP 103 axes by default. Going from SAE to
+REP 103 flips every vertical and pitch quantity and keeps surge, i.e. conjugates the SAE
+system with ``diag(-1, -1, 1)`` on the inputs and ``-I`` on the states and outputs. Heave
+spectra cannot show the difference; only the sign of the surge-to-pitch coupling changes.
+Under braking (``x'' < 0``) the NPTS pitches nose-down, which is positive pitch in REP 103.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import TYPE_CHECKING, Literal
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import ArrayLike, NDArray
+
+if TYPE_CHECKING:   # params validates with mass_matrix, so model must not import it at run time
+    from npts_ros.params import NptsParameters
+
+Axes = Literal['rep103', 'sae']
+
+INPUT_NAMES = ('floor_z_acc', 'floor_pitch_rate', 'floor_x_acc')
+INPUT_UNITS = ('m/s^2', 'rad/s', 'm/s^2')
+OUTPUT_NAMES = ('npts_z_acc', 'npts_pitch_acc', 'neonate_z_acc')
+OUTPUT_UNITS = ('m/s^2', 'rad/s^2', 'm/s^2')
+STATE_NAMES = ('npts_rel_z', 'npts_rel_pitch', 'neonate_rel_z',
+               'npts_rel_z_rate', 'npts_pitch_rate', 'neonate_rel_z_rate')
+COORDINATE_LABELS = ('NPTS heave (q1)', 'NPTS pitch (q2)', 'neonate on mattress (q3)')
+
+# SAE -> REP 103: vertical and pitch flip sign, surge does not.
+_REP103_FROM_SAE_INPUT = np.diag([-1.0, -1.0, 1.0])
+_REP103_FROM_SAE_STATE = -np.eye(6)
+_REP103_FROM_SAE_OUTPUT = -np.eye(3)
+
+
+def mass_matrix(p: NptsParameters) -> NDArray[np.float64]:
+    """Mass matrix of Eq. 31 (kg, kg m, kg m^2), ``J = M r^2 + m (f^2 + h^2) + Iy``."""
+    inertia = p.M * p.r**2 + p.m * (p.f**2 + p.h**2) + p.Iy
+    return np.array([[p.M + p.m, -p.f * p.m, p.m],
+                     [-p.f * p.m, inertia, -p.f * p.m],
+                     [p.m, -p.f * p.m, p.m]])
+
+
+def damping_matrix(p: NptsParameters) -> NDArray[np.float64]:
+    """Damping matrix of Eq. 31 (N s/m, N s, N m s)."""
+    coupling = p.C1 * p.d1 - p.C2 * p.d2
+    return np.array([[p.C1 + p.C2, coupling, 0.0],
+                     [coupling, p.C1 * p.d1**2 + p.C2 * p.d2**2, 0.0],
+                     [0.0, 0.0, p.c]])
+
+
+def stiffness_matrix(p: NptsParameters) -> NDArray[np.float64]:
+    """Stiffness matrix of Eq. 31 (N/m, N, N m)."""
+    coupling = p.K1 * p.d1 - p.K2 * p.d2
+    return np.array([[p.K1 + p.K2, coupling, 0.0],
+                     [coupling, p.K1 * p.d1**2 + p.K2 * p.d2**2, 0.0],
+                     [0.0, 0.0, p.k]])
+
+
+@dataclasses.dataclass(frozen=True)
+class LinearSystem:
+    """
+    Continuous LTI system ``x' = A x + B u``, ``y = C x + D u`` with named channels.
+
+    Inputs :data:`INPUT_NAMES`, outputs :data:`OUTPUT_NAMES`, states :data:`STATE_NAMES`,
+    in the axes given by ``axes``.
+    """
+
+    A: NDArray[np.float64]
+    B: NDArray[np.float64]
+    C: NDArray[np.float64]
+    D: NDArray[np.float64]
+    axes: Axes = 'rep103'
+
+    def frequency_response(self, f_hz: ArrayLike) -> NDArray[np.complex128]:
+        """
+        Complex frequency response ``C (j w I - A)^-1 B + D``.
+
+        :param f_hz: frequencies, Hz.
+        :returns: array of shape ``(len(f_hz), n_outputs, n_inputs)``.
+        """
+        f = np.atleast_1d(np.asarray(f_hz, dtype=float))
+        s = 2j * np.pi * f
+        resolvent = s[:, None, None] * np.eye(self.A.shape[0]) - self.A
+        return self.C @ np.linalg.solve(resolvent, np.broadcast_to(self.B, (len(f),) +
+                                                                   self.B.shape)) + self.D
+
+
+def state_space(p: NptsParameters, *, axes: Axes = 'rep103') -> LinearSystem:
+    """
+    Build the continuous state-space model of the linearised Eq. 31, driven by the floor IMU.
+
+    :param p: physical parameters.
+    :param axes: ``'rep103'`` (x forward, z up; ROS) or ``'sae'`` (x forward, z down; paper).
+    """
+    mass = mass_matrix(p)
+    mass_inv = np.linalg.inv(mass)
+    damping = damping_matrix(p)
+    stiffness = stiffness_matrix(p)
+
+    # Accelerations a = [q1'', q2'', w3''] = M^-1 (-C w' - K w + e2 Iy x'' / r) with
+    # w' = [w1', q2' - theta', w3'] (SAE axes).
+    acc_from_state = np.hstack([-mass_inv @ stiffness, -mass_inv @ damping])
+    acc_from_input = np.column_stack([
+        np.zeros(3),                                   # z'' acts through w1'' = q1'' - z''
+        mass_inv @ damping[:, 1],                      # -C (-theta') on the pitch column
+        mass_inv @ np.array([0.0, p.Iy / p.r, 0.0]),   # surge moment, linearised Eq. 29
+    ])
+    a_matrix = np.zeros((6, 6))
+    a_matrix[0:3, 3:6] = np.eye(3)
+    a_matrix[3:6, :] = acc_from_state
+    b_matrix = np.zeros((6, 3))
+    b_matrix[1, 1] = -1.0                              # w2' = q2' - theta'
+    b_matrix[3:6, :] = acc_from_input
+    b_matrix[3, 0] = -1.0                              # w1'' = q1'' - z''
+
+    # Outputs: q1'', q2'', neonate q1'' + q3'' - f q2'' = a1 + a3 - f a2 (Eq. 2 linearised).
+    output_from_acc = np.array([[1.0, 0.0, 0.0],
+                                [0.0, 1.0, 0.0],
+                                [1.0, -p.f, 1.0]])
+    c_matrix = output_from_acc @ acc_from_state
+    d_matrix = output_from_acc @ acc_from_input
+
+    if axes == 'sae':
+        return LinearSystem(a_matrix, b_matrix, c_matrix, d_matrix, axes='sae')
+    if axes != 'rep103':
+        raise ValueError(f"axes must be 'rep103' or 'sae', got {axes!r}")
+    s_in, s_x, s_out = _REP103_FROM_SAE_INPUT, _REP103_FROM_SAE_STATE, _REP103_FROM_SAE_OUTPUT
+    return LinearSystem(
+        A=s_x @ a_matrix @ s_x.T,
+        B=s_x @ b_matrix @ s_in.T,
+        C=s_out @ c_matrix @ s_x.T,
+        D=s_out @ d_matrix @ s_in.T,
+        axes='rep103',
+    )
+
+
+def frequency_response(p: NptsParameters, f_hz: ArrayLike, *,
+                       axes: Axes = 'rep103') -> NDArray[np.complex128]:
+    """
+    Complex transmissibility from each input to each output.
+
+    ``H[i, o, j]`` is output :data:`OUTPUT_NAMES` ``[o]`` per unit input
+    :data:`INPUT_NAMES` ``[j]`` at ``f_hz[i]``: dimensionless for heave to heave and surge
+    to heave, 1/s for pitch rate to accelerations, and so on (SI).
+    """
+    return state_space(p, axes=axes).frequency_response(f_hz)
+
+
+@dataclasses.dataclass(frozen=True)
+class ModalAnalysis:
+    """
+    Modes of the linearised Eq. 31, each array sorted by natural frequency.
+
+    ``natural_frequencies_hz`` are ``|lambda| / 2 pi`` of the damped system's eigenvalues,
+    ``damped_natural_frequencies_hz`` are ``Im(lambda) / 2 pi``, ``damping_ratios`` are
+    ``-Re(lambda) / |lambda|``; ``undamped_natural_frequencies_hz`` come from the generalised
+    eigenproblem ``K v = w^2 M v`` (sorted on their own). ``mode_shapes[:, i]`` is the
+    complex displacement shape ``[q1, q2, q3]`` of mode ``i`` (m, rad, m; relative to the
+    floor) scaled so its largest-energy coordinate is 1; ``dominant_coordinates[i]`` names
+    the coordinate holding most of that mode's kinetic energy (diagonal of ``M``).
+    """
+
+    natural_frequencies_hz: NDArray[np.float64]
+    damped_natural_frequencies_hz: NDArray[np.float64]
+    undamped_natural_frequencies_hz: NDArray[np.float64]
+    damping_ratios: NDArray[np.float64]
+    mode_shapes: NDArray[np.complex128]
+    dominant_coordinates: tuple[str, ...]
+
+    def as_json_dict(self) -> dict[str, object]:
+        """
+        Return the ``modes --json`` contract of ARCHITECTURE.md.
+
+        The four contract lists are each sorted ascending, as the contract says; since the
+        sorted damping ratios no longer line up with the frequencies, ``modes`` repeats them
+        per mode, in natural-frequency order, with the dominant coordinate.
+        """
+        return {
+            'natural_frequencies_hz': sorted(self.natural_frequencies_hz.tolist()),
+            'damped_natural_frequencies_hz': sorted(self.damped_natural_frequencies_hz.tolist()),
+            'undamped_natural_frequencies_hz': sorted(
+                self.undamped_natural_frequencies_hz.tolist()),
+            'damping_ratios': sorted(self.damping_ratios.tolist()),
+            'modes': [
+                {'natural_frequency_hz': float(self.natural_frequencies_hz[i]),
+                 'damped_natural_frequency_hz': float(self.damped_natural_frequencies_hz[i]),
+                 'damping_ratio': float(self.damping_ratios[i]),
+                 'dominant_coordinate': self.dominant_coordinates[i]}
+                for i in range(len(self.natural_frequencies_hz))
+            ],
+        }
+
+
+def modal_analysis(p: NptsParameters) -> ModalAnalysis:
+    """Eigen-analysis of the state matrix of :func:`state_space` and of ``(K, M)``."""
+    system = state_space(p, axes='sae')
+    eigenvalues, eigenvectors = np.linalg.eig(system.A)
+    upper = eigenvalues.imag > 0.0
+    if np.count_nonzero(upper) != 3:
+        raise ValueError('expected three under-damped modes; the parameters give '
+                         f'eigenvalues {np.round(eigenvalues, 3).tolist()}')
+    eigenvalues, eigenvectors = eigenvalues[upper], eigenvectors[:3, upper]
+    order = np.argsort(np.abs(eigenvalues))
+    eigenvalues, eigenvectors = eigenvalues[order], eigenvectors[:, order]
+
+    mass = mass_matrix(p)
+    energy = np.abs(eigenvectors) ** 2 * np.diag(mass)[:, None]
+    dominant = np.argmax(energy, axis=0)
+    shapes = eigenvectors / eigenvectors[dominant, np.arange(3)]
+
+    undamped_sq = scipy.linalg.eigh(stiffness_matrix(p), mass, eigvals_only=True)
+    return ModalAnalysis(
+        natural_frequencies_hz=np.abs(eigenvalues) / (2 * np.pi),
+        damped_natural_frequencies_hz=eigenvalues.imag / (2 * np.pi),
+        undamped_natural_frequencies_hz=np.sort(np.sqrt(undamped_sq)) / (2 * np.pi),
+        damping_ratios=-eigenvalues.real / np.abs(eigenvalues),
+        mode_shapes=shapes,
+        dominant_coordinates=tuple(COORDINATE_LABELS[i] for i in dominant),
+    )

@@ -1,0 +1,122 @@
+"""The linear model: eigenvalues vs the paper, frequency response vs a second formulation,
+and the axis signs checked with physical cases."""
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from npts_ros.model import (damping_matrix, frequency_response, mass_matrix, modal_analysis,
+                            state_space, stiffness_matrix)
+
+PAPER_NATURAL_HZ = [7.93, 9.26, 12.41]      # paper Sec. V
+PAPER_DAMPED_HZ = [7.82, 9.05, 12.20]       # paper Sec. V
+MODEL_MD_UNDAMPED_HZ = [7.86, 9.25, 12.46]  # design note, eig(K, M)
+
+
+def test_natural_and_damped_frequencies_within_one_percent_of_paper(paper_params):
+    modes = modal_analysis(paper_params)
+    np.testing.assert_allclose(modes.natural_frequencies_hz, PAPER_NATURAL_HZ, rtol=0.01)
+    np.testing.assert_allclose(modes.damped_natural_frequencies_hz, PAPER_DAMPED_HZ, rtol=0.01)
+    np.testing.assert_allclose(modes.undamped_natural_frequencies_hz, MODEL_MD_UNDAMPED_HZ,
+                               rtol=0.005)
+    assert np.all((modes.damping_ratios > 0.1) & (modes.damping_ratios < 0.3))
+
+
+def test_state_matrix_eigenvalues_solve_the_quadratic_eigenproblem(paper_params):
+    # Second formulation: det(lambda^2 M + lambda C + K) = 0 as a generalised eigenproblem
+    # of the companion pencil, independent of how state_space arranges its states.
+    mass, damping, stiffness = (mass_matrix(paper_params), damping_matrix(paper_params),
+                                stiffness_matrix(paper_params))
+    zero, eye = np.zeros((3, 3)), np.eye(3)
+    lhs = np.block([[zero, eye], [-stiffness, -damping]])
+    rhs = np.block([[eye, zero], [zero, mass]])
+    expected = scipy.linalg.eigvals(lhs, rhs)
+    for axes in ('sae', 'rep103'):
+        got = np.linalg.eigvals(state_space(paper_params, axes=axes).A)
+        distance = np.abs(got[:, None] - expected[None, :])
+        assert np.all(distance.min(axis=1) < 1e-9 * np.abs(got))
+        assert sorted(distance.argmin(axis=1)) == list(range(6))
+
+
+def test_heave_frequency_response_matches_second_order_solution(paper_params):
+    # Second formulation: for floor heave z'' = Z e^{jwt}, w = W e^{jwt} solves
+    # (K + jw C - w^2 M) W = -M[:, 0] Z; outputs q1'' = -w^2 W1 + Z, neonate adds -w^2 W3
+    # (no pitch input, so f q2'' = -f w^2 W2 enters too).
+    f_hz = np.linspace(0.1, 40, 400)
+    mass, damping, stiffness = (mass_matrix(paper_params), damping_matrix(paper_params),
+                                stiffness_matrix(paper_params))
+    H = frequency_response(paper_params, f_hz, axes='sae')
+    for i, f in enumerate(f_hz):
+        w = 2 * np.pi * f
+        W = np.linalg.solve(stiffness + 1j * w * damping - w**2 * mass, -mass[:, 0])
+        acc = -w**2 * W
+        npts = acc[0] + 1.0
+        neonate = npts + acc[2] - paper_params.f * acc[1]
+        np.testing.assert_allclose(H[i, 0, 0], npts, rtol=1e-9)
+        np.testing.assert_allclose(H[i, 1, 0], acc[1], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(H[i, 2, 0], neonate, rtol=1e-9)
+
+
+def test_heave_transmissibility_is_one_and_in_phase_at_low_frequency(paper_params):
+    H = frequency_response(paper_params, [0.1])[0]
+    for output in (0, 2):   # NPTS and neonate vertical acceleration per floor heave
+        assert abs(H[output, 0]) == pytest.approx(1.0, abs=1e-3)
+        assert abs(np.angle(H[output, 0], deg=True)) < 0.5
+
+
+def test_neonate_amplifies_floor_heave_about_eightfold_near_eight_hz(paper_params):
+    f_hz = np.linspace(5, 15, 2001)
+    gain = np.abs(frequency_response(paper_params, f_hz)[:, 2, 0])
+    assert f_hz[np.argmax(gain)] == pytest.approx(8.0, abs=0.3)
+    assert 7.0 < gain.max() < 9.0
+    # the NPTS itself amplifies much less than the neonate on its mattress
+    assert np.abs(frequency_response(paper_params, f_hz)[:, 0, 0]).max() < 0.5 * gain.max()
+
+
+def test_rep103_and_sae_differ_only_in_the_surge_column(paper_params):
+    f_hz = np.array([0.5, 3.0, 9.0])
+    rep = frequency_response(paper_params, f_hz, axes='rep103')
+    sae = frequency_response(paper_params, f_hz, axes='sae')
+    np.testing.assert_allclose(rep[:, :, :2], sae[:, :, :2], rtol=1e-12)
+    np.testing.assert_allclose(rep[:, :, 2], -sae[:, :, 2], rtol=1e-12)
+
+
+def test_braking_pitches_the_npts_nose_down(paper_params):
+    # Braking: floor surge acceleration x'' < 0. The NPTS (CoM r above the floor) keeps
+    # moving forward, so it pitches nose-down about the floor: positive pitch about +y (left)
+    # in REP 103. The neonate sits f = 0.335 m ahead of the CoM, so it first moves down.
+    system = state_space(paper_params)
+    braking = np.array([0.0, 0.0, -3.0])
+    instant = system.D @ braking            # response at t = 0+, state still at rest
+    assert instant[1] > 0                   # pitch acceleration nose-down
+    assert instant[2] < 0                   # neonate accelerates downward
+    steady = -np.linalg.solve(system.A, system.B @ braking)
+    assert steady[1] > 0                    # settles leaning nose-down (REP 103 +pitch)
+    # magnitude: static lean = Iy x'' / r over the pitch stiffness K1 d1^2 + K2 d2^2 (the
+    # heave coupling K1 d1 - K2 d2 couples it to heave; solve the static balance exactly).
+    p = paper_params
+    stiffness = stiffness_matrix(p)
+    lean = np.linalg.solve(stiffness, [0.0, p.Iy * 3.0 / p.r, 0.0])[1]
+    assert steady[1] == pytest.approx(lean, rel=1e-9)
+
+
+def test_floor_pitching_nose_down_lowers_the_neonate(paper_params):
+    # A slow nose-down floor pitch (REP 103 theta' > 0) is followed rigidly: the NPTS pitch
+    # acceleration is theta'' = j w theta', the CoM does not heave, and the neonate ahead of
+    # the CoM moves down by f theta: vertical acceleration -f theta''.
+    f = 0.05
+    H = frequency_response(paper_params, [f])[0]
+    jw = 2j * np.pi * f
+    assert H[1, 1] == pytest.approx(jw, rel=1e-3)
+    assert abs(H[0, 1]) < 1e-3 * abs(jw)
+    assert H[2, 1] == pytest.approx(-paper_params.f * jw, rel=1e-2)
+
+
+def test_modes_are_labelled_by_dominant_coordinate(paper_params):
+    modes = modal_analysis(paper_params)
+    assert set(modes.dominant_coordinates) == {
+        'NPTS heave (q1)', 'NPTS pitch (q2)', 'neonate on mattress (q3)'}
+    # the mattress mode: close to sqrt(k/m)/2pi = 9.0 Hz of the neonate alone on its mattress
+    mattress = modes.dominant_coordinates.index('neonate on mattress (q3)')
+    alone = np.sqrt(paper_params.k / paper_params.m) / (2 * np.pi)
+    assert modes.natural_frequencies_hz[mattress] == pytest.approx(alone, rel=0.05)
