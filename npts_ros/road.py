@@ -104,8 +104,8 @@ def _road_class(road_class: str) -> float:
     """Return Gd(n0) (m^3) of an ISO 8608 class letter, validating it."""
     key = str(road_class).strip().upper()
     if key not in ISO8608_GD_N0_M3:
-        raise ParameterError(
-            f'road_class: expected one of {", ".join(ISO8608_GD_N0_M3)}, got {road_class!r}')
+        classes = ', '.join(ISO8608_GD_N0_M3)
+        raise ParameterError(f'road_class: expected one of {classes}, got {road_class!r}')
     return ISO8608_GD_N0_M3[key]
 
 
@@ -217,6 +217,7 @@ def road_profile(
     h(x) = sum_j sqrt(2 Gd(n_j) dn) cos(2 pi n_j x + phi_j), n_j = j dn, dn = 1 / X, for
     n_j within the band, phi_j independent and uniform on [0, 2 pi) (module docstring).
     Its one-sided PSD is Gd(n) on the band, and its variance the integral of Gd over it.
+    The profile is periodic with period X; nothing longer than X is ever read from it.
 
     :param road_class: ISO 8608 class letter 'A'..'H'.
     :param length_m: minimum length X of the profile (m); rounded up to an FFT-friendly
@@ -226,7 +227,7 @@ def road_profile(
     :param waviness: ISO 8608 exponent w.
     :return: the profile on a uniform grid of step 1 / (10 high).
     """
-    gd_n0 = _road_class(road_class)
+    _road_class(road_class)
     length = _positive('length_m', length_m)
     low, high = _band(band_cycles_per_m)
     rng = np.random.default_rng(seed)
@@ -237,11 +238,11 @@ def road_profile(
     in_band = (n >= low) & (n <= high)
     amplitude = np.zeros_like(n)
     amplitude[in_band] = np.sqrt(
-        2.0 * gd_n0 * (n[in_band] / ISO8608_N0_CYCLES_PER_M) ** (-float(waviness)) * dn)
+        2.0 * iso8608_psd(n[in_band], road_class, waviness=waviness) * dn)
     phase = rng.uniform(0.0, 2.0 * np.pi, size=n.size)
     # irfft(c)[k] = sum_j A_j cos(2 pi j k / N + phi_j) for c_j = N A_j exp(i phi_j) / 2.
     spectrum = 0.5 * n_points * amplitude * np.exp(1j * phase)
-    elevation = np.fft.irfft(spectrum, n=n_points)
+    elevation = fft.irfft(spectrum, n=n_points)
     return RoadProfile(
         x_m=np.arange(n_points) * dx,
         elevation_m=elevation,
@@ -588,7 +589,7 @@ def synthesize_floor_motion(
     fs: float,
     road_class: str = 'C',
     speed_kmh: float = 70.0,
-    seed: int = 0,
+    seed: int | np.random.Generator = 0,
     vehicle: HalfCar = AMBULANCE_VAN,
     stretcher_x_m: float = -1.0,
     floor_below_cg_m: float = 0.3,
@@ -608,7 +609,7 @@ def synthesize_floor_motion(
     :param fs: sample rate (Hz).
     :param road_class: ISO 8608 class 'A'..'H'.
     :param speed_kmh: cruise speed (km/h) at t = 0 (and before).
-    :param seed: random seed.
+    :param seed: seed or numpy Generator.
     :param vehicle: half-car parameters.
     :param stretcher_x_m: stretcher position forward of the body centre of mass (m).
     :param floor_below_cg_m: height of the body centre of mass above the floor (m).

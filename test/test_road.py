@@ -178,6 +178,24 @@ def test_floor_follows_the_road_at_low_frequency():
     assert abs(pitch) < 1e-4
 
 
+@pytest.mark.parametrize('frequency_hz', [0.7, 3.0, 11.0])
+def test_floor_rates_and_accelerations_are_derivatives_of_its_motion(frequency_hz):
+    # Output rows checked against each other: for any input, acc = (j w)^2 displacement
+    # and rate = j w angle; the floor surge from a road input is -0.3 m * theta''.
+    system = VAN.state_space(stretcher_x_m=-1.0, floor_below_cg_m=0.3)
+    out = road.HALF_CAR_OUTPUTS
+    jw = 2j * np.pi * frequency_hz
+    for k in (0, 1):  # front and rear road input
+        z = transfer(system, out.index('floor_z_m'), k, frequency_hz)
+        pitch = transfer(system, out.index('floor_pitch_rad'), k, frequency_hz)
+        z_acc = transfer(system, out.index('floor_z_acc'), k, frequency_hz)
+        rate = transfer(system, out.index('floor_pitch_rate'), k, frequency_hz)
+        x_acc = transfer(system, out.index('floor_x_acc'), k, frequency_hz)
+        assert z_acc == pytest.approx(jw ** 2 * z, rel=1e-6)
+        assert rate == pytest.approx(jw * pitch, rel=1e-6)
+        assert x_acc == pytest.approx(-0.3 * jw ** 2 * pitch, rel=1e-6)
+
+
 def test_static_front_lift_tilts_the_body_nose_up():
     # Raising the front tyre by 1 cm: all springs relax, the body tilts rigidly about the
     # rear axle, nose up, i.e. pitch = -0.01 / L (REP 103, nose down positive).
