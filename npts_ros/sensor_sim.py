@@ -61,7 +61,7 @@ STANDARD_GRAVITY_MPS2 = 9.80665
 TYPICAL_ACCEL_NOISE_DENSITY = 175e-6 * STANDARD_GRAVITY_MPS2
 #: Gyroscope noise density of a typical consumer MEMS IMU, (rad/s)/sqrt(Hz):
 #: 0.014 deg/s/sqrt(Hz), the order of e.g. the Bosch BMI088 datasheet figure.
-TYPICAL_GYRO_NOISE_DENSITY = np.deg2rad(0.014)
+TYPICAL_GYRO_NOISE_DENSITY = float(np.deg2rad(0.014))
 
 # Largest timing jitter (std) allowed, as a fraction of the shortest sample period.
 _MAX_JITTER_FRACTION = 0.1
