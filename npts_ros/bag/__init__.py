@@ -1,0 +1,53 @@
+"""Bag input and output through rosbags: read IMU arrays and raw messages, write rosbag2 (mcap).
+
+The reader opens rosbag2 (mcap, sqlite3) and ROS 1 bags and decodes IMU topics in chunks (see
+:mod:`npts_ros.bag.reader`); the writer records the estimator's topics with their QoS (see
+:mod:`npts_ros.bag.writer`). Errors are :class:`~npts_ros.errors.BagError` subclasses with
+one-line messages (:mod:`npts_ros.bag.errors`).
+"""
+
+from npts_ros.bag.errors import (
+    BagDamagedError,
+    BagEmptyError,
+    BagError,
+    BagFormatError,
+    BagNotFoundError,
+    BagTopicError,
+)
+from npts_ros.bag.reader import (
+    FLOOR_IMU_TOPIC,
+    IMU_TYPE,
+    MEASURED_IMU_TOPICS,
+    BagReader,
+    BagSummary,
+    ImuArrays,
+    RawMessage,
+    StampCheck,
+    TopicSummary,
+    decode_imu_cdr,
+    decode_imu_messages,
+    open_bag,
+    read_imu,
+)
+
+__all__ = [
+    'FLOOR_IMU_TOPIC',
+    'IMU_TYPE',
+    'MEASURED_IMU_TOPICS',
+    'BagDamagedError',
+    'BagEmptyError',
+    'BagError',
+    'BagFormatError',
+    'BagNotFoundError',
+    'BagReader',
+    'BagSummary',
+    'BagTopicError',
+    'ImuArrays',
+    'RawMessage',
+    'StampCheck',
+    'TopicSummary',
+    'decode_imu_cdr',
+    'decode_imu_messages',
+    'open_bag',
+    'read_imu',
+]

@@ -1,0 +1,477 @@
+"""Write rosbag2 bags (mcap storage by default) through rosbags.
+
+:class:`BagWriter` records the estimator's topics with the QoS their publishers offer, so
+``ros2 bag play`` republishes them as the live node would: sensor-data QoS (best effort,
+volatile, keep last 5, as ``rclpy.qos.qos_profile_sensor_data``) for IMU input, reliable
+(volatile, keep last 10, the rclpy default profile) for everything else. It is a context
+manager that closes the bag properly on every exit, an exception or Ctrl-C
+(KeyboardInterrupt) included, so an interrupted run leaves a readable bag with its index and
+``metadata.yaml``.
+
+Message builders for the fixed-layout types serialise whole arrays with numpy into the same
+bytes rosbags' CDR serialiser produces (little-endian plain CDR): sensor_msgs/msg/Imu,
+geometry_msgs/msg/AccelStamped and rosgraph_msgs/msg/Clock. Others (Float64MultiArray,
+DiagnosticArray) are built as rosbags message objects and serialised by rosbags.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from collections.abc import Collection, Iterable, Mapping, Sequence
+from contextlib import redirect_stdout, suppress
+from pathlib import Path
+from types import TracebackType
+from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
+from rosbags.convert.converter import create_connections_converters
+from rosbags.interfaces import (
+    Connection,
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys.store import Typestore
+
+from npts_ros.bag.errors import BagDamagedError, BagFormatError, BagTopicError, one_line
+from npts_ros.bag.reader import IMU_TYPE, BagReader, ImuArrays
+from npts_ros.errors import InputError
+
+__all__ = [
+    'ACCEL_STAMPED_TYPE',
+    'CLOCK_TYPE',
+    'DIAGNOSTIC_ARRAY_TYPE',
+    'FLOAT64_MULTI_ARRAY_TYPE',
+    'RELIABLE_QOS',
+    'SENSOR_DATA_QOS',
+    'BagWriter',
+    'accel_stamped_cdr',
+    'clock_cdr',
+    'diagnostic_array',
+    'float64_multi_array',
+    'imu_cdr',
+]
+
+ACCEL_STAMPED_TYPE = 'geometry_msgs/msg/AccelStamped'
+FLOAT64_MULTI_ARRAY_TYPE = 'std_msgs/msg/Float64MultiArray'
+DIAGNOSTIC_ARRAY_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
+CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
+
+_NS_PER_S = 1_000_000_000
+# RMW_DURATION_INFINITE, as ros2 bag record writes it for "no deadline/lifespan/lease".
+_INFINITE = QosTime(9223372036, 854775807)
+
+
+def _qos(reliability: QosReliability, depth: int) -> tuple[Qos, ...]:
+    return (
+        Qos(
+            history=QosHistory.KEEP_LAST,
+            depth=depth,
+            reliability=reliability,
+            durability=QosDurability.VOLATILE,
+            deadline=_INFINITE,
+            lifespan=_INFINITE,
+            liveliness=QosLiveliness.AUTOMATIC,
+            liveliness_lease_duration=_INFINITE,
+            avoid_ros_namespace_conventions=False,
+        ),
+    )
+
+
+#: rclpy.qos.qos_profile_sensor_data: best effort, volatile, keep last 5.
+SENSOR_DATA_QOS = _qos(QosReliability.BEST_EFFORT, 5)
+#: rclpy's default profile: reliable, volatile, keep last 10 (matches any subscriber).
+RELIABLE_QOS = _qos(QosReliability.RELIABLE, 10)
+
+Storage = Literal['mcap', 'sqlite3']
+_PLUGINS: Mapping[str, StoragePlugin] = {
+    'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3,
+}
+
+
+def _absolute(topic: str) -> str:
+    """Topic name with one leading slash."""
+    return '/' + topic.lstrip('/')
+
+
+def _stamps(stamp_ns: npt.ArrayLike) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """builtin_interfaces/Time fields (sec, nanosec in [0, 1e9)) from int64 ns."""
+    ns = np.asarray(stamp_ns, dtype=np.int64).reshape(-1)
+    return np.floor_divide(ns, _NS_PER_S), np.remainder(ns, _NS_PER_S)
+
+
+def _rows(values: npt.ArrayLike, count: int, width: int, name: str) -> npt.NDArray[np.float64]:
+    """Broadcast ``values`` to float64 (count, width), with a clear error if it cannot be."""
+    array = np.asarray(values, dtype=np.float64)
+    try:
+        return np.broadcast_to(array.reshape(-1, width) if array.ndim else array, (count, width))
+    except ValueError:
+        msg = f'{name} has shape {array.shape}, expected ({count}, {width}) or ({width},)'
+        raise InputError(msg) from None
+
+
+def _stamped_floats_cdr(
+    stamp_ns: npt.ArrayLike, frame_id: str, floats: npt.NDArray[np.float64],
+) -> list[bytes]:
+    """Little-endian CDR of messages made of a std_msgs/Header then float64 fields.
+
+    Layout: encapsulation ``00 01 00 00``; int32 sec; uint32 nanosec; uint32 string length
+    (with terminator); the frame_id bytes and a 0; zero padding to a multiple of 8 from the
+    end of the encapsulation header; the float64 values.
+    """
+    sec, nanosec = _stamps(stamp_ns)
+    count, width = floats.shape
+    if len(sec) != count:
+        msg = f'{len(sec)} stamps for {count} messages'
+        raise InputError(msg)
+    name = frame_id.encode()
+    floats_at = 4 + (12 + len(name) + 1 + 7) // 8 * 8
+    size = floats_at + 8 * width
+    layout = np.dtype({
+        'names': ['encapsulation', 'sec', 'nanosec', 'len', 'frame_id', 'floats'],
+        'formats': ['u1', '<i4', '<u4', '<u4', f'S{len(name) + 1}', ('<f8', width)],
+        'offsets': [1, 4, 8, 12, 16, floats_at],
+        'itemsize': size,
+    })
+    records = np.zeros(count, layout)
+    records['encapsulation'] = 1
+    records['sec'] = sec
+    records['nanosec'] = nanosec
+    records['len'] = len(name) + 1
+    records['frame_id'] = name
+    records['floats'] = floats
+    data = records.tobytes()
+    return [data[i:i + size] for i in range(0, count * size, size)]
+
+
+def imu_cdr(
+    header_stamp_ns: npt.ArrayLike,
+    linear_acceleration: npt.ArrayLike,
+    angular_velocity: npt.ArrayLike,
+    *,
+    frame_id: str = '',
+    orientation: npt.ArrayLike | None = None,
+    orientation_covariance: npt.ArrayLike | None = None,
+    angular_velocity_covariance: npt.ArrayLike = (0.0,) * 9,
+    linear_acceleration_covariance: npt.ArrayLike = (0.0,) * 9,
+) -> list[bytes]:
+    """Serialise sensor_msgs/msg/Imu messages (CDR) from arrays, one per sample.
+
+    :param header_stamp_ns: ``header.stamp`` per sample, ns, shape (n,).
+    :param linear_acceleration: specific force, gravity included (REP 145), m/s^2, (n, 3).
+    :param angular_velocity: rad/s, (n, 3).
+    :param frame_id: ``header.frame_id`` of every sample.
+    :param orientation: quaternion x, y, z, w, (n, 4) or (4,); None = no orientation
+        (zeros, with ``orientation_covariance[0] = -1`` as sensor_msgs/Imu prescribes).
+    :param orientation_covariance: row-major 3x3, (n, 9) or (9,).
+    :param angular_velocity_covariance: row-major 3x3, (n, 9) or (9,); zeros = unknown.
+    :param linear_acceleration_covariance: row-major 3x3, (n, 9) or (9,); zeros = unknown.
+    """
+    accel = np.asarray(linear_acceleration, dtype=np.float64)
+    count = len(accel.reshape(-1, 3))
+    if orientation is None:
+        orientation = (0.0, 0.0, 0.0, 0.0)
+        if orientation_covariance is None:
+            orientation_covariance = (-1.0,) + (0.0,) * 8
+    floats = np.hstack([
+        _rows(orientation, count, 4, 'orientation'),
+        _rows(
+            (0.0,) * 9 if orientation_covariance is None else orientation_covariance,
+            count, 9, 'orientation_covariance',
+        ),
+        _rows(angular_velocity, count, 3, 'angular_velocity'),
+        _rows(angular_velocity_covariance, count, 9, 'angular_velocity_covariance'),
+        _rows(accel, count, 3, 'linear_acceleration'),
+        _rows(linear_acceleration_covariance, count, 9, 'linear_acceleration_covariance'),
+    ])
+    return _stamped_floats_cdr(header_stamp_ns, frame_id, floats)
+
+
+def accel_stamped_cdr(
+    header_stamp_ns: npt.ArrayLike,
+    linear: npt.ArrayLike,
+    angular: npt.ArrayLike,
+    *,
+    frame_id: str = '',
+) -> list[bytes]:
+    """Serialise geometry_msgs/msg/AccelStamped messages (CDR), one per sample.
+
+    :param header_stamp_ns: ``header.stamp`` per sample, ns, shape (n,).
+    :param linear: ``accel.linear``, m/s^2, (n, 3).
+    :param angular: ``accel.angular``, rad/s^2, (n, 3).
+    :param frame_id: ``header.frame_id`` of every sample.
+    """
+    count = len(np.asarray(header_stamp_ns).reshape(-1))
+    floats = np.hstack([
+        _rows(linear, count, 3, 'linear'), _rows(angular, count, 3, 'angular'),
+    ])
+    return _stamped_floats_cdr(header_stamp_ns, frame_id, floats)
+
+
+def clock_cdr(time_ns: npt.ArrayLike) -> list[bytes]:
+    """Serialise rosgraph_msgs/msg/Clock messages (CDR) for the given times, ns."""
+    sec, nanosec = _stamps(time_ns)
+    layout = np.dtype({
+        'names': ['encapsulation', 'sec', 'nanosec'],
+        'formats': ['u1', '<i4', '<u4'],
+        'offsets': [1, 4, 8],
+        'itemsize': 12,
+    })
+    records = np.zeros(len(sec), layout)
+    records['encapsulation'] = 1
+    records['sec'] = sec
+    records['nanosec'] = nanosec
+    data = records.tobytes()
+    return [data[i:i + 12] for i in range(0, len(data), 12)]
+
+
+def float64_multi_array(
+    typestore: Typestore, data: npt.ArrayLike, *, labels: Sequence[str],
+) -> object:
+    """A std_msgs/msg/Float64MultiArray holding ``data`` row-major, one dimension per label.
+
+    Dimensions follow the message's documented convention: ``size`` is the length along the
+    axis and ``stride`` the number of elements spanned by one step of the enclosing axis
+    (``stride[0]`` = total size), ``data_offset`` 0.
+    """
+    array = np.ascontiguousarray(data, dtype=np.float64)
+    if array.ndim != len(labels):
+        msg = f'data has {array.ndim} dimensions but {len(labels)} labels were given'
+        raise InputError(msg)
+    types = typestore.types
+    strides = np.cumprod(array.shape[::-1])[::-1] if array.ndim else []
+    dims = [
+        types['std_msgs/msg/MultiArrayDimension'](label, int(size), int(stride))
+        for label, size, stride in zip(labels, array.shape, strides, strict=True)
+    ]
+    layout = types['std_msgs/msg/MultiArrayLayout'](dims, 0)
+    return types[FLOAT64_MULTI_ARRAY_TYPE](layout, array.reshape(-1))
+
+
+def diagnostic_array(
+    typestore: Typestore,
+    stamp_ns: int,
+    *,
+    name: str,
+    level: int,
+    message: str,
+    values: Mapping[str, str] | None = None,
+    hardware_id: str = '',
+) -> object:
+    """A diagnostic_msgs/msg/DiagnosticArray with one status (level 0 OK, 1 WARN, 2 ERROR)."""
+    types = typestore.types
+    sec, nanosec = divmod(int(stamp_ns), _NS_PER_S)
+    header = types['std_msgs/msg/Header'](types['builtin_interfaces/msg/Time'](sec, nanosec), '')
+    pairs = [types['diagnostic_msgs/msg/KeyValue'](k, str(v)) for k, v in (values or {}).items()]
+    status = types['diagnostic_msgs/msg/DiagnosticStatus'](
+        level=np.uint8(level), name=name, message=message, hardware_id=hardware_id,
+        values=pairs,
+    )
+    return types[DIAGNOSTIC_ARRAY_TYPE](header, [status])
+
+
+class BagWriter:
+    """A rosbag2 being written (rosbags Writer, format version 9).
+
+    ::
+
+        with BagWriter(out / 'bag') as bag:
+            bag.add_topic('floor/imu', IMU_TYPE)
+            bag.write_many('floor/imu', stamps_ns, imu_cdr(stamps_ns, acc, gyro))
+
+    :param path: folder to create (must not exist).
+    :param storage: ``'mcap'`` (default) or ``'sqlite3'``.
+    :param typestore: types of the messages written (default ROS 2 Jazzy).
+    :raises BagFormatError: the folder exists or cannot be created.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        *,
+        storage: Storage = 'mcap',
+        typestore: Typestore | None = None,
+    ) -> None:
+        self.path = Path(path)
+        if storage not in _PLUGINS:
+            msg = f"storage must be 'mcap' or 'sqlite3', got {storage!r}"
+            raise InputError(msg)
+        self.typestore = typestore or get_typestore(Stores.ROS2_JAZZY)
+        self._topics: dict[str, Connection] = {}
+        self._counts: dict[str, int] = {}
+        try:
+            self._writer: Writer | None = Writer(
+                self.path, version=Writer.VERSION_LATEST, storage_plugin=_PLUGINS[storage],
+            )
+            self._writer.open()
+        except Exception as exc:  # noqa: BLE001 - WriterError, OSError
+            msg = f'cannot create bag {self.path}: {one_line(str(exc))}'
+            raise BagFormatError(msg) from exc
+
+    def __enter__(self) -> BagWriter:
+        """Return self; the bag is already open."""
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        traceback: TracebackType | None,
+    ) -> None:
+        """Close the bag properly however the block ends (the exception still propagates)."""
+        self.close()
+
+    @property
+    def message_counts(self) -> dict[str, int]:
+        """Messages written per topic."""
+        return dict(self._counts)
+
+    def _open_writer(self) -> Writer:
+        if self._writer is None:
+            msg = f'bag {self.path} is closed'
+            raise BagFormatError(msg)
+        return self._writer
+
+    def close(self) -> None:
+        """Write the index and metadata.yaml (idempotent); abort only if that fails."""
+        writer, self._writer = self._writer, None
+        if writer is None:
+            return
+        try:
+            writer.close()
+        except BaseException:
+            with suppress(Exception):
+                writer.abort()
+            raise
+
+    def add_topic(self, topic: str, msgtype: str, *, qos: Sequence[Qos] | None = None) -> None:
+        """Register a topic; QoS defaults to sensor data for Imu, reliable otherwise.
+
+        Names are stored absolute, as ``ros2 bag record`` stores them (``floor/imu`` is
+        recorded as ``/floor/imu``); every method accepts either spelling.
+
+        :raises BagTopicError: the topic is already registered or the type is unknown.
+        """
+        writer = self._open_writer()
+        topic = _absolute(topic)
+        if topic in self._topics:
+            msg = f'topic {topic!r} is already in bag {self.path}'
+            raise BagTopicError(msg)
+        if msgtype not in self.typestore.fielddefs:
+            msg = f'unknown message type {msgtype!r} for topic {topic!r}'
+            raise BagTopicError(msg)
+        if qos is None:
+            qos = SENSOR_DATA_QOS if msgtype == IMU_TYPE else RELIABLE_QOS
+        self._topics[topic] = writer.add_connection(
+            topic, msgtype, typestore=self.typestore, offered_qos_profiles=list(qos),
+        )
+        self._counts[topic] = 0
+
+    def _connection(self, topic: str) -> Connection:
+        try:
+            return self._topics[_absolute(topic)]
+        except KeyError:
+            msg = f'topic {topic!r} was not added to bag {self.path} (call add_topic first)'
+            raise BagTopicError(msg) from None
+
+    def write(self, topic: str, bag_time_ns: int, data: bytes | memoryview) -> None:
+        """Write one serialised (CDR) message at bag time ``bag_time_ns``."""
+        conn = self._connection(topic)
+        self._open_writer().write(conn, int(bag_time_ns), data)
+        self._counts[conn.topic] += 1
+
+    def write_many(
+        self, topic: str, bag_time_ns: npt.ArrayLike, data: Sequence[bytes | memoryview],
+    ) -> int:
+        """Write serialised messages with their bag times; returns the number written."""
+        times = np.asarray(bag_time_ns, dtype=np.int64).reshape(-1)
+        if len(times) != len(data):
+            msg = f'{len(times)} bag times for {len(data)} messages on {topic!r}'
+            raise InputError(msg)
+        writer, conn = self._open_writer(), self._connection(topic)
+        for time_ns, raw in zip(times.tolist(), data, strict=True):
+            writer.write(conn, time_ns, raw)
+            self._counts[conn.topic] += 1
+        return len(times)
+
+    def write_message(self, topic: str, bag_time_ns: int, message: object) -> None:
+        """Serialise a rosbags message object with the typestore and write it."""
+        msgtype = self._connection(topic).msgtype
+        self.write(topic, bag_time_ns, self.typestore.serialize_cdr(
+            message, msgtype, little_endian=True,
+        ))
+
+    def write_imu(
+        self, topic: str, imu: ImuArrays, *, bag_time_ns: npt.ArrayLike | None = None,
+    ) -> int:
+        """Write IMU arrays as sensor_msgs/msg/Imu (bag times default to ``imu.bag_time_ns``).
+
+        Covariances other than element 0 are not in :class:`ImuArrays` and are written as 0;
+        copy the raw input with :meth:`copy_from` when the exact messages matter.
+        """
+        count = len(imu)
+        data: list[bytes] = [b''] * count
+        for index, frame_id in enumerate(imu.frame_ids):
+            where = np.flatnonzero(imu.frame_index == index)
+            covariance = np.zeros((len(where), 3, 9))
+            covariance[:, 0, 0] = imu.orientation_covariance0[where]
+            covariance[:, 1, 0] = imu.angular_velocity_covariance0[where]
+            covariance[:, 2, 0] = imu.linear_acceleration_covariance0[where]
+            raws = imu_cdr(
+                imu.header_stamp_ns[where], imu.linear_acceleration[where],
+                imu.angular_velocity[where], frame_id=frame_id,
+                orientation=imu.orientation[where], orientation_covariance=covariance[:, 0],
+                angular_velocity_covariance=covariance[:, 1],
+                linear_acceleration_covariance=covariance[:, 2],
+            )
+            for i, raw in zip(where.tolist(), raws, strict=True):
+                data[i] = raw
+        times = imu.bag_time_ns if bag_time_ns is None else bag_time_ns
+        return self.write_many(topic, times, data)
+
+    def copy_from(
+        self,
+        reader: BagReader,
+        *,
+        topics: Collection[str] | None = None,
+        exclude: Iterable[str] = (),
+    ) -> dict[str, int]:
+        """Copy messages from another bag unchanged (ROS 1 converted to CDR by rosbags).
+
+        Topic names, message types and offered QoS are kept; ``exclude`` names topics to skip
+        (stored names, with or without leading slash). Returns messages copied per topic.
+
+        :raises BagDamagedError: after copying every message read before the damage.
+        """
+        writer = self._open_writer()
+        skip = {_absolute(t) for t in exclude}
+        names = {reader.topic(t).name for t in topics} if topics is not None else None
+        source = reader._source  # noqa: SLF001 - reader and writer are one subpackage
+        conns = [
+            c for c in source.connections
+            if (names is None or c.topic in names) and _absolute(c.topic) not in skip
+        ]
+        with redirect_stdout(io.StringIO()):  # rosbags prints a note per migrated type
+            connmap, convmap = create_connections_converters(conns, None, source, writer)
+        copied: dict[str, int] = {}
+        for wconn in connmap.values():
+            self._topics.setdefault(_absolute(wconn.topic), wconn)
+            self._counts.setdefault(wconn.topic, 0)
+        try:
+            for conn, time_ns, data in reader._messages(conns):  # noqa: SLF001
+                wconn = connmap[(conn.id, conn.owner)]
+                writer.write(wconn, time_ns, convmap[conn.msgtype](data))
+                copied[wconn.topic] = copied.get(wconn.topic, 0) + 1
+        except BagDamagedError as exc:
+            raise exc.with_progress(copied) from None
+        finally:
+            for topic, count in copied.items():
+                self._counts[topic] += count
+        return copied
