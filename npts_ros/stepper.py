@@ -31,13 +31,17 @@ from npts_ros.model import LinearSystem
 Hold = Literal['foh', 'zoh']
 InitialState = Literal['steady', 'rest']
 
+_SHORT_RUN = 32   # runs up to this length are stepped one by one (cheaper than the modal form)
+
 
 @dataclasses.dataclass(frozen=True)
 class DiscreteModel:
     """
     The model discretised for one sample period ``dt_s`` (s).
 
-    ``step`` is the fused matrix mapping ``[x[k], u[k], u[k+1]]`` to ``[x[k+1], y[k+1]]``.
+    ``step`` is the fused matrix mapping ``[x[k], u[k], u[k+1]]`` to ``[x[k+1], y[k+1]]``;
+    ``eigenvalues`` and ``eigenvectors`` of ``phi`` serve the modal evaluation of long runs
+    (None when ``phi`` is too close to defective for it).
     """
 
     dt_s: float
@@ -48,6 +52,8 @@ class DiscreteModel:
     C: NDArray[np.float64]
     D: NDArray[np.float64]
     step: NDArray[np.float64]
+    eigenvalues: NDArray[np.complex128] | None
+    eigenvectors: NDArray[np.complex128] | None
 
 
 def discretise(system: LinearSystem, dt_s: float, *, hold: Hold = 'foh') -> DiscreteModel:
@@ -80,8 +86,12 @@ def discretise(system: LinearSystem, dt_s: float, *, hold: Hold = 'foh') -> Disc
         [phi, gamma_prev, gamma_next],
         [system.C @ phi, system.C @ gamma_prev, system.C @ gamma_next + system.D],
     ])
+    eigenvalues, eigenvectors = np.linalg.eig(phi)
+    if np.linalg.cond(eigenvectors) > 1e8:   # nearly defective: no trustworthy modal form
+        eigenvalues = eigenvectors = None
     return DiscreteModel(dt_s=float(dt_s), hold=hold, phi=phi, gamma_prev=gamma_prev,
-                         gamma_next=gamma_next, C=system.C, D=system.D, step=step)
+                         gamma_next=gamma_next, C=system.C, D=system.D, step=step,
+                         eigenvalues=eigenvalues, eigenvectors=eigenvectors)
 
 
 class ModelStepper:
@@ -179,10 +189,14 @@ class ModelStepper:
             first = 1
         if first == len(u):
             return outputs
+        if len(u) - first <= _SHORT_RUN:         # a few samples: the fused product is faster
+            for k in range(first, len(u)):
+                outputs[k] = self.step(u[k], dt_s)
+            return outputs
         model = self.discrete(dt_s)
         previous = np.vstack([self._last_input, u[first:-1]])
         drive = previous @ model.gamma_prev.T + u[first:] @ model.gamma_next.T
-        states = _linear_recursion(model.phi, self._state, drive)
+        states = _linear_recursion(model, self._state, drive)
         outputs[first:] = states @ model.C.T + u[first:] @ model.D.T
         self._state = states[-1].copy()
         self._last_input = u[-1].copy()
@@ -196,21 +210,21 @@ class ModelStepper:
         return self._system.C @ self._state + self._system.D @ u
 
 
-def _linear_recursion(phi: NDArray[np.float64], x0: NDArray[np.float64],
+def _linear_recursion(model: DiscreteModel, x0: NDArray[np.float64],
                       drive: NDArray[np.float64]) -> NDArray[np.float64]:
     """States ``x[1..n]`` of ``x[k] = phi x[k-1] + drive[k-1]`` from ``x[0] = x0``."""
-    eigenvalues, vectors = np.linalg.eig(phi)
-    if np.linalg.cond(vectors) > 1e8:   # nearly defective: no trustworthy modal form
+    if model.eigenvalues is None or model.eigenvectors is None:
         states = np.empty_like(drive)
         x = x0
         for k, d in enumerate(drive):
-            x = phi @ x + d
+            x = model.phi @ x + d
             states[k] = x
         return states
+    vectors = model.eigenvectors
     modal_drive = np.linalg.solve(vectors, drive.T)           # (n_states, n)
     modal_x0 = np.linalg.solve(vectors, x0.astype(complex))
     modal = np.empty_like(modal_drive)
-    for i, lam in enumerate(eigenvalues):
+    for i, lam in enumerate(model.eigenvalues):
         modal[i], _ = scipy.signal.lfilter([1.0], [1.0, -lam], modal_drive[i],
                                            zi=[lam * modal_x0[i]])
     return (vectors @ modal).real.T

@@ -1,0 +1,127 @@
+"""The ROS-free pipeline: one path for live and offline, bad input handling, wiring."""
+
+import numpy as np
+import pytest
+
+from npts_ros.estimator import Estimator, EstimatorConfig, Predictions
+from npts_ros.imu import floor_inputs, mounting_rotation
+from npts_ros.iso2631 import wbv_metrics
+from npts_ros.model import state_space
+from npts_ros.psd import welch_psd
+from npts_ros.stepper import ModelStepper
+
+G = 9.80665
+
+
+def _record(n=12000, fs=500.0, *, seed=0, jitter_s=0.0, start_s=1.7e9):
+    rng = np.random.default_rng(seed)
+    # integer nanoseconds: float seconds at epoch times resolve only ~0.2 us
+    stamps = (int(round(start_s * 1e9)) + np.arange(n, dtype=np.int64) * int(round(1e9 / fs))
+              + np.round(rng.normal(0, jitter_s * 1e9, n)).astype(np.int64))
+    force = np.column_stack([0.2 * rng.standard_normal(n), 0.1 * rng.standard_normal(n),
+                             G + 0.5 * rng.standard_normal(n)])
+    gyro = 0.01 * rng.standard_normal((n, 3))
+    return stamps, force, gyro
+
+
+def _run(estimator, stamps, force, gyro, *, chunk):
+    parts = [estimator.process(stamps[i:i + chunk], force[i:i + chunk], gyro[i:i + chunk])
+             for i in range(0, len(stamps), chunk)]
+    parts.append(estimator.flush())
+    return Predictions.concatenate(parts)
+
+
+def test_sample_by_sample_equals_blocks_with_bad_input(paper_params):
+    stamps, force, gyro = _record(jitter_s=2e-5)
+    force[100, 2] = np.nan               # bad field
+    gyro[150, 0] = np.inf
+    stamps[200] = stamps[199]            # duplicate
+    stamps[300] = 0                      # unstamped
+    stamps[4000:] += int(3e9)            # gap of 3 s
+    stamps[8000:] -= int(30e9)           # backwards: a bag loop
+    one = _run(Estimator(paper_params), stamps, force, gyro, chunk=1)
+    blocks = Estimator(paper_params)
+    many = _run(blocks, stamps, force, gyro, chunk=997)
+    np.testing.assert_array_equal(one.stamp_ns, many.stamp_ns)
+    np.testing.assert_allclose(one.outputs, many.outputs, rtol=0, atol=1e-9)
+    health = blocks.health()
+    assert health.received == len(stamps)
+    assert health.used == len(stamps) - 4 == len(many)
+    assert health.duplicate == 1 and health.gap == 1 and health.backwards == 1
+    assert sum(health.bad.values()) == 3
+    assert any('linear_acceleration.z' in reason for reason in health.bad)
+    # 3 s at 500 Hz, plus the samples skipped as bad (their stamps look like drops)
+    assert 1500 <= health.missed <= 1506
+    assert health.rate_changes == 0
+
+
+def test_predictions_are_the_model_driven_by_the_floor_inputs(paper_params):
+    # Second path: batch floor inputs and the stepper directly, on a clean record.
+    fs = 400.0
+    stamps, force, gyro = _record(n=6000, fs=fs, seed=2)
+    rotation = mounting_rotation(0.02, -0.03, 0.0)
+    sensor_force = force @ rotation          # what a tilted sensor reads (R^T f per row)
+    sensor_gyro = gyro @ rotation
+    config = EstimatorConfig(mounting=rotation)
+    result = _run(Estimator(paper_params, config), stamps, sensor_force, sensor_gyro, chunk=500)
+    u = floor_inputs(sensor_force, sensor_gyro, rotation=rotation, fs=fs)
+    expected = ModelStepper(state_space(paper_params)).run(u, 1 / fs)
+    np.testing.assert_allclose(result.floor, u, atol=1e-9)
+    np.testing.assert_allclose(result.outputs, expected, atol=1e-9)
+
+
+def test_rolling_psd_and_metrics_match_the_batch_functions(paper_params):
+    fs = 500.0
+    stamps, force, gyro = _record(n=8000, fs=fs, seed=3)
+    estimator = Estimator(paper_params, EstimatorConfig(psd_segments=6))
+    result = _run(estimator, stamps, force, gyro, chunk=333)
+    f_hz, psd = estimator.psd()
+    start, stop = estimator.psd_estimator.data_window
+    channels = np.column_stack([result.floor[:, 0], result.outputs[:, 0],
+                                result.outputs[:, 2], result.outputs[:, 1]])
+    f_ref, psd_ref = welch_psd(channels[start:stop].T, fs)
+    np.testing.assert_allclose(f_hz, f_ref)
+    np.testing.assert_allclose(psd, psd_ref, rtol=1e-9, atol=1e-12 * psd_ref.max())
+    metrics = estimator.metrics()
+    for channel, series in (('floor', result.floor[:, 0]), ('npts', result.outputs[:, 0]),
+                            ('neonate', result.outputs[:, 2])):
+        batch = wbv_metrics(series, fs)
+        assert metrics[channel].a_w == pytest.approx(batch.a_w, rel=1e-9)
+        assert metrics[channel].vdv == pytest.approx(batch.vdv, rel=1e-9)
+        assert metrics[channel].mtvv == pytest.approx(batch.mtvv, rel=1e-9)
+
+
+def test_rate_change_is_followed_and_counted(paper_params):
+    a = _record(n=4000, fs=200.0, seed=4)
+    b = _record(n=8000, fs=400.0, seed=5, start_s=1.7e9 + 20.0 + 1 / 400)
+    stamps, force, gyro = (np.concatenate([x, y]) for x, y in zip(a, b))
+    estimator = Estimator(paper_params)
+    result = _run(estimator, stamps, force, gyro, chunk=1000)
+    health = estimator.health()
+    assert health.rate_changes == 1
+    assert health.rate_hz == pytest.approx(400.0, rel=1e-3)
+    assert len(result) == len(stamps)       # every sample predicted, none lost
+    metrics = estimator.metrics()['floor']
+    # 20 s at each rate; the ~32 samples at 400 Hz before the drifting period adopts the
+    # new rate (half the 64-difference window) still count at 1/200 s each: +0.08 s.
+    assert 40.0 <= metrics.duration_s <= 40.1
+
+
+def test_constant_floor_acceleration_is_followed_exactly(paper_params):
+    # A sensor at rest reads +g on z: after gravity removal there is no floor motion, and
+    # the model predicts none (no start-up transient).
+    n = 2000
+    stamps = (1e9 + np.arange(n) * 2e6).astype(np.int64)
+    force = np.tile([0.0, 0.0, G], (n, 1))
+    result = _run(Estimator(paper_params), stamps, force, np.zeros((n, 3)), chunk=100)
+    assert np.abs(result.outputs).max() < 1e-12
+
+
+def test_new_parameters_take_effect_without_a_restart(paper_params):
+    stamps, force, gyro = _record(n=3000, seed=6)
+    estimator = Estimator(paper_params)
+    estimator.process(stamps[:2000], force[:2000], gyro[:2000])
+    estimator.set_parameters(paper_params.replace(k=4000.0))
+    assert estimator.params.k == 4000.0
+    result = estimator.process(stamps[2000:], force[2000:], gyro[2000:])
+    assert len(result) == 1000 and np.all(np.isfinite(result.outputs))
