@@ -1,0 +1,72 @@
+"""Synthetic road recordings and the synth tool."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from npts_ros.bag.reader import BagReader
+from npts_ros.imu import remove_gravity
+from npts_ros.psd import welch_psd
+from npts_ros.synth import synthesize_recording
+
+
+def test_deterministic_for_a_seed():
+    a = synthesize_recording(duration_s=5, fs=200, seed=7, with_measured=True)
+    b = synthesize_recording(duration_s=5, fs=200, seed=7, with_measured=True)
+    c = synthesize_recording(duration_s=5, fs=200, seed=8)
+    np.testing.assert_array_equal(a.floor.specific_force, b.floor.specific_force)
+    np.testing.assert_array_equal(a.neonate.specific_force, b.neonate.specific_force)
+    assert not np.allclose(a.floor.specific_force, c.floor.specific_force)
+
+
+def test_road_class_scales_the_floor_motion_by_two_per_class():
+    # ISO 8608 classes differ by a factor 4 in displacement PSD, so by 2 in amplitude; the
+    # vehicle is linear and the road phases come from the same seed.
+    b = synthesize_recording(duration_s=20, fs=200, road_class='B', seed=3, surge_rms_mps2=0)
+    c = synthesize_recording(duration_s=20, fs=200, road_class='C', seed=3, surge_rms_mps2=0)
+    ratio = np.std(c.motion.floor_z_acc) / np.std(b.motion.floor_z_acc)
+    assert ratio == pytest.approx(2.0, rel=1e-6)
+
+
+def test_floor_spectrum_has_body_and_wheel_hop_content():
+    rec = synthesize_recording(duration_s=120, fs=200, road_class='B', speed_kmh=60, seed=1)
+    f, p = welch_psd(rec.motion.floor_z_acc, 200)
+    low = (f > 0.5) & (f < 4)
+    high = (f > 6) & (f < 15)
+    assert 1.2 < f[low][np.argmax(p[low])] < 2.5       # body bounce, about 1.8 Hz
+    assert 8.0 < f[high][np.argmax(p[high])] < 12.0    # wheel hop, about 9-10 Hz
+
+
+def test_measured_imus_read_the_model_truth():
+    rec = synthesize_recording(duration_s=30, fs=400, road_class='C', seed=2,
+                               with_measured=True)
+    fs = 400
+    for record, column in ((rec.npts, 0), (rec.neonate, 2)):
+        vertical = remove_gravity(record.specific_force, fs=fs)[:, 2]
+        truth = rec.truth[:, column]
+        settled = slice(4 * fs, None)                 # gravity tracker settling
+        error = np.std(vertical[settled] - truth[settled]) / np.std(truth[settled])
+        assert error < 0.05   # sensor noise and the tracker's small low-frequency loss
+
+
+def test_synth_tool_writes_a_readable_bag(tmp_path):
+    out = tmp_path / 'road'
+    result = subprocess.run([sys.executable, '-m', 'npts_ros', 'synth', '-o', str(out),
+                             '--duration', '4', '--rate', '250', '--with-measured'],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    with BagReader(out) as bag:
+        counts = {t.name: t.message_count for t in bag.summary.topics}
+        assert counts == {'/floor/imu': 1000, '/npts/imu': 1000, '/neonate/imu': 1000}
+        floor = bag.read_imu('floor/imu')
+    assert np.median(np.linalg.norm(floor.linear_acceleration, axis=1)) == pytest.approx(
+        9.80665, rel=0.01)
+
+
+def test_synth_refuses_an_existing_output(tmp_path):
+    result = subprocess.run([sys.executable, '-m', 'npts_ros', 'synth', '-o', str(tmp_path),
+                             '--duration', '1'], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2 and 'Traceback' not in result.stderr
+    assert str(tmp_path) in result.stderr
