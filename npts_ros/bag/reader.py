@@ -32,7 +32,7 @@ from collections.abc import Collection, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
-from typing import Literal, Protocol
+from typing import Any, Literal, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -49,7 +49,6 @@ from rosbags.interfaces import (
 )
 from rosbags.rosbag2 import Reader as Rosbag2Reader
 from rosbags.rosbag2.metadata import parse_qos
-from rosbags.rosbag2.storage_mcap import McapReader
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
@@ -491,19 +490,19 @@ def _decode_with_typestore(
     problem = None
     for i, raw in enumerate(raws):
         try:
-            msg = deserialize(raw, IMU_TYPE)
+            msg: Any = deserialize(raw, IMU_TYPE)
         except Exception as exc:  # noqa: BLE001 - rosbags raises SerdeError and others
             problem = f'message {first_index + i} of {topic} cannot be decoded: {exc}'
             break
-        stamp, o = msg.header.stamp, msg.orientation  # type: ignore[attr-defined]
-        w, a = msg.angular_velocity, msg.linear_acceleration  # type: ignore[attr-defined]
+        stamp, o = msg.header.stamp, msg.orientation
+        w, a = msg.angular_velocity, msg.linear_acceleration
         stamps.append(stamp.sec * _NS_PER_S + stamp.nanosec)
         rows.append((
-            o.x, o.y, o.z, o.w, msg.orientation_covariance[0],  # type: ignore[attr-defined]
-            w.x, w.y, w.z, msg.angular_velocity_covariance[0],  # type: ignore[attr-defined]
-            a.x, a.y, a.z, msg.linear_acceleration_covariance[0],  # type: ignore[attr-defined]
+            o.x, o.y, o.z, o.w, msg.orientation_covariance[0],
+            w.x, w.y, w.z, msg.angular_velocity_covariance[0],
+            a.x, a.y, a.z, msg.linear_acceleration_covariance[0],
         ))
-        frame_index.append(frame_ids.setdefault(msg.header.frame_id, len(frame_ids)))  # type: ignore[attr-defined]
+        frame_index.append(frame_ids.setdefault(msg.header.frame_id, len(frame_ids)))
     count = len(stamps)
     arrays = _imu_arrays(
         topic, np.array(stamps, np.int64), times[:count],
@@ -700,6 +699,14 @@ class _McapSalvage:
         """Nothing stays open between scans."""
 
 
+def _describe(exc: Exception) -> str:
+    """One line for an exception; rosbags' own errors speak for themselves."""
+    text = one_line(str(exc))
+    if type(exc).__module__.startswith('rosbags') and text:
+        return text
+    return f'{type(exc).__name__}: {text}' if text else type(exc).__name__
+
+
 def _storage_target(path: Path, notes: list[str]) -> Path:
     """The path rosbags should open: the folder, or its single storage file."""
     if path.is_dir():
@@ -743,7 +750,7 @@ def _open_source(path: Path, typestore: Typestore, notes: list[str]) -> _Source:
         reader = AnyReader([target], default_typestore=typestore)
         reader.open()
     except Exception as exc:  # noqa: BLE001 - rosbags raises several types on bad files
-        problem = one_line(str(exc)) or type(exc).__name__
+        problem = _describe(exc)
     else:
         return reader
     if target.suffix != '.bag':
@@ -768,12 +775,16 @@ def _open_source(path: Path, typestore: Typestore, notes: list[str]) -> _Source:
 
 
 def _storage_name(source: _Source) -> Storage:
+    """Storage of the opened bag (a rosbag2 folder holds one kind of storage file)."""
     if not source.is2:
         return 'rosbag1'
-    if isinstance(source, _McapSalvage):
+    if isinstance(source, AnyReader):
+        reader: Any = source.readers[0]
+    elif isinstance(source, _LenientRosbag2):
+        reader = source.reader
+    else:
         return 'mcap'
-    reader = source.readers[0] if isinstance(source, AnyReader) else source.reader
-    storage = reader.storage  # type: ignore[union-attr]
+    storage = reader.storage
     storage = getattr(storage, 'storages', [storage])[0]
     return 'sqlite3' if isinstance(storage, Sqlite3Reader) else 'mcap'
 
@@ -839,7 +850,8 @@ class BagReader:
         count = sum(t.message_count for t in topics)
         if isinstance(source, AnyReader):
             first, after = source.start_time, source.end_time
-            distro = source.readers[0].ros_distro if source.is2 else None  # type: ignore[union-attr]
+            reader: Any = source.readers[0]
+            distro = reader.ros_distro if source.is2 else None
         elif isinstance(source, _LenientRosbag2):
             first, after = source.reader.start_time, source.reader.end_time
             distro = source.reader.ros_distro
@@ -973,7 +985,9 @@ class BagReader:
     def _connections(self, names: Collection[str]) -> list[Connection]:
         return [c for c in self._source.connections if c.topic in names]
 
-    def _messages(self, connections: Collection[Connection]) -> Iterator[tuple[Connection, int, bytes]]:
+    def _messages(
+        self, connections: Collection[Connection],
+    ) -> Iterator[tuple[Connection, int, bytes]]:
         """The source's messages; any failure of the storage becomes BagDamagedError."""
         if not connections:
             return
@@ -985,8 +999,7 @@ class BagReader:
                 except StopIteration:
                     return
                 except Exception as exc:  # noqa: BLE001 - damaged storage raises many types
-                    reason = one_line(str(exc)) or type(exc).__name__
-                    raise BagDamagedError(self.path, reason) from exc
+                    raise BagDamagedError(self.path, _describe(exc)) from exc
                 yield item
         finally:
             close = getattr(iterator, 'close', None)
