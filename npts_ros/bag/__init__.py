@@ -29,11 +29,23 @@ from npts_ros.bag.reader import (
     open_bag,
     read_imu,
 )
+from npts_ros.bag.writer import (
+    RELIABLE_QOS,
+    SENSOR_DATA_QOS,
+    BagWriter,
+    accel_stamped_cdr,
+    clock_cdr,
+    diagnostic_array,
+    float64_multi_array,
+    imu_cdr,
+)
 
 __all__ = [
     'FLOOR_IMU_TOPIC',
     'IMU_TYPE',
     'MEASURED_IMU_TOPICS',
+    'RELIABLE_QOS',
+    'SENSOR_DATA_QOS',
     'BagDamagedError',
     'BagEmptyError',
     'BagError',
@@ -42,12 +54,18 @@ __all__ = [
     'BagReader',
     'BagSummary',
     'BagTopicError',
+    'BagWriter',
     'ImuArrays',
     'RawMessage',
     'StampCheck',
     'TopicSummary',
+    'accel_stamped_cdr',
+    'clock_cdr',
     'decode_imu_cdr',
     'decode_imu_messages',
+    'diagnostic_array',
+    'float64_multi_array',
+    'imu_cdr',
     'open_bag',
     'read_imu',
 ]

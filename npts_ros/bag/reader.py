@@ -622,7 +622,6 @@ class _McapSalvage:
         counts: dict[int, int] = defaultdict(int)
         self.start_time, self.end_time = 2**63 - 1, 0
         self.damage: str | None = None
-        self.clean_end = False
         try:
             for channel_id, log_time, _ in self._scan():
                 counts[channel_id] += 1
@@ -678,7 +677,6 @@ class _McapSalvage:
                     for message in messages:
                         yield message.channel_id, message.log_time, message.data
                     if isinstance(record, Footer):
-                        self.clean_end = True
                         return
         except EndOfFile:
             msg = f'file ends inside a record at {size} bytes (truncated)'
@@ -736,8 +734,11 @@ def _single_mcap(target: Path) -> Path | None:
     files = [target] if target.is_file() else sorted(target.glob('*.mcap'))
     if len(files) != 1 or files[0].suffix != '.mcap':
         return None
-    with files[0].open('rb') as stream:
-        return files[0] if stream.read(8) == _MCAP_MAGIC else None
+    try:
+        with files[0].open('rb') as stream:
+            return files[0] if stream.read(8) == _MCAP_MAGIC else None
+    except OSError:
+        return None
 
 
 def _open_source(path: Path, typestore: Typestore, notes: list[str]) -> _Source:
@@ -756,7 +757,7 @@ def _open_source(path: Path, typestore: Typestore, notes: list[str]) -> _Source:
     if target.suffix != '.bag':
         try:
             lenient = _LenientRosbag2(target, typestore)
-        except Exception:  # noqa: BLE001, S110 - the storage itself is unreadable: try salvage
+        except Exception:  # noqa: BLE001 - the storage itself is unreadable: try salvage
             pass
         else:
             skipped = '; '.join(lenient.type_problems) or 'none'

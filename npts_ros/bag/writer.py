@@ -346,6 +346,11 @@ class BagWriter:
             return
         try:
             writer.close()
+        except Exception as exc:
+            with suppress(Exception):
+                writer.abort()
+            msg = f'cannot finish bag {self.path}: {one_line(str(exc))}'
+            raise BagFormatError(msg) from exc
         except BaseException:
             with suppress(Exception):
                 writer.abort()
