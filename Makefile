@@ -9,7 +9,7 @@ STAMP := $(VENV)/.installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export ROS_DOMAIN_ID ?= 57
 
-.PHONY: all venv test test-unit test-ros demo bench modes clean
+.PHONY: all venv test test-unit test-ros demo bench modes sample-bag clean
 
 all: test
 
@@ -38,6 +38,12 @@ modes: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) -m bench
+
+# Regenerates bags/arterial_b70 (deterministic; see bags/README.md).
+sample-bag: $(STAMP)
+	rm -rf bags/arterial_b70
+	$(PY) -m npts_ros synth -o bags/arterial_b70 --duration 60 --rate 400 \
+		--road-class B --speed-kmh 70 --seed 2026 --with-measured --brake 30 8 -15
 
 clean:
 	rm -rf $(VENV) build install log *.egg-info .pytest_cache

@@ -15,6 +15,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/bags', glob('bags/*.md')),
+        ('share/' + package_name + '/bags/arterial_b70', glob('bags/arterial_b70/*')),
     ],
     python_requires='>=3.10',
     install_requires=[

@@ -70,3 +70,19 @@ def test_synth_refuses_an_existing_output(tmp_path):
                              '--duration', '1'], capture_output=True, text=True, timeout=60)
     assert result.returncode == 2 and 'Traceback' not in result.stderr
     assert str(tmp_path) in result.stderr
+
+
+def test_compressed_bag_reads_like_the_uncompressed_one(tmp_path):
+    for name, extra in (('z', []), ('raw', ['--no-compress'])):
+        subprocess.run([sys.executable, '-m', 'npts_ros', 'synth', '-o', str(tmp_path / name),
+                        '--duration', '5', '--rate', '200', *extra], check=True,
+                       capture_output=True, timeout=120)
+    with BagReader(tmp_path / 'z') as a, BagReader(tmp_path / 'raw') as b:
+        np.testing.assert_array_equal(a.read_imu().linear_acceleration,
+                                      b.read_imu().linear_acceleration)
+    size = {n: sum(f.stat().st_size for f in (tmp_path / n).glob('*.mcap')) for n in ('z', 'raw')}
+    assert size['z'] < size['raw'] / 2
+    # and the mcap library (another reader) decompresses it too
+    from mcap.reader import make_reader
+    with open(next((tmp_path / 'z').glob('*.mcap')), 'rb') as stream:
+        assert sum(1 for _ in make_reader(stream).iter_messages()) == 1000

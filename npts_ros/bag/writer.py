@@ -36,7 +36,7 @@ from rosbags.interfaces import (
     QosReliability,
     QosTime,
 )
-from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
@@ -289,6 +289,9 @@ class BagWriter:
     :param path: folder to create (must not exist).
     :param storage: ``'mcap'`` (default) or ``'sqlite3'``.
     :param typestore: types of the messages written (default ROS 2 Jazzy).
+    :param compress: mcap only: zstd-compress each chunk inside the file (what
+        ``ros2 bag record --storage-preset-profile zstd_small`` does); readers decompress
+        transparently, and noisy IMU data shrink about sixfold.
     :raises BagFormatError: the folder exists or cannot be created.
     """
 
@@ -298,6 +301,7 @@ class BagWriter:
         *,
         storage: Storage = 'mcap',
         typestore: Typestore | None = None,
+        compress: bool = False,
     ) -> None:
         self.path = Path(path)
         if storage not in _PLUGINS:
@@ -310,6 +314,8 @@ class BagWriter:
             self._writer: Writer | None = Writer(
                 self.path, version=Writer.VERSION_LATEST, storage_plugin=_PLUGINS[storage],
             )
+            if compress and storage == 'mcap':
+                self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
             self._writer.open()
         except Exception as exc:  # noqa: BLE001 - WriterError, OSError
             msg = f'cannot create bag {self.path}: {one_line(str(exc))}'

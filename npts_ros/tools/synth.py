@@ -41,6 +41,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='a speed change (repeatable), e.g. --brake 20 6 -20')
     parser.add_argument('--stamp-jitter', type=float, default=20e-6, metavar='S',
                         help='header stamp jitter std in seconds (default 20e-6)')
+    parser.add_argument('--no-compress', action='store_true',
+                        help='write uncompressed mcap chunks (default: zstd, ~6x smaller)')
     parser.add_argument('--start-time', type=float, default=1.7e9, metavar='S',
                         help='header stamp of the first sample, s since epoch (default 1.7e9)')
 
@@ -59,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
         speed_kmh=args.speed_kmh, seed=args.seed, with_measured=args.with_measured,
         params=params, events=events, stamp_jitter_s=args.stamp_jitter,
         start_time_s=args.start_time)
-    with BagWriter(output) as bag:
+    with BagWriter(output, compress=not args.no_compress) as bag:
         for name, record in (('floor', recording.floor), ('npts', recording.npts),
                              ('neonate', recording.neonate)):
             if record is None:
