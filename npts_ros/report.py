@@ -303,6 +303,10 @@ def pitch_acc_psd_from_rate(f_hz: ArrayLike, rate_psd: ArrayLike) -> NDArray[np.
     Differentiation multiplies a spectrum by ``j 2 pi f``, so the density by ``(2 pi f)^2``:
     (rad/s)^2/Hz in, (rad/s^2)^2/Hz out. This is how a measured gyro is compared with the
     predicted pitch acceleration (the paper's Fig. 7) without differentiating noisy samples.
+    Window leakage of a strong narrow peak is then weighted by each bin's own frequency
+    instead of the peak's, so within a few bins of such a peak the result differs from the
+    PSD of the differentiated signal (one bin from a pure 1.5 Hz tone at 0.4 Hz resolution:
+    about 5 dB); broadband content is unaffected.
     """
     f = np.asarray(f_hz, dtype=float)
     return (2.0 * np.pi * f) ** 2 * np.asarray(rate_psd, dtype=float)
