@@ -537,3 +537,18 @@ def test_robot_localization_ros1_rotated_imu(tmp_path):
     assert mounting['gravity_from_up_deg'] < 0.5
     assert 'roll' in mounting['summary']
     assert not any('gravity is not on +z' in w for w in found.metrics['warnings'])
+
+
+def test_synth_round_trip_predicted_matches_the_simulated_imus(tmp_path, capsys):
+    bag = tmp_path / 'synth'
+    assert cli.main(['synth', '-o', str(bag), '--duration', '12', '--rate', '400',
+                     '--with-measured', '--seed', '3']) == 0
+    capsys.readouterr()
+    result = replay_offline(bag, tmp_path / 'o', plots=False)
+    m = result.metrics
+    assert set(m['measured']) == {'npts', 'neonate'} and m['complete']
+    # synth drives the same model with the true floor motion; the replay, with what the
+    # floor IMU read: in the band where the response lives the PSDs must agree closely
+    assert m['comparison']['npts_z_acc']['psd_rmse_db'] < 1.0
+    assert m['neonate']['psd_peak_hz'] == pytest.approx(m['measured']['neonate']['psd_peak_hz'],
+                                                        abs=0.5)
