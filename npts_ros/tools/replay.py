@@ -225,8 +225,9 @@ class ReplayResult:
         peaks = ', '.join(f"{key} {_fmt(m[key]['psd_peak_hz'], '.2f')}"  # type: ignore[index]
                           for key in ('floor', 'npts', 'npts_pitch', 'neonate'))
         lines.append(f'  PSD peak Hz: {peaks}')
-        if not m['psd'].get('shown', False):  # type: ignore[attr-defined]
-            lines.append(f"  spectra: {m['psd'].get('reason')}")  # type: ignore[attr-defined]
+        reason = m['psd'].get('reason')  # type: ignore[attr-defined]
+        if reason and not any(reason in w for w in m['warnings']):  # type: ignore[attr-defined]
+            lines.append(f'  spectra: {reason}')
         for key, item in m.get('comparison', {}).items():  # type: ignore[attr-defined]
             if isinstance(item, dict):
                 lines.append(f"  measured vs predicted {key}: PSD RMSE "
@@ -788,7 +789,7 @@ class _Session:
             info['note'] = choice.note
             self.warnings.append(f'PSD: {choice.note}')
         if choice.nperseg is None:
-            info['reason'] = choice.note
+            info['reason'] = f'no spectrum: {choice.note}'
             return info
         series = np.column_stack([pred.floor[:, 0], pred.outputs[:, 0], pred.outputs[:, 1],
                                   pred.outputs[:, 2]])
