@@ -789,7 +789,7 @@ class _Session:
             info['note'] = choice.note
             self.warnings.append(f'PSD: {choice.note}')
         if choice.nperseg is None:
-            info['reason'] = f'no spectrum: {choice.note}'
+            info['reason'] = choice.note
             return info
         series = np.column_stack([pred.floor[:, 0], pred.outputs[:, 0], pred.outputs[:, 1],
                                   pred.outputs[:, 2]])
