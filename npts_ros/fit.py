@@ -611,7 +611,7 @@ class FitResult:
         lines += ['', f'{"param":<6} {"start":>11} {"fitted":>11} {"ratio":>6} {"+-1 s.e.":>9} '
                   f'{"dB/10%":>7}  note']
         for e in self.estimates:
-            se = f'{100 * e.rel_std_error:.1f} %' if math.isfinite(e.rel_std_error) else 'inf'
+            se = f'{100 * e.rel_std_error:.2g} %' if e.rel_std_error <= 10 else '> 1000 %'
             note = ('; '.join(e.problems) if e.problems else
                     'ok' + (f' (corr. {e.correlation:+.2f} with {e.correlated_with})'
                             if e.correlated_with and abs(e.correlation) > 0.8 else ''))

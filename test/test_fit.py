@@ -360,6 +360,11 @@ def small_bag(tmp_path_factory):
     write_imu_bag(folder / 'no_neonate', stamps[:3000],
                   imu_topics(u[:3000], {k: v[:3000] for k, v in measured.items()},
                              with_neonate=False))
+    gap = np.concatenate([stamps[:1500], stamps[1700:3000]])     # 1 s without samples
+    write_imu_bag(folder / 'gap', gap,
+                  imu_topics(np.delete(u[:3000], np.s_[1500:1700], axis=0),
+                             {k: np.delete(v[:3000], np.s_[1500:1700]) for k, v in
+                              measured.items()}))
     return folder
 
 
@@ -399,12 +404,11 @@ def test_cli_errors_are_one_line(small_bag, tmp_path):
     assert missing.returncode == 2
     assert missing.stderr.count('\n') == 1
     assert "no topic 'neonate/imu'" in missing.stderr and 'neonate' in missing.stderr
-    band = run_cli(small_bag / 'no_neonate', '-o', out, '--targets', 'npts,pitch',
-                   '--band', '0.5', '100', cwd=tmp_path)
-    assert band.returncode == 2 and 'Nyquist' in band.stderr
-    assert band.stderr.count('\n') == 1
     free = run_cli(small_bag / 'no_neonate', '-o', out, '--free', 'K1,q', cwd=tmp_path)
     assert free.returncode == 2 and "unknown free parameter 'q'" in free.stderr
+    gap = run_cli(small_bag / 'gap', '-o', out, cwd=tmp_path)
+    assert gap.returncode == 2 and gap.stderr.count('\n') == 1
+    assert 'gap' in gap.stderr and '1.005 s long' in gap.stderr
     assert not out.exists()
 
 
@@ -414,7 +418,8 @@ def test_symmetric_stretcher_in_pure_heave_only_shows_the_stiffness_sum():
     # the Jacobian columns of K1 and K2 coincide and the pair must be flagged.
     symmetric = PAPER_PARAMETERS.replace(d1=1.0, d2=1.0, K1=330000.0, K2=330000.0,
                                          C1=1700.0, C2=1700.0, f=0.0)
-    u, measured, _ = simulate(symmetric, seed=4, rms=(1.0, 0.0, 0.0), noise=0.0)
+    u, measured, _ = simulate(symmetric, duration_s=60.0, seed=4, rms=(1.0, 0.0, 0.0),
+                              noise=0.0)
     u[:, 1:] = 0.0
     spectra = measured_spectra(u, {'npts': measured['npts'], 'neonate': measured['neonate']},
                                FS)

@@ -9,9 +9,12 @@
 Reads the floor IMU (``floor/imu``) and the measured IMUs (``npts/imu`` for the ``npts`` and
 ``pitch`` targets, ``neonate/imu`` for ``neonate``), brings them onto one uniform time grid
 at the floor IMU's rate (linear interpolation in time; each topic's sample times are its
-header stamps unless the reader finds them unusable, then the bag receive times), rotates
-each into the vehicle frame and removes gravity exactly as the estimator does
-(:func:`npts_ros.imu.floor_inputs`), and fits with :mod:`npts_ros.fit`.
+header stamps unless the reader finds them unusable, then the bag receive times, as
+``replay`` decides; ``--time-source`` forces either), rotates each into the vehicle frame and
+removes gravity exactly as the estimator does (:func:`npts_ros.imu.floor_inputs`), and fits
+with :mod:`npts_ros.fit`. ``--mounting`` means what it means for ``replay``: a given
+``ROLL,PITCH,YAW`` applies to every IMU, ``auto`` finds each IMU's roll and pitch from its
+own mean specific force (yaw 0).
 
 Writes ``PARAMS.yaml`` (a ROS 2 params file that ``--params-file``, ``replay --params`` and
 ``modes --params`` read unchanged, with a header saying how it was fitted) and, beside it or
@@ -38,9 +41,10 @@ from npts_ros.bag.reader import FLOOR_IMU_TOPIC, open_bag
 from npts_ros.errors import InputError, ParameterError
 from npts_ros.fit import (TARGET_INFO, TARGETS, FitResult, check_free, fit_parameters,
                           measured_spectra)
-from npts_ros.imu import estimate_mounting, floor_inputs
+from npts_ros.imu import estimate_mounting, floor_inputs, mounting_rotation
 from npts_ros.params import PAPER_PARAMETERS, STIFFNESS_DAMPING, dump_parameters, load_parameters
 from npts_ros.report import PsdCurve, plot_psd, write_json
+from npts_ros.tools.replay import TILT_WARNING_DEG, parse_mounting
 
 #: A step between samples longer than this many periods is a gap the fit will not bridge.
 GAP_PERIODS = 5.0
@@ -91,9 +95,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--keep-unidentifiable', action='store_true',
                         help='keep fitted values of parameters the targets do not determine '
                              '(default: hold them at their start values and refit the rest)')
-    parser.add_argument('--mounting', choices=('level', 'auto'), default='level',
-                        help='sensor frames: level (= vehicle frame, default) or auto '
-                             '(roll and pitch of each IMU from its mean gravity)')
+    parser.add_argument('--mounting', default='0,0,0', metavar='auto|ROLL,PITCH,YAW',
+                        help='orientation of the IMUs in the vehicle frame, radians (or NNdeg), '
+                             'URDF rpy, for all of them; auto = each from its gravity '
+                             '(default 0,0,0)')
+    parser.add_argument('--time-source', choices=('auto', 'header', 'bag'), default='auto',
+                        help='sample times: header stamps, bag receive times, or auto '
+                             '(header unless all zero / not increasing)')
 
 
 def run(args: argparse.Namespace) -> int:
@@ -107,9 +115,12 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError(f'output {output} should be a .yaml params file')
     report_dir = Path(args.report) if args.report else output.parent
 
+    timing = {}
     data = read_fit_data(args.bag, targets=targets, floor_topic=args.imu_topic,
                          npts_topic=args.npts_topic, neonate_topic=args.neonate_topic,
-                         mounting=args.mounting)
+                         mounting=parse_mounting(args.mounting),
+                         time_source=args.time_source)
+    timing['read_bag'] = time.perf_counter() - t_start
     spectra = measured_spectra(data.floor_inputs, data.measured, data.fs,
                                nperseg=args.nperseg, noverlap=args.noverlap,
                                window=args.window)
@@ -118,6 +129,8 @@ def run(args: argparse.Namespace) -> int:
         spectrum=args.spectrum, min_coherence=args.min_coherence,
         bound_factor=args.bound_factor, loss=args.loss,
         unidentifiable='keep' if args.keep_unidentifiable else 'hold')
+    timing['spectra'] = time.perf_counter() - t_start - timing['read_bag'] - result.runtime_s
+    timing['fit'] = result.runtime_s
 
     output.parent.mkdir(parents=True, exist_ok=True)
     report_dir.mkdir(parents=True, exist_ok=True)
@@ -129,13 +142,17 @@ def run(args: argparse.Namespace) -> int:
         'tool': 'npts_ros fit', 'version': __version__, 'bag': str(args.bag),
         'output': str(output), 'start_params': args.params or 'paper (Tables I and III)',
         'topics': data.topics, 'time_sources': data.time_sources,
-        'mounting': args.mounting, 'span_s': data.span_s,
+        'mounting': data.mounting, 'span_s': data.span_s,
         **result.as_json_dict(),
         'plots': [str(p) for p in plots],
-        'total_runtime_s': time.perf_counter() - t_start,
     }
+    timing['total'] = time.perf_counter() - t_start
+    document['timing_s'] = timing
+    document['warnings'] = list(data.warnings) + document['warnings']
     write_json(report_path, document)
     print(result.summary())
+    for warning in data.warnings:
+        print(f'warning: {warning}')
     print(f'\nwrote {output}, {report_path} and {len(plots)} plot(s) in {report_dir} '
           f'({time.perf_counter() - t_start:.2f} s in all)')
     return 0
@@ -150,7 +167,8 @@ class FitData:
     :func:`~npts_ros.fit.measured_spectra` documents; ``fs`` in Hz; ``topics`` maps
     ``floor`` and each measured IMU role to its stored topic name; ``time_sources`` gives
     ``'header'`` or ``'bag'`` per topic; ``span_s`` is ``(start, end)`` of the common span
-    in the topics' clock, s.
+    in the topics' clock, s; ``mounting`` per topic the rotation used and how it was found;
+    ``warnings`` what the user should check (gravity far from +z after the mounting).
     """
 
     floor_inputs: NDArray[np.float64]
@@ -159,19 +177,27 @@ class FitData:
     topics: dict[str, str]
     time_sources: dict[str, str]
     span_s: tuple[float, float]
+    mounting: dict[str, dict[str, object]]
+    warnings: tuple[str, ...]
 
 
 def read_fit_data(bag_path: str | Path, *, targets: Sequence[str],
                   floor_topic: str | None = None, npts_topic: str = 'npts/imu',
-                  neonate_topic: str = 'neonate/imu', mounting: str = 'level') -> FitData:
+                  neonate_topic: str = 'neonate/imu',
+                  mounting: str | tuple[float, float, float] = (0.0, 0.0, 0.0),
+                  time_source: str = 'auto') -> FitData:
     """
     Read the floor IMU and the IMUs the targets need, resampled onto the floor IMU's rate.
+
+    :param mounting: ``'auto'`` or ``(roll, pitch, yaw)`` in radians for every IMU (see
+        :func:`npts_ros.imu.mounting_rotation`).
+    :param time_source: ``'auto'``, ``'header'`` or ``'bag'``.
 
     :raises BagTopicError: a needed topic is missing (the message lists the bag's topics).
     :raises InputError: a gap in a topic, too little overlap between topics, or a sample
         rate that cannot be found.
     """
-    roles = {'floor': None}
+    roles: dict[str, str] = {}
     needed: dict[str, list[str]] = {}
     for target in targets:
         role = 'neonate' if target == 'neonate' else 'npts'
@@ -191,7 +217,8 @@ def read_fit_data(bag_path: str | Path, *, targets: Sequence[str],
 
     times, sources = {}, {}
     for role, topic in roles.items():
-        source = arrays[topic].stamp_check().time_source
+        source = (arrays[topic].stamp_check().time_source if time_source == 'auto'
+                  else time_source)
         times[role] = _check_times(arrays[topic].time_ns(source), topic)
         sources[topic] = source
     steps = np.diff(times['floor'])
@@ -205,14 +232,26 @@ def read_fit_data(bag_path: str | Path, *, targets: Sequence[str],
     grid = np.arange(0.0, (last - first) / _NS_PER_S + 0.5 / fs, 1.0 / fs)
     grid = grid[grid <= (last - first) / _NS_PER_S]
 
-    series = {}
+    series, mounts, warnings = {}, {}, []
     for role, topic in roles.items():
         imu = arrays[topic]
         t = (times[role] - first) / _NS_PER_S
         force = _interp(grid, t, imu.linear_acceleration)
         rate = _interp(grid, t, imu.angular_velocity)
-        rotation = (estimate_mounting(imu.linear_acceleration).rotation
-                    if mounting == 'auto' else np.eye(3))
+        if mounting == 'auto':
+            estimate = estimate_mounting(imu.linear_acceleration)
+            rotation = estimate.rotation
+            mounts[topic] = {'mode': 'auto', 'summary': estimate.summary()}
+        else:
+            rotation = mounting_rotation(*mounting)
+            mounts[topic] = {'mode': 'given', 'roll_pitch_yaw_rad': list(mounting)}
+        mounts[topic]['rotation'] = rotation.tolist()
+        tilt = _tilt_deg(rotation, imu.linear_acceleration)
+        mounts[topic]['gravity_from_up_deg'] = tilt
+        if tilt > TILT_WARNING_DEG:
+            warnings.append(f'gravity is {tilt:.1f} deg from +z of the vehicle frame for '
+                            f'{topic} after the mounting, so its vertical channel is wrong; '
+                            'pass --mounting auto or ROLL,PITCH,YAW')
         series[role] = floor_inputs(force, rate, rotation=rotation, fs=fs)
     measured = {}
     for target in targets:
@@ -221,8 +260,8 @@ def read_fit_data(bag_path: str | Path, *, targets: Sequence[str],
         measured[target] = series[role][:, column]
     return FitData(floor_inputs=series['floor'], measured=measured, fs=fs,
                    topics={role: topic for role, topic in roles.items()},
-                   time_sources=sources,
-                   span_s=(first / _NS_PER_S, last / _NS_PER_S))
+                   time_sources=sources, span_s=(first / _NS_PER_S, last / _NS_PER_S),
+                   mounting=mounts, warnings=tuple(warnings))
 
 
 def write_plots(result: FitResult, folder: Path, *, stem: str) -> list[Path]:
@@ -278,6 +317,13 @@ def _check_times(t_ns: NDArray[np.int64], topic: str) -> NDArray[np.int64]:
                          f'(median period {period / _NS_PER_S * 1e3:.3f} ms); a spectral fit '
                          'needs contiguous data: cut the bag at the gap')
     return t_ns
+
+
+def _tilt_deg(rotation: NDArray[np.float64], forces: NDArray[np.float64]) -> float:
+    """Angle between the mean specific force after the mounting and the vehicle's +z, deg."""
+    mean = rotation @ np.mean(forces, axis=0)
+    norm = float(np.linalg.norm(mean))
+    return float(np.degrees(np.arccos(np.clip(mean[2] / norm, -1.0, 1.0)))) if norm else 180.0
 
 
 def _interp(grid: NDArray[np.float64], t: NDArray[np.float64],
