@@ -320,7 +320,9 @@ class SpectrumPredictor:
         if self._corrected:
             self._f = spectra.fine_f_hz
             self._at_bins = self._bins * (spectra.fine_nperseg // spectra.nperseg)
-            self._plus, self._minus = _welch_kernels(spectra, self._bins)
+            plus, minus = _welch_kernels(spectra, self._bins)
+            # Real and imaginary parts separately: real matrix products, no complex copies.
+            self._even, self._odd = plus + minus, plus - minus
             self._smoothed_s_uu = self._smooth(spectra.fine_s_uu)
         else:
             self._f = spectra.f_hz[self._bins]
@@ -340,7 +342,7 @@ class SpectrumPredictor:
     def _smooth(self, fine: NDArray[np.complex128]) -> NDArray[np.complex128]:
         """Expected Welch estimate at the bins of a one-sided fine-grid spectrum array."""
         flat = fine.reshape(len(fine), -1)
-        out = self._plus @ flat + self._minus @ np.conj(flat)
+        out = _apply(self._even, flat.real) + 1j * _apply(self._odd, flat.imag)
         return out.reshape((len(self._bins),) + fine.shape[1:])
 
     def _response(self, params: NptsParameters) -> NDArray[np.complex128]:
@@ -358,7 +360,7 @@ class SpectrumPredictor:
         if not self._corrected:
             return naive
         fine = np.einsum('fta,fab,ftb->ft', h, self._spectra.fine_s_uu, np.conj(h)).real
-        smoothed = (self._plus + self._minus) @ fine
+        smoothed = _apply(self._even, fine)
         expected = np.einsum('fta,fab,ftb->ft', h_bins, self._smoothed_s_uu,
                              np.conj(h_bins)).real
         return naive * smoothed / np.maximum(expected, 1e-300)
@@ -385,6 +387,14 @@ class SpectrumPredictor:
         if spectrum == 'auto':
             return self._spectra.s_yy[self._bins][:, columns]
         return _coherent(self._spectra.s_yu[self._bins][:, columns], self._s_uu)
+
+
+def _apply(kernel: NDArray[np.float64], columns: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``kernel @ columns`` one column at a time: matrix-vector products avoid the
+    thread start-up of a multithreaded BLAS matrix product, which for these few columns
+    costs more than the arithmetic (5-50 times, more on a busy machine)."""
+    return np.column_stack([kernel @ np.ascontiguousarray(columns[:, i])
+                            for i in range(columns.shape[1])])
 
 
 def _output_row(target: str) -> int:
