@@ -115,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError(f'output {output} should be a .yaml params file')
     report_dir = Path(args.report) if args.report else output.parent
 
-    timing = {}
+    timing: dict[str, float] = {}
     data = read_fit_data(args.bag, targets=targets, floor_topic=args.imu_topic,
                          npts_topic=args.npts_topic, neonate_topic=args.neonate_topic,
                          mounting=parse_mounting(args.mounting),
