@@ -901,6 +901,16 @@ class BagReader:
         """Close the bag."""
         self.close()
 
+    @property
+    def typestore(self) -> Typestore:
+        """The bag's own types (from its stored definitions, else ROS 2 Jazzy)."""
+        return self._source.typestore
+
+    @property
+    def is_ros2(self) -> bool:
+        """True for rosbag2 (CDR messages), False for ROS 1 bags."""
+        return bool(self._source.is2)
+
     def close(self) -> None:
         """Close the bag (idempotent)."""
         if not self._closed:

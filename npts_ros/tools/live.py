@@ -160,8 +160,8 @@ def plan_topics(bag: BagReader, topics: Sequence[str] | None,
     """
     summary = bag.summary
     chosen = [bag.topic(t) for t in topics] if topics else list(summary.topics)
-    source_store: Typestore = bag._source.typestore  # noqa: SLF001 - the bag's own types
-    ros2 = bool(bag._source.is2)  # noqa: SLF001
+    source_store: Typestore = bag.typestore
+    ros2 = bag.is_ros2
     plan: list[PlannedTopic] = []
     unknown: list[str] = []
     notes: list[str] = []
