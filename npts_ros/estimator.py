@@ -36,8 +36,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from npts_ros.errors import InputError, ParameterError
-from npts_ros.imu import GRAVITY_CUTOFF_HZ, FloorInputStream, PeriodEstimator
-from npts_ros.iso2631 import WbvMeter, WbvMetrics, health_guidance
+from npts_ros.imu import GRAVITY_CUTOFF_HZ, FloorInputStream, PeriodEstimator, StampReport
+from npts_ros.iso2631 import WbvMeter, WbvMetrics, health_guidance, push_meters
 from npts_ros.model import OUTPUT_NAMES, state_space
 from npts_ros.params import NptsParameters
 from npts_ros.psd import RollingWelch
@@ -50,6 +50,7 @@ PSD_UNITS = ('(m/s^2)^2/Hz', '(m/s^2)^2/Hz', '(m/s^2)^2/Hz', '(rad/s^2)^2/Hz')
 METRIC_CHANNELS = ('floor', 'npts', 'neonate')
 
 _REBUILD_TOLERANCE = 0.01   # relative rate change that restarts PSD and ISO meters
+_SAMPLEWISE_ROWS = 8        # calls up to this many rows are handled sample by sample
 
 
 @dataclasses.dataclass(frozen=True)
@@ -194,7 +195,9 @@ class Estimator:
         """Build the pipeline; nothing runs until samples arrive."""
         self._config = config or EstimatorConfig()
         self._params = params
-        self._stepper = ModelStepper(state_space(params), hold=self._config.hold)  # type: ignore
+        # 'modal': a refined period re-discretises in ~50 us (expm: ~100 us, ms with threads)
+        self._stepper = ModelStepper(state_space(params), hold=self._config.hold,  # type: ignore
+                                     discretisation='modal')
         self._periods = PeriodEstimator(window=self._config.period_window,
                                         gap_factor=self._config.gap_factor)
         self._mounting = np.asarray(self._config.mounting)
@@ -244,6 +247,10 @@ class Estimator:
         """
         Process samples in arrival order and return the predictions they complete.
 
+        Any chunking gives the same predictions, counts and metrics (to float rounding): a
+        single sample (the live path) is handled sample by sample, a block (replay, a live
+        backlog) vectorised between the stamp events, which are few.
+
         :param stamp_ns: (n,) header stamps, integer ns.
         :param specific_force: (n, 3) accelerometer, sensor frame, m/s^2, gravity included.
         :param angular_velocity: (n, 3) gyro, sensor frame, rad/s.
@@ -254,60 +261,35 @@ class Estimator:
         if not (len(stamps) == len(forces) == len(rates)):
             raise InputError(f'stamp_ns, specific_force and angular_velocity have '
                              f'{len(stamps)}, {len(forces)} and {len(rates)} rows')
-        problems = _sample_problems(stamps, forces, rates)
         if self._config.full_scale_m_s2 is not None:
             limit = self._config.full_scale_m_s2 * (1.0 - 1e-6)
             self._counts['clipped'] += int(np.sum(np.any(np.abs(forces) >= limit, axis=1)))
         self._counts['received'] += len(stamps)
-
-        parts: list[Predictions] = []
-        events: list[str] = []
-        run: list[int] = []          # indices of accepted samples with the current settings
-
-        def flush() -> None:
-            if run:
-                parts.append(self._run(stamps[run], forces[run], rates[run]))
-                run.clear()
-
-        for i in range(len(stamps)):
-            if problems[i] is not None:
-                self._bad[problems[i]] += 1
-                continue
-            stamp = int(stamps[i])
-            check = self._periods.update(stamp)
-            if check.kind == 'duplicate':
-                self._counts['duplicate'] += 1
-                continue
-            if check.kind in ('backwards', 'gap'):
-                flush()
-                self._counts[check.kind] += 1
-                self._counts['missed'] += check.missed
-                events.append(_event_text(check.kind, stamp, check.dt_s))
-                parts.append(self._restart(keep_periods=check.kind == 'gap'))
-                if check.kind == 'backwards':
-                    self._periods.update(stamp)     # the first stamp of the new run
-            else:
-                self._counts['missed'] += check.missed
-            if math.isnan(self._period_in_use) or self._pending:
-                self._pending.append((stamp, forces[i], rates[i]))
-                if self._warm() and len(self._pending) >= self._config.warmup_samples:
-                    parts.append(self._release_pending(events))
-                continue
-            estimate = self._periods.period_s
-            if abs(estimate / self._period_in_use - 1.0) > self._config.period_tolerance:
-                flush()
-                _note(events, self._adopt_period(estimate))
-            run.append(i)
-        flush()
-        result = Predictions.concatenate(parts)
+        batch = _Batch(self, stamps, forces, rates)
+        if len(stamps) <= _SAMPLEWISE_ROWS:
+            for i in range(len(stamps)):
+                problem = _sample_problem(int(stamps[i]), forces[i], rates[i])
+                if problem is not None:
+                    self._bad[problem] += 1
+                    continue
+                stamp = int(stamps[i])
+                check = self._periods.update(stamp)
+                self._admit(batch, i, stamp, check.kind, check.dt_s, check.missed,
+                            check.period_s)
+        else:
+            self._process_block(batch)
+        result = batch.finish()
         if len(result):
             self._newest_stamp_ns = int(result.stamp_ns[-1])
-        return dataclasses.replace(result, events=tuple(events) + result.events)
+        return result
 
     def flush(self) -> Predictions:
         """Process samples still held in warm-up (at the end of a record)."""
         events: list[str] = []
-        return self._release_pending(events) if self._warm() else _empty_predictions()
+        if not self._warm():
+            return _empty_predictions()
+        held = self._release_pending(events, self._periods.period_s)
+        return dataclasses.replace(held, events=tuple(events)) if events else held
 
     # --- results ------------------------------------------------------------------------
 
@@ -357,10 +339,95 @@ class Estimator:
     def _warm(self) -> bool:
         return math.isfinite(self._periods.period_s)
 
-    def _release_pending(self, events: list[str]) -> Predictions:
+    def _process_block(self, batch: _Batch) -> None:
+        """
+        :meth:`process` for a block: stamps checked in one vectorised pass, and runs of
+        ordinary samples (no stamp event, warm, period within tolerance) taken at once.
+        """
+        stamps = batch.stamps.astype(np.int64, copy=False)
+        problems = _sample_problems(stamps, batch.forces, batch.rates)
+        if problems:
+            for reason in problems.values():
+                self._bad[reason] += 1
+            rows = np.setdiff1d(np.arange(len(stamps)), list(problems), assume_unique=True)
+        else:
+            rows = np.arange(len(stamps))
+        good = stamps[rows]
+        last = self._periods.last_stamp_ns
+        # A backward step resets the stamp history: update_many stops after each one.
+        steps = np.diff(good, prepend=good[:1] if last is None else last)
+        ends = [*(np.flatnonzero(steps < 0) + 1).tolist(), len(good)]
+        start = 0
+        for end in ends:
+            if end > start:
+                report = self._periods.update_many(good[start:end])
+                self._walk(batch, rows[start:end], good[start:end], report)
+            start = end
+
+    def _walk(self, batch: _Batch, rows: NDArray[np.intp], stamps: NDArray[np.int64],
+              report: StampReport) -> None:
+        """Admit a block's samples given their stamp checks; ordinary runs at once."""
+        kinds = report.kind
+        period = report.period_s
+        tolerance = self._config.period_tolerance
+        events = np.flatnonzero(kinds != 'ok').tolist() + [len(rows)]
+        k = 0
+        for event in events:
+            while k < event:
+                if self._pending or math.isnan(self._period_in_use):
+                    self._admit_row(batch, rows, stamps, report, k)
+                    k += 1
+                    continue
+                leaves = np.abs(period[k:event] / self._period_in_use - 1.0) > tolerance
+                stop = k + int(np.argmax(leaves)) if leaves.any() else event
+                self._counts['missed'] += int(report.missed[k:stop].sum())
+                batch.run.append(rows[k:stop])
+                k = stop
+                if k < event:           # the period moved: adopt it at this sample
+                    self._admit_row(batch, rows, stamps, report, k)
+                    k += 1
+            if event < len(rows):
+                self._admit_row(batch, rows, stamps, report, event)
+                k = event + 1
+
+    def _admit_row(self, batch: _Batch, rows: NDArray[np.intp], stamps: NDArray[np.int64],
+                   report: StampReport, k: int) -> None:
+        self._admit(batch, int(rows[k]), int(stamps[k]), str(report.kind[k]),
+                    float(report.dt_s[k]), int(report.missed[k]), float(report.period_s[k]))
+
+    def _admit(self, batch: _Batch, i: int, stamp: int, kind: str, dt_s: float, missed: int,
+               estimate: float) -> None:
+        """
+        One sample with a good stamp: the per-sample decisions of the module docstring.
+
+        ``estimate`` is the stamp period estimate after this stamp.
+        """
+        if kind == 'duplicate':
+            self._counts['duplicate'] += 1
+            return
+        self._counts['missed'] += missed
+        if kind in ('backwards', 'gap'):
+            batch.flush()
+            self._counts[kind] += 1
+            batch.events.append(_event_text(kind, stamp, dt_s))
+            batch.parts.append(self._restart(keep_periods=kind == 'gap', estimate=estimate))
+            if kind == 'backwards':
+                self._periods.update(stamp)     # the first stamp of the new run
+                estimate = self._periods.period_s
+        if math.isnan(self._period_in_use) or self._pending:
+            self._pending.append((stamp, batch.forces[i], batch.rates[i]))
+            if math.isfinite(estimate) and len(self._pending) >= self._config.warmup_samples:
+                batch.parts.append(self._release_pending(batch.events, estimate))
+            return
+        if abs(estimate / self._period_in_use - 1.0) > self._config.period_tolerance:
+            batch.flush()
+            _note(batch.events, self._adopt_period(estimate))
+        batch.run.append(i)
+
+    def _release_pending(self, events: list[str], estimate: float) -> Predictions:
+        """Process the samples held in warm-up, at the period ``estimate`` (s)."""
         if not self._pending:
             return _empty_predictions()
-        estimate = self._periods.period_s
         if (math.isnan(self._period_in_use)
                 or abs(estimate / self._period_in_use - 1.0) > self._config.period_tolerance):
             _note(events, self._adopt_period(estimate))
@@ -370,11 +437,11 @@ class Estimator:
         self._pending.clear()
         return self._run(stamps, forces, rates)
 
-    def _restart(self, *, keep_periods: bool) -> Predictions:
+    def _restart(self, *, keep_periods: bool, estimate: float) -> Predictions:
         """Start a new run: process what warm-up holds, then forget model and PSD history."""
         held: Predictions = _empty_predictions()
-        if self._pending and self._warm():
-            held = self._release_pending([])
+        if self._pending and math.isfinite(estimate):
+            held = self._release_pending([], estimate)
         self._pending.clear()
         self._stepper.reset()
         if self._psd is not None:
@@ -422,11 +489,18 @@ class Estimator:
         assert self._floor_stream is not None and self._psd is not None
         floor = self._floor_stream.update(forces, rates)
         outputs = self._stepper.run(floor, self._period_in_use)
-        self._psd.push(np.column_stack([floor[:, 0], outputs[:, 0], outputs[:, 2],
-                                        outputs[:, 1]]))
-        for channel, series in (('floor', floor[:, 0]), ('npts', outputs[:, 0]),
-                                ('neonate', outputs[:, 2])):
-            self._meters[channel].push(series)
+        meters = self._meters
+        if len(stamps) == 1:                    # the live path: no block machinery
+            floor_z, npts_z, npts_pitch, neonate_z = (floor[0, 0], *outputs[0].tolist())
+            self._psd.push(np.array([floor_z, npts_z, neonate_z, npts_pitch]))
+            meters['floor'].push(float(floor_z))
+            meters['npts'].push(npts_z)
+            meters['neonate'].push(neonate_z)
+        else:
+            self._psd.push(np.column_stack([floor[:, 0], outputs[:, 0], outputs[:, 2],
+                                            outputs[:, 1]]))
+            push_meters([meters['floor'], meters['npts'], meters['neonate']],
+                        np.column_stack([floor[:, 0], outputs[:, 0], outputs[:, 2]]))
         self._counts['used'] += len(stamps)
         return Predictions(stamp_ns=np.asarray(stamps, dtype=np.int64), floor=floor,
                            outputs=outputs)
@@ -462,10 +536,19 @@ def output_index(name: str) -> int:
     return OUTPUT_NAMES.index(name)
 
 
+def _sample_problem(stamp: int, force: NDArray[np.float64],
+                    rate: NDArray[np.float64]) -> str | None:
+    """Why one sample cannot be used (as :func:`_sample_problems`), or None."""
+    values = force.tolist() + rate.tolist()
+    if all(map(math.isfinite, values)) and stamp > 0:
+        return None
+    return _sample_problems(np.array([stamp]), force[np.newaxis], rate[np.newaxis])[0]
+
+
 def _sample_problems(stamps: NDArray, forces: NDArray[np.float64],
-                      rates: NDArray[np.float64]) -> list[str | None]:
-    """Vectorised :func:`npts_ros.imu.sample_problem`: a reason per bad sample, else None."""
-    problems: list[str | None] = [None] * len(stamps)
+                     rates: NDArray[np.float64]) -> dict[int, str]:
+    """Vectorised :func:`npts_ros.imu.sample_problem`: the reason per bad row, by index."""
+    problems: dict[int, str] = {}
     bad_force = ~np.isfinite(forces)
     bad_rate = ~np.isfinite(rates)
     for i in np.flatnonzero(bad_force.any(axis=1) | bad_rate.any(axis=1) | (stamps <= 0)):
@@ -476,6 +559,41 @@ def _sample_problems(stamps: NDArray, forces: NDArray[np.float64],
         else:
             problems[i] = 'header.stamp zero' if stamps[i] == 0 else 'header.stamp negative'
     return problems
+
+
+class _Batch:
+    """The predictions, events and current run of accepted rows of one process call."""
+
+    def __init__(self, estimator: Estimator, stamps: NDArray, forces: NDArray[np.float64],
+                 rates: NDArray[np.float64]) -> None:
+        self.estimator = estimator
+        self.stamps = stamps
+        self.forces = forces
+        self.rates = rates
+        self.parts: list[Predictions] = []
+        self.events: list[str] = []
+        self.run: list[int | NDArray[np.intp]] = []   # rows (or arrays of rows) to run
+
+    def flush(self) -> None:
+        """Run the accepted rows collected so far (one vectorised run)."""
+        if not self.run:
+            return
+        if len(self.run) == 1 and isinstance(self.run[0], int):
+            rows: slice | NDArray[np.intp] = slice(self.run[0], self.run[0] + 1)
+        else:
+            rows = np.concatenate([np.atleast_1d(r) for r in self.run])
+        self.run.clear()
+        self.parts.append(self.estimator._run(self.stamps[rows].astype(np.int64, copy=False),
+                                              self.forces[rows], self.rates[rows]))
+
+    def finish(self) -> Predictions:
+        """Flush and join everything: the result of the call."""
+        self.flush()
+        parts = [p for p in self.parts if len(p) or p.events]
+        result = parts[0] if len(parts) == 1 else Predictions.concatenate(parts)
+        if self.events:
+            result = dataclasses.replace(result, events=tuple(self.events) + result.events)
+        return result
 
 
 def _note(events: list[str], event: str | None) -> None:

@@ -26,12 +26,15 @@ This module imports neither rclpy nor any message package.
 
 from __future__ import annotations
 
+import bisect
+import collections
 import dataclasses
 import math
 from collections.abc import Iterable
 from typing import Any, Literal
 
 import numpy as np
+import scipy.ndimage
 import scipy.signal
 from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import ArrayLike, NDArray
@@ -47,6 +50,7 @@ GRAVITY_CUTOFF_HZ = 0.05
 MODEL_INPUT_NAMES = ('floor_z_acc', 'floor_pitch_rate', 'floor_x_acc')
 
 _NS_PER_S = 1_000_000_000
+_DIRECT_ROWS = 8   # blocks up to this many rows skip scipy's call overhead
 _AXES = ('x', 'y', 'z')
 
 
@@ -264,21 +268,23 @@ class GravityRemover:
     """
     Subtract a slowly tracked gravity vector from specific force, sample by sample.
 
-    The tracker is a 2nd-order Butterworth low-pass (``scipy.signal.butter``, one second-order
-    section run by ``scipy.signal.sosfilt``) at ``cutoff_hz`` on each axis; its output is the
-    gravity estimate and ``specific_force - gravity`` is returned. Transfer function of the
-    output, analog prototype: ``1 - wc^2 / (s^2 + sqrt(2) wc s + wc^2)``: zero at DC (constant
-    gravity and any tilt vanish), and above the cutoff ``|H| ~ 1 + (fc/f)^2`` with phase
-    ``~ sqrt(2) (fc/f)^3`` rad; with the default 0.05 Hz at 2 Hz that is +0.06 % and 1e-3 deg.
+    The tracker is a 2nd-order Butterworth low-pass (``scipy.signal.butter``'s design, one
+    second-order section run by ``scipy.signal.sosfilt``) at ``cutoff_hz`` on each axis; its
+    output is the gravity estimate and ``specific_force - gravity`` is returned. Transfer
+    function of the output, analog prototype: ``1 - wc^2 / (s^2 + sqrt(2) wc s + wc^2)``:
+    zero at DC (constant gravity and any tilt vanish), and above the cutoff
+    ``|H| ~ 1 + (fc/f)^2`` with phase ``~ sqrt(2) (fc/f)^3`` rad; with the default 0.05 Hz at
+    2 Hz that is +0.06 % and 1e-3 deg.
 
     The tracker starts at rest on the first sample, so the output starts at zero instead of
     at -9.81 m/s^2; what remains is the first sample's own motion, which decays with time
     constant ``sqrt(2) / (2 pi fc)`` (4.5 s at 0.05 Hz). A new sample rate (:meth:`set_fs`)
     keeps the gravity estimate and its rate of change. Sustained accelerations (braking for
     several seconds, a ramp) are partly taken for gravity: one accelerometer cannot tell them
-    from tilt. Rounding in the recursion leaves a DC residue of about
-    ``2e-16 g / (2 pi fc / fs)^2``: 1e-10 m/s^2 at 100 Hz, 2e-8 m/s^2 at 1 kHz (default
-    cutoff), far below any accelerometer's noise.
+    from tilt. The filter runs on the deviation from that first sample, with a gain of
+    exactly 1 at DC for its stored coefficients: a constant input comes out as exactly zero,
+    and the rounding in the recursion (amplified by about ``(fs / (2 pi fc))^2``, 4e8 at
+    1 kHz) acts on the motion, not on the 9.81 m/s^2 of gravity.
 
     :param fs: sample rate (Hz) the filter is designed for.
     :param cutoff_hz: tracker cutoff (Hz), below 0.5 Hz and below ``fs / 2``.
@@ -291,6 +297,10 @@ class GravityRemover:
         self._fs = float(fs)
         self.reset()
 
+    # The offset (the first sample) is kept as an array; the estimate, the one before and
+    # the last input are deviations from it, kept as given (arrays, or lists of floats on
+    # the single-sample path) and made arrays where arithmetic needs them.
+
     @property
     def fs(self) -> float:
         """Sample rate (Hz) the tracker is designed for."""
@@ -299,23 +309,28 @@ class GravityRemover:
     @property
     def gravity(self) -> NDArray[np.float64] | None:
         """Current gravity estimate (3,), m/s^2, in the input's frame; None before data."""
-        return None if self._gravity is None else self._gravity.copy()
+        if self._gravity is None or self._offset is None:
+            return None
+        return self._offset + np.asarray(self._gravity, dtype=float)
 
     def set_fs(self, fs: float) -> None:
         """Re-design for a new sample rate (Hz), keeping the estimate and its rate of change."""
         sos = _gravity_sos(fs, self._cutoff_hz)
         if self._gravity is not None:
             # The estimate one new period ago, on the line through the last two estimates.
-            earlier = self._gravity - (self._gravity - self._earlier) * (self._fs / fs)
-            self._zi = _tracker_state(sos, self._input, self._gravity, earlier)
+            gravity = np.asarray(self._gravity, dtype=float)
+            earlier = gravity - (gravity - np.asarray(self._earlier)) * (self._fs / fs)
+            self._zi = _tracker_state(sos, np.asarray(self._input, dtype=float), gravity,
+                                      earlier)
         self._sos, self._fs = sos, float(fs)
 
     def reset(self) -> None:
         """Forget the state; the next sample initialises the tracker again."""
+        self._offset: NDArray[np.float64] | None = None    # the first sample
         self._zi: NDArray[np.float64] | None = None
-        self._gravity: NDArray[np.float64] | None = None     # y[n], the estimate
-        self._earlier: NDArray[np.float64] | None = None     # y[n-1]
-        self._input: NDArray[np.float64] | None = None       # x[n]
+        self._gravity: NDArray[np.float64] | list[float] | None = None     # y[n], the estimate
+        self._earlier: NDArray[np.float64] | list[float] | None = None     # y[n-1]
+        self._input: NDArray[np.float64] | list[float] | None = None       # x[n]
 
     def update(self, specific_force: ArrayLike) -> NDArray[np.float64]:
         """
@@ -327,14 +342,41 @@ class GravityRemover:
         block = _as_vectors('specific_force', forces)
         if len(block) == 0:
             return forces.copy()
-        if self._zi is None:
-            self._zi = _tracker_state(self._sos, block[0], block[0], block[0])
-        tracked, self._zi = scipy.signal.sosfilt(self._sos, block, axis=0, zi=self._zi)
+        if len(block) == 1:
+            out = np.array(self.remove_one(block[0].tolist()))
+            return out.reshape(forces.shape)
+        if self._offset is None:
+            self._offset = block[0].copy()
+            self._zi = np.zeros((1, 2, 3))
+        deviation = block - self._offset
+        if len(block) <= _DIRECT_ROWS:      # sosfilt's checks alone cost ~40 us a call
+            tracked = _direct_section(self._sos[0], deviation, self._zi[0])
+        else:
+            tracked, self._zi = scipy.signal.sosfilt(self._sos, deviation, axis=0,
+                                                     zi=self._zi)
         self._earlier = tracked[-2] if len(block) > 1 else self._gravity
-        if self._earlier is None:       # first sample ever: at rest on it
-            self._earlier = tracked[-1]
-        self._gravity, self._input = tracked[-1], block[-1]
-        return (block - tracked).reshape(forces.shape)
+        self._gravity, self._input = tracked[-1], deviation[-1]
+        return (deviation - tracked).reshape(forces.shape)
+
+    def remove_one(self, specific_force: list[float]) -> list[float]:
+        """
+        :meth:`update` for one sample given as a list of 3 floats (m/s^2), without arrays.
+
+        The live path: the same recursion in plain Python floats, a few microseconds.
+        """
+        if self._offset is None:
+            self._offset = np.array(specific_force, dtype=float)
+            self._zi = np.zeros((1, 2, 3))
+        b0, b1, b2, _, a1, a2 = self._sos[0].tolist()
+        state = self._zi[0]
+        z0, z1 = state.tolist()
+        x = [fi - oi for fi, oi in zip(specific_force, self._offset.tolist())]
+        y = [b0 * xi + zi for xi, zi in zip(x, z0)]
+        state[:] = ([b1 * xi - a1 * yi + zi for xi, yi, zi in zip(x, y, z1)],
+                    [b2 * xi - a2 * yi for xi, yi in zip(x, y)])
+        self._earlier = y if self._gravity is None else self._gravity
+        self._gravity, self._input = y, x
+        return [xi - yi for xi, yi in zip(x, y)]
 
 
 def remove_gravity(specific_force: ArrayLike, *, fs: float,
@@ -351,9 +393,9 @@ def remove_gravity(specific_force: ArrayLike, *, fs: float,
     sos = _gravity_sos(fs, cutoff_hz)
     if len(forces) == 0:
         return forces.copy()
-    start = _tracker_state(sos, forces[0], forces[0], forces[0])
-    tracked, _ = scipy.signal.sosfilt(sos, forces, axis=0, zi=start)
-    return forces - tracked
+    deviation = forces - forces[0]
+    tracked, _ = scipy.signal.sosfilt(sos, deviation, axis=0, zi=np.zeros((1, 2, 3)))
+    return deviation - tracked
 
 
 def _gravity_sos(fs: float, cutoff_hz: float) -> NDArray[np.float64]:
@@ -363,7 +405,40 @@ def _gravity_sos(fs: float, cutoff_hz: float) -> NDArray[np.float64]:
     if not (math.isfinite(cutoff_hz) and 0.0 < cutoff_hz < min(0.5, fs / 2.0)):
         raise ParameterError(f'gravity cutoff_hz must be in (0, {min(0.5, fs / 2.0)}) Hz '
                              f'(below 0.5 Hz and fs/2), got {cutoff_hz}')
-    return scipy.signal.butter(2, cutoff_hz, btype='lowpass', fs=fs, output='sos')
+    # scipy.signal.butter(2, cutoff_hz, fs=fs, output='sos') in closed form: the bilinear
+    # transform of wc^2 / (s^2 + sqrt(2) wc s + wc^2) with the cutoff pre-warped,
+    # K = tan(pi fc / fs). Equal to scipy's design (test_imu), in ~2 us instead of ~200 us:
+    # the estimator re-designs the tracker at every refinement of the period.
+    k = math.tan(math.pi * cutoff_hz / fs)
+    norm = 1.0 + math.sqrt(2.0) * k + k * k
+    a1 = 2.0 * (k * k - 1.0) / norm
+    a2 = (1.0 - math.sqrt(2.0) * k + k * k) / norm
+    # b0 = k^2 / norm, taken as (1 + a1 + a2) / 4, which float arithmetic gives exactly
+    # (Sterbenz): the tracker's gain at DC is then exactly 1 for the stored coefficients, so
+    # no gravity leaks through their rounding (b0 moves by ~1e-16 / k^2 relative, nothing).
+    b0 = ((1.0 + a1) + a2) / 4.0
+    return np.array([[b0, 2.0 * b0, b0, 1.0, a1, a2]])
+
+
+def _direct_section(section: NDArray[np.float64], rows: NDArray[np.float64],
+                    state: NDArray[np.float64]) -> NDArray[np.float64]:
+    """
+    A few rows (n, c) through one second-order section, in plain Python floats.
+
+    The recursion of ``scipy.signal.sosfilt`` (transposed direct form II, the same operations
+    in the same order), for blocks too short to be worth its call overhead. ``state`` (2, c)
+    is the section's ``zi`` and is updated in place.
+    """
+    b0, b1, b2, _, a1, a2 = section.tolist()
+    z0, z1 = state.tolist()
+    out = []
+    for x in rows.tolist():
+        y = [b0 * xi + zi for xi, zi in zip(x, z0)]
+        z0 = [b1 * xi - a1 * yi + zi for xi, yi, zi in zip(x, y, z1)]
+        z1 = [b2 * xi - a2 * yi for xi, yi in zip(x, y)]
+        out.append(y)
+    state[:] = (z0, z1)
+    return np.array(out)
 
 
 def _tracker_state(sos: NDArray[np.float64], last_input: NDArray[np.float64],
@@ -376,18 +451,24 @@ def _tracker_state(sos: NDArray[np.float64], last_input: NDArray[np.float64],
     ``z1 = b1 x[n] - a1 y[n] + b2 x[n-1] - a2 y[n-1]``, with ``x[n-1]`` taken as ``x[n]``:
     the input terms are ``(2 pi fc / fs)^2`` small. Equal estimates and input give rest.
     """
-    b0, b1, b2, _, a1, a2 = sos[0]
-    z2 = b2 * last_input - a2 * estimate
-    z1 = (b1 + b2) * last_input - a1 * estimate - a2 * earlier
-    return np.stack([z1, z2])[np.newaxis]
+    b0, b1, b2, _, a1, a2 = sos[0].tolist()
+    state = np.empty((1, 2, len(last_input)))
+    state[0, 1] = b2 * last_input - a2 * estimate
+    state[0, 0] = (b1 + b2) * last_input - a1 * estimate - a2 * earlier
+    return state
 
 
 # --- sample period from stamps --------------------------------------------------------------
 
 StampKind = Literal['first', 'ok', 'duplicate', 'backwards', 'gap']
 
-# Differences within this fraction of the window's median are averaged into the period.
-_BAND = 0.25
+# Differences within a quarter of the window's median (|k - m| <= m // 4 in integer ns, which
+# is |k - m| <= m / 4 exactly) are averaged into the period.
+_BAND_DIVISOR = 4
+# Window slot not filled yet (sorts after every real difference).
+_EMPTY_NS = np.iinfo(np.int64).max
+_KIND_CODES = ('first', 'ok', 'duplicate', 'backwards', 'gap')
+_ROWS_PER_CHUNK = 4096
 
 
 @dataclasses.dataclass(frozen=True, slots=True)
@@ -425,6 +506,11 @@ class PeriodEstimator:
     After a backward step the estimator follows the new stamps (a bag loop); call
     :meth:`reset` to forget everything.
 
+    The statistics are computed from the integer nanosecond differences (exact sums, so the
+    result does not depend on the order of summation): :meth:`update` keeps the window
+    sorted and costs a few microseconds a stamp; :meth:`update_many` is its vectorised twin
+    for blocks (the same numbers and the same state afterwards).
+
     :param window: number of positive differences kept (at least 3).
     :param gap_factor: a difference above ``gap_factor * period`` is a gap (> 1).
     :param rate_change_tolerance: relative change of the period, from the value at the last
@@ -443,8 +529,10 @@ class PeriodEstimator:
     def reset(self) -> None:
         """Forget all stamps; the next one is ``'first'``."""
         self._last_ns: int | None = None
-        self._dts = np.full(self._window, np.nan)   # oldest first, NaN where not yet filled
-        self._count = 0
+        self._dts: collections.deque[int] = collections.deque(maxlen=self._window)  # ns
+        self._sorted: list[int] = []        # the same differences, ascending
+        self._squares: list[int] = []       # their squares, in the same order
+        self._total_ns = 0
         self._period = math.nan
         self._jitter = math.nan
         self._reference = math.nan
@@ -467,8 +555,12 @@ class PeriodEstimator:
     @property
     def achieved_rate_hz(self) -> float:
         """Samples per second actually received over the window, gaps included (Hz)."""
-        kept = self._dts[-self._count:] if self._count else self._dts[:0]
-        return len(kept) / float(np.sum(kept)) if len(kept) else math.nan
+        return len(self._dts) / (self._total_ns * 1e-9) if self._dts else math.nan
+
+    @property
+    def last_stamp_ns(self) -> int | None:
+        """The newest stamp seen (ns), None after :meth:`reset`."""
+        return self._last_ns
 
     def update(self, stamp_ns: int) -> StampCheck:
         """Classify a new header stamp (integer ns) and update the period estimate."""
@@ -476,28 +568,94 @@ class PeriodEstimator:
         if self._last_ns is None:
             self._last_ns = stamp_ns
             return self._check('first', math.nan, 0, False)
-        dt = (stamp_ns - self._last_ns) * 1e-9
-        if dt == 0.0:
-            return self._check('duplicate', dt, 0, False)
+        diff = stamp_ns - self._last_ns
+        if diff == 0:
+            return self._check('duplicate', 0.0, 0, False)
         self._last_ns = stamp_ns
-        if dt < 0.0:
+        dt = diff * 1e-9
+        if diff < 0:
             return self._check('backwards', dt, 0, False)
         before = self._period
         kind: StampKind = 'gap' if dt > self._gap_factor * before else 'ok'
         missed = max(0, int(round(dt / before)) - 1) if math.isfinite(before) else 0
-        self._dts[:-1] = self._dts[1:]
-        self._dts[-1] = dt
-        self._count = min(self._count + 1, self._window)
-        period, jitter = _window_estimates(self._dts[np.newaxis, :])
-        self._period, self._jitter = float(period[0]), float(jitter[0])
+        self._insert(diff)
+        self._period, self._jitter = _sorted_window_estimates(self._sorted, self._squares)
         changed = False
-        if self._count == self._window:
+        if len(self._dts) == self._window:
             if math.isnan(self._reference):
                 self._reference = self._period
             elif abs(self._period / self._reference - 1.0) > self._tolerance:
                 self._reference = self._period
                 changed = True
         return self._check(kind, dt, missed, changed)
+
+    def update_many(self, stamp_ns: ArrayLike) -> StampReport:
+        """
+        Classify a block of stamps (integer ns), as :meth:`update` on each one in turn would.
+
+        The report holds the :class:`StampCheck` fields per stamp, and the estimator is left
+        in the state those updates would leave it in.
+        """
+        stamps = _as_stamps(stamp_ns)
+        n = len(stamps)
+        window = self._window
+        diffs = np.empty(n, dtype=np.int64)
+        if n:
+            diffs[1:] = np.diff(stamps)
+            diffs[0] = 0 if self._last_ns is None else stamps[0] - self._last_ns
+        dt = diffs * 1e-9
+        positive = diffs > 0
+        if n and self._last_ns is None:
+            dt[0] = math.nan
+        new = diffs[positive]
+        held = len(self._dts)
+        tail = np.array(list(self._dts)[held - min(held, window - 1):], dtype=np.int64)
+        period_after, jitter_after = _block_window_estimates(tail, new, window)
+        seen = np.cumsum(positive) - 1               # latest positive difference so far
+        known = seen >= 0
+        period = np.where(known, period_after[np.maximum(seen, 0)] if len(new) else 0.0,
+                          self._period)
+        jitter = np.where(known, jitter_after[np.maximum(seen, 0)] if len(new) else 0.0,
+                          self._jitter)
+        before = np.concatenate([[self._period], period[:-1]])[:n]
+        code = np.ones(n, dtype=np.int8)
+        code[diffs == 0] = 2
+        code[diffs < 0] = 3
+        with np.errstate(invalid='ignore'):
+            code[positive & (dt > self._gap_factor * before)] = 4
+            missed = np.where(positive & np.isfinite(before),
+                              np.maximum(np.rint(dt / before) - 1.0, 0.0), 0.0).astype(np.int64)
+        if n and self._last_ns is None:
+            code[0] = 0
+        # Rate changes: the reference is set when the window first fills.
+        start = 0 if math.isfinite(self._reference) else window - 1 - held
+        changes, self._reference = _rate_changes(period_after, start, self._reference,
+                                                 self._tolerance)
+        changed = np.zeros(n, dtype=bool)
+        changed[np.flatnonzero(positive)[changes]] = True
+        if n:
+            self._last_ns = int(stamps[-1])
+            self._period, self._jitter = float(period[-1]), float(jitter[-1])
+        if len(new):
+            self._dts.extend(new[-window:].tolist())
+            self._sorted = sorted(self._dts)
+            self._squares = [d * d for d in self._sorted]
+            self._total_ns = sum(self._dts)
+        return StampReport(kind=np.array(_KIND_CODES)[code], dt_s=dt, missed=missed,
+                           period_s=period, jitter_s=jitter, rate_changed=changed)
+
+    def _insert(self, diff_ns: int) -> None:
+        """Add a positive difference to the window, dropping the oldest if it is full."""
+        if len(self._dts) == self._window:
+            oldest = self._dts[0]
+            at = bisect.bisect_left(self._sorted, oldest)
+            del self._sorted[at], self._squares[at]
+            self._total_ns -= oldest
+        self._dts.append(diff_ns)
+        at = bisect.bisect_left(self._sorted, diff_ns)
+        self._sorted.insert(at, diff_ns)
+        self._squares.insert(at, diff_ns * diff_ns)
+        self._total_ns += diff_ns
 
     def _check(self, kind: StampKind, dt: float, missed: int, changed: bool) -> StampCheck:
         return StampCheck(kind=kind, dt_s=dt, missed=missed, period_s=self._period,
@@ -521,8 +679,7 @@ class StampReport:
 
     def counts(self) -> dict[str, int]:
         """Number of stamps of each kind (every kind present as a key)."""
-        return {kind: int(np.sum(self.kind == kind))
-                for kind in ('first', 'ok', 'duplicate', 'backwards', 'gap')}
+        return {kind: int(np.sum(self.kind == kind)) for kind in _KIND_CODES}
 
     @property
     def achieved_rate_hz(self) -> float:
@@ -541,75 +698,125 @@ def check_stamps(stamp_ns: ArrayLike, *, window: int = 64, gap_factor: float = 5
     :param stamp_ns: (n,) integer header stamps (ns), in arrival order.
     Other options as for :class:`PeriodEstimator`.
     """
-    _check_stamp_options(window, gap_factor, rate_change_tolerance)
+    estimator = PeriodEstimator(window=window, gap_factor=gap_factor,
+                                rate_change_tolerance=rate_change_tolerance)
+    return estimator.update_many(stamp_ns)
+
+
+def _as_stamps(stamp_ns: ArrayLike) -> NDArray[np.int64]:
     stamps = np.asarray(stamp_ns)
     if stamps.ndim != 1 or not np.issubdtype(stamps.dtype, np.integer):
         raise InputError(f'stamp_ns must be a 1-D integer array (nanoseconds), got shape '
                          f'{stamps.shape} dtype {stamps.dtype}')
-    n = len(stamps)
-    dt = np.full(n, np.nan)
-    dt[1:] = np.diff(stamps.astype(np.int64)) * 1e-9
-    positive = dt > 0.0
-    # Estimates after each positive difference, over windows of the last `window` of them.
-    padded = np.concatenate([np.full(window - 1, np.nan), dt[positive]])
-    windows = (sliding_window_view(padded, window) if positive.any()
-               else np.empty((0, window)))
-    chunks = [_window_estimates(windows[i:i + 4096])            # bounded memory
-              for i in range(0, max(len(windows), 1), 4096)]
-    period_after = np.concatenate([p for p, _ in chunks])
-    jitter_after = np.concatenate([j for _, j in chunks])
-    seen = np.cumsum(positive) - 1                    # index of the latest positive difference
-    period = np.full(n, np.nan)
-    jitter = np.full(n, np.nan)
-    known = seen >= 0
-    period[known] = period_after[seen[known]]
-    jitter[known] = jitter_after[seen[known]]
-    before = np.concatenate([[np.nan], period[:-1]])[:n]
-    kind = np.full(n, 'ok', dtype='<U9')
-    kind[dt == 0.0] = 'duplicate'
-    kind[dt < 0.0] = 'backwards'
-    with np.errstate(invalid='ignore'):
-        kind[positive & (dt > gap_factor * before)] = 'gap'
-        missed = np.where(positive & np.isfinite(before),
-                          np.maximum(np.rint(dt / before) - 1.0, 0.0), 0.0).astype(np.int64)
-    if n:
-        kind[0] = 'first'
-    changed = np.zeros(n, dtype=bool)
-    changed[np.flatnonzero(positive)[_rate_changes(period_after, window,
-                                                   rate_change_tolerance)]] = True
-    return StampReport(kind=kind, dt_s=dt, missed=missed, period_s=period, jitter_s=jitter,
-                       rate_changed=changed)
+    return stamps.astype(np.int64, copy=False)
 
 
-def _window_estimates(windows: NDArray[np.float64]) -> tuple[NDArray[np.float64],
-                                                             NDArray[np.float64]]:
-    """Period and jitter (s) of each row of differences (NaN = empty slot), vectorised."""
-    count = np.sum(~np.isnan(windows), axis=1)
-    lower_median = np.take_along_axis(np.sort(windows, axis=1),
-                                      ((count - 1) // 2)[:, np.newaxis], axis=1)
-    with np.errstate(invalid='ignore'):
-        band = np.abs(windows - lower_median) <= _BAND * lower_median
-    used = np.sum(band, axis=1)
-    period = np.sum(np.where(band, windows, 0.0), axis=1) / used
-    spread = np.where(band, windows - period[:, np.newaxis], 0.0)
-    return period, np.sqrt(np.sum(spread ** 2, axis=1) / used)
+def _estimates_from_sums(median_ns: NDArray[np.float64], used: NDArray[np.float64],
+                         sum_ns: NDArray[np.float64], sum_sq_ns2: NDArray[np.float64],
+                         ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """
+    Period and jitter (s) from exact integer sums over the in-band differences.
+
+    ``sum_ns`` is the sum of ``k - m`` and ``sum_sq_ns2`` of ``(k - m)^2`` over the ``used``
+    in-band differences ``k`` around the lower median ``m`` (all ns, exact integers given as
+    floats): period ``m + sum / used``, jitter ``sqrt(sum_sq / used - (sum / used)^2)``.
+    :func:`_sorted_window_estimates` does the same floating-point operations, so the
+    streaming and the vectorised estimates are equal, not merely close.
+    """
+    mean = sum_ns / used
+    variance = sum_sq_ns2 / used - mean * mean
+    return (median_ns + mean) * 1e-9, np.sqrt(np.maximum(variance, 0.0)) * 1e-9
 
 
-def _rate_changes(period_after: NDArray[np.float64], window: int,
-                  tolerance: float) -> NDArray[np.int64]:
-    """Indices (into the positive differences) where the period left the tolerance."""
+def _sorted_window_estimates(values: list[int], squares: list[int]) -> tuple[float, float]:
+    """Period and jitter (s) of a sorted window of differences (ns) and their squares."""
+    m = values[(len(values) - 1) // 2]
+    limit = m // _BAND_DIVISOR
+    lo = bisect.bisect_left(values, m - limit)
+    hi = bisect.bisect_right(values, m + limit)
+    used = hi - lo
+    total = sum(values[lo:hi])
+    sum_sq = sum(squares[lo:hi]) - 2 * m * total + used * m * m
+    # The operations of _estimates_from_sums, on Python floats.
+    mean = float(total - used * m) / used
+    variance = float(sum_sq) / used - mean * mean
+    return (float(m) + mean) * 1e-9, math.sqrt(max(variance, 0.0)) * 1e-9
+
+
+def _block_window_estimates(tail: NDArray[np.int64], new: NDArray[np.int64],
+                            window: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """
+    Period and jitter (s) after each of the ``new`` differences (ns), vectorised.
+
+    ``tail`` holds up to ``window - 1`` earlier differences (oldest first); the window after
+    ``new[j]`` is the last ``window`` of ``tail, new[:j + 1]``.
+    """
+    if len(new) == 0:
+        return np.empty(0), np.empty(0)
+    pad = np.full(window - 1 - len(tail), _EMPTY_NS, dtype=np.int64)
+    sequence = np.concatenate([pad, tail, new])
+    windows = sliding_window_view(sequence, window)
+    median = np.empty(len(new), dtype=np.int64)
+    partial = min(len(pad), len(new))   # rows with empty slots (the first ones only)
+    if partial:
+        rows = np.sort(windows[:partial], axis=1)
+        count = window - len(pad) + np.arange(partial)
+        median[:partial] = rows[np.arange(partial), (count - 1) // 2]
+    if partial < len(new):
+        # Sliding lower median over full windows: rank (window - 1) // 2, window ending here.
+        ranked = scipy.ndimage.rank_filter(sequence[partial:], rank=(window - 1) // 2,
+                                           size=window, origin=(window - 1) // 2)
+        median[partial:] = ranked[window - 1:]
+    period = np.empty(len(new))
+    jitter = np.empty(len(new))
+    for start in range(0, len(new), _ROWS_PER_CHUNK):             # bounded memory
+        rows = slice(start, start + _ROWS_PER_CHUNK)
+        period[rows], jitter[rows] = _window_sums_estimates(windows[rows], median[rows])
+    return period, jitter
+
+
+def _window_sums_estimates(windows: NDArray[np.int64], median: NDArray[np.int64],
+                           ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Period and jitter (s) of windows of differences (ns) with their lower medians."""
+    window = windows.shape[1]
+    limit = median // _BAND_DIVISOR
+    if int(limit.max()) ** 2 * window >= 2 ** 62:     # int64 sums could overflow: exact ints
+        rows = [sorted(v for v in row if v != _EMPTY_NS) for row in windows.tolist()]
+        pairs = [_sorted_window_estimates(row, [v * v for v in row]) for row in rows]
+        return np.array([p for p, _ in pairs]), np.array([j for _, j in pairs])
+    deviation = windows - median[:, np.newaxis]
+    band = np.abs(deviation) <= limit[:, np.newaxis]
+    deviation = np.where(band, deviation, 0)
+    used = np.count_nonzero(band, axis=1)
+    sum_ns = deviation.sum(axis=1)
+    sum_sq = np.einsum('ij,ij->i', deviation, deviation)
+    return _estimates_from_sums(median.astype(float), used.astype(float),
+                                sum_ns.astype(float), sum_sq.astype(float))
+
+
+def _rate_changes(period_after: NDArray[np.float64], start: int, reference: float,
+                  tolerance: float) -> tuple[NDArray[np.int64], float]:
+    """
+    Indices (into ``period_after``) where the period left the tolerance, and the reference.
+
+    With a NaN ``reference`` the reference becomes ``period_after[start]`` (the window has
+    just filled there) and the search starts after it; otherwise it starts at 0.
+    """
     changes = []
-    start = window - 1
-    if start < len(period_after):
-        reference = period_after[start]
-        while True:
-            rest = np.abs(period_after[start + 1:] / reference - 1.0) > tolerance
-            if not rest.any():
-                break
-            start += 1 + int(np.argmax(rest))
-            changes.append(start)
-            reference = period_after[start]
-    return np.array(changes, dtype=np.int64)
+    if math.isnan(reference):
+        if not 0 <= start < len(period_after):
+            return np.array(changes, dtype=np.int64), reference
+        reference = float(period_after[start])
+    else:
+        start = -1
+    while True:
+        rest = np.abs(period_after[start + 1:] / reference - 1.0) > tolerance
+        if not rest.any():
+            break
+        start += 1 + int(np.argmax(rest))
+        changes.append(start)
+        reference = float(period_after[start])
+    return np.array(changes, dtype=np.int64), reference
 
 
 def _check_stamp_options(window: int, gap_factor: float, tolerance: float) -> None:
@@ -641,7 +848,12 @@ def model_inputs(floor_accel_vehicle: ArrayLike,
     if rate.shape != accel.shape:
         raise InputError(f'angular_velocity_vehicle has shape {rate.shape}, expected '
                          f'{accel.shape} like floor_accel_vehicle')
-    return np.stack([accel[..., 2], rate[..., 1], accel[..., 0]], axis=-1)
+    return _arranged(accel, rate)
+
+
+def _arranged(accel: NDArray[np.float64], rate: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The columns of :func:`model_inputs`, shapes already checked."""
+    return np.concatenate((accel[..., 2:3], rate[..., 1:2], accel[..., 0:1]), axis=-1)
 
 
 class FloorInputStream:
@@ -662,6 +874,7 @@ class FloorInputStream:
                  gravity_cutoff_hz: float = GRAVITY_CUTOFF_HZ) -> None:
         """Check the rotation and design the gravity tracker."""
         self._rotation_t = _as_rotation(rotation).T
+        self._rotation_rows = self._rotation_t.T.tolist()
         self._gravity = GravityRemover(fs=fs, cutoff_hz=gravity_cutoff_hz)
 
     @property
@@ -685,9 +898,27 @@ class FloorInputStream:
         :param specific_force: sensor frame, m/s^2, gravity included.
         :param angular_velocity: sensor frame, rad/s.
         """
-        forces = np.asarray(specific_force, dtype=float) @ self._rotation_t
-        rates = np.asarray(angular_velocity, dtype=float) @ self._rotation_t
-        return model_inputs(self._gravity.update(forces), rates)
+        forces = np.asarray(specific_force, dtype=float)
+        rates = np.asarray(angular_velocity, dtype=float)
+        if forces.size == 3 and forces.shape == rates.shape and forces.shape[-1] == 3:
+            return self._update_one(forces, rates)     # the live path, in Python floats
+        forces = forces @ self._rotation_t
+        rates = rates @ self._rotation_t
+        if rates.shape != forces.shape:
+            raise InputError(f'angular_velocity has shape {rates.shape}, expected '
+                             f'{forces.shape} like specific_force')
+        return _arranged(self._gravity.update(forces), rates)
+
+    def _update_one(self, force: NDArray[np.float64],
+                    rate: NDArray[np.float64]) -> NDArray[np.float64]:
+        """:meth:`update` for one sample, shape (3,) or (1, 3) kept."""
+        f = force.ravel().tolist()
+        w = rate.ravel().tolist()
+        rows = self._rotation_rows
+        vehicle = [r[0] * f[0] + r[1] * f[1] + r[2] * f[2] for r in rows]
+        pitch = rows[1][0] * w[0] + rows[1][1] * w[1] + rows[1][2] * w[2]
+        accel = self._gravity.remove_one(vehicle)
+        return np.array([accel[2], pitch, accel[0]]).reshape(force.shape)
 
 
 def floor_inputs(specific_force: ArrayLike, angular_velocity: ArrayLike, *,

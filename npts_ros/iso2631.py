@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from typing import Literal
 
 import numpy as np
@@ -80,6 +81,9 @@ FIGURE_B1_RANGE_S = (600.0, 86400.0)
 CREST_FACTOR_LIMIT = 9.0
 MTVV_RATIO_LIMIT = 1.5
 VDV_RATIO_LIMIT = 1.75
+
+# Blocks up to this many samples run through the sections in Python (WbvMeter._push_one).
+_DIRECT_SAMPLES = 8
 
 #: Multiplying factors k for health, seated (clause 7.2): 1.0 for z with Wk, 1.4 for x, y with Wd.
 HEALTH_K_FACTORS = {'k': 1.0, 'd': 1.4}
@@ -488,19 +492,21 @@ class WbvMeter:
         :returns: the weighted samples of this push, m/s^2 (including settling samples).
         :raises InputError: on non-finite samples or a multi-dimensional block.
         """
-        if np.ndim(x) == 0:
+        if isinstance(x, float) or np.ndim(x) == 0:
             return np.array([self._push_one(float(x))])  # type: ignore[arg-type]
         data = np.asarray(x, dtype=float)
         if data.ndim != 1:
             raise InputError(f'x must be a sample or a 1-D block, got shape {data.shape}')
+        if data.size <= _DIRECT_SAMPLES:    # sosfilt's checks alone cost ~40 us a call
+            values = data.tolist()
+            if not all(map(math.isfinite, values)):
+                raise InputError('x contains NaN or infinite samples')
+            return np.array([self._push_one(v) for v in values])
         if not np.all(np.isfinite(data)):
             raise InputError('x contains NaN or infinite samples')
         self._flush()
         aw, zi = scipy.signal.sosfilt(self._filter.sos, data, zi=np.array(self._zi))
-        self._zi = zi.tolist()
-        start = min(max(self._skip - self._seen, 0), data.size)
-        self._seen += data.size
-        self._accumulate(aw[start:], data[start:])
+        self._add_filtered(data, aw, zi.tolist())
         return aw
 
     def metrics(self) -> WbvMetrics:
@@ -508,6 +514,14 @@ class WbvMeter:
         self._flush()
         return _metrics_from_sums(self._filter.weighting, self._fs, self._n, self._sum2,
                                   self._sum4, self._peak, self._raw_sum2, self._max_ms)
+
+    def _add_filtered(self, data: NDArray[np.float64], aw: NDArray[np.float64],
+                      zi: list[list[float]]) -> None:
+        """Take a block filtered elsewhere (``aw``, final state ``zi``) into the figures."""
+        self._zi = zi
+        start = min(max(self._skip - self._seen, 0), data.size)
+        self._seen += data.size
+        self._accumulate(aw[start:], data[start:])
 
     def _push_one(self, value: float) -> float:
         """One sample through the sections (sosfilt's recursion); queue it for the sums."""
@@ -552,6 +566,42 @@ class WbvMeter:
             self._max_ms = max(self._max_ms, float(np.max(window_ms)))
             self._last_ms = float(window_ms[-1])
         self._tail = buf[max(0, buf.size - (self._m - 1)):].copy() if self._m > 1 else buf[:0]
+
+
+def push_meters(meters: Sequence[WbvMeter], samples: ArrayLike) -> NDArray[np.float64]:
+    """
+    Push a block ``(n, c)`` to ``c`` meters of the same weighting and rate at once.
+
+    The same as ``meters[j].push(samples[:, j])`` for every ``j`` (the same numbers), with
+    one ``scipy.signal.sosfilt`` call for all channels instead of one per channel.
+
+    :param meters: the meters, one per column, all with the same filter.
+    :param samples: ``(n, c)`` accelerations, m/s^2, contiguous with what each meter has.
+    :returns: ``(n, c)`` weighted samples, m/s^2.
+    :raises InputError: on a shape mismatch or non-finite samples.
+    :raises ParameterError: if the meters' filters differ.
+    """
+    data = np.asarray(samples, dtype=float)
+    if data.ndim != 2 or data.shape[1] != len(meters):
+        raise InputError(f'samples must have shape (n, {len(meters)}), one column per meter, '
+                         f'got {data.shape}')
+    sos = meters[0].filter.sos if meters else None
+    if any(m.filter.sos is not sos and not np.array_equal(m.filter.sos, sos) for m in meters):
+        raise ParameterError('push_meters needs meters with the same filter (weighting, fs)')
+    if data.shape[0] <= _DIRECT_SAMPLES or not meters:
+        return np.column_stack([m.push(data[:, j]) for j, m in enumerate(meters)]
+                               ) if meters else data.copy()
+    if not np.all(np.isfinite(data)):
+        raise InputError('samples contain NaN or infinite values')
+    for meter in meters:
+        meter._flush()
+    # sosfilt state for (c, n) data along the last axis: (sections, c, 2).
+    zi = np.array([m._zi for m in meters]).transpose(1, 0, 2)
+    columns = np.ascontiguousarray(data.T)
+    aw, zf = scipy.signal.sosfilt(sos, columns, axis=-1, zi=zi)
+    for j, meter in enumerate(meters):
+        meter._add_filtered(columns[j], aw[j], zf[:, j, :].tolist())
+    return aw.T
 
 
 def rms_caution_zone(exposure_s: float) -> tuple[float, float]:

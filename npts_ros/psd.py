@@ -344,6 +344,8 @@ class RollingWelch:
         if block.ndim != 2 or block.shape[1] != c:
             raise InputError(
                 f'samples must have shape ({c},) or (n, {c}), got {np.shape(samples)}')
+        if block.shape[0] == 1:             # one sample (the live path): no block machinery
+            return self._push_one(block[0])
         if not np.all(np.isfinite(block)):
             raise InputError('samples contain NaN or infinite values')
         done = 0
@@ -374,6 +376,21 @@ class RollingWelch:
                              f'nperseg={self._nperseg} samples pushed since reset')
         scale = 1.0 / (self._fs * float(np.sum(self._window ** 2)))
         return self.f_hz, self._sum * (scale / self._segments_ready)
+
+    def _push_one(self, sample: NDArray[np.float64]) -> int:
+        """Append one sample (n_channels,): :meth:`push` for a block of one row."""
+        values = sample.tolist()
+        if not all(map(math.isfinite, values)):
+            raise InputError('samples contain NaN or infinite values')
+        self._buffer[:, self._write] = values
+        self._write = (self._write + 1) % self._nperseg
+        self._samples += 1
+        self._to_next -= 1
+        if self._to_next:
+            return 0
+        self._add_segment()
+        self._to_next = self._hop
+        return 1
 
     def _write_samples(self, block: NDArray[np.float64]) -> None:
         """Copy ``block`` (at most nperseg rows) into the circular sample buffer."""

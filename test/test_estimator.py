@@ -55,6 +55,31 @@ def test_sample_by_sample_equals_blocks_with_bad_input(paper_params):
     assert health.rate_changes == 0
 
 
+def test_any_chunking_gives_the_same_results(paper_params):
+    # Rows sample by sample (short calls) and vectorised (blocks) meet at every size.
+    stamps, force, gyro = _record(n=6000, jitter_s=2e-5, seed=8)
+    force[700, 1] = np.nan
+    stamps[2500:] += int(1e9)            # gap
+    stamps[4000:] -= int(20e9)           # backwards
+    reference = Estimator(paper_params)
+    expected = _run(reference, stamps, force, gyro, chunk=1)
+    estimator = Estimator(paper_params)
+    sizes = np.random.default_rng(1).choice([1, 2, 7, 8, 9, 40, 333, 1500], 200)
+    parts, start = [], 0
+    for size in sizes:
+        parts.append(estimator.process(stamps[start:start + size], force[start:start + size],
+                                       gyro[start:start + size]))
+        start += size
+    parts.append(estimator.flush())
+    result = Predictions.concatenate(parts)
+    np.testing.assert_array_equal(result.stamp_ns, expected.stamp_ns)
+    np.testing.assert_allclose(result.outputs, expected.outputs, rtol=0, atol=1e-9)
+    assert result.events == expected.events
+    assert estimator.health() == reference.health()
+    for channel, metrics in estimator.metrics().items():
+        assert metrics.a_w == pytest.approx(reference.metrics()[channel].a_w, rel=1e-9)
+
+
 def test_predictions_are_the_model_driven_by_the_floor_inputs(paper_params):
     # Second path: batch floor inputs and the stepper directly, on a clean record.
     fs = 400.0

@@ -8,12 +8,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.signal
 
 from npts_ros.errors import InputError, ParameterError
 from npts_ros.imu import (
     MODEL_INPUT_NAMES, FloorInputStream, GravityRemover, ImuArrays, ImuSample, PeriodEstimator,
     check_stamps, estimate_mounting, floor_inputs, imu_arrays_from_msgs, imu_sample_from_msg,
     model_inputs, mounting_rotation, remove_gravity, sample_problem)
+from npts_ros.imu import _gravity_sos
 
 G = 9.80665
 RL_BAG = Path('/work/shared/external-bags/robot_localization/test1.bag')
@@ -278,6 +280,32 @@ def test_streaming_gravity_equals_batch():
     np.testing.assert_array_equal(np.vstack([one_by_one, *blocks]), batch)
 
 
+def test_gravity_tracker_is_scipys_butterworth_with_unit_dc_gain():
+    # The closed-form design against scipy.signal.butter: the poles to rounding, and the
+    # numerator scaled so that the stored coefficients pass DC exactly (sum b == sum a).
+    for fs in np.geomspace(2.0, 5000.0, 300):
+        for cutoff in (0.01, 0.05, 0.3):
+            if cutoff >= min(0.5, fs / 2.0):
+                continue
+            sos = _gravity_sos(fs, cutoff)
+            ref = scipy.signal.butter(2, cutoff, fs=fs, output='sos')
+            np.testing.assert_allclose(sos[0, 3:], ref[0, 3:], rtol=0.0, atol=1e-15)
+            np.testing.assert_allclose(sos[0, :3], ref[0, :3], rtol=1e-5)
+            assert sos[0, :3].sum() == (1.0 + sos[0, 4]) + sos[0, 5]
+    _, h = scipy.signal.freqz_sos(_gravity_sos(1000.0, 0.05), worN=[0.0, 0.05, 1.0], fs=1000.0)
+    np.testing.assert_allclose(np.abs(h), [1.0, 1 / math.sqrt(2), (0.05 / 1.0) ** 2], rtol=1e-3)
+
+
+def test_constant_specific_force_is_removed_exactly_at_any_rate():
+    # The tracker runs on the deviation from the first sample: nothing to round.
+    for fs in (100.0, 1000.0, 2000.0):
+        forces = np.tile([0.3, -0.4, G], (int(120 * fs), 1))
+        assert not remove_gravity(forces, fs=fs).any()
+        remover = GravityRemover(fs=fs)
+        assert not remover.update(forces[:5000]).any()
+        assert not remover.update(forces[0]).any()
+
+
 def test_rate_change_keeps_the_tracked_gravity():
     amp, f_hz = 0.5, 2.0
     remover = GravityRemover(fs=200.0)
@@ -389,6 +417,37 @@ def test_streaming_period_equals_batch():
                                       getattr(report, field), err_msg=field)
     assert report.rate_changed.sum() >= 2 and set(report.kind) >= {'duplicate', 'backwards',
                                                                    'gap'}
+
+
+@pytest.mark.parametrize('period_ns', [1_000_000, 2_500_000_000])
+@pytest.mark.parametrize('window', [3, 16, 64])
+def test_update_many_in_any_chunking_equals_update(period_ns, window):
+    # The vectorised twin carries the state across blocks; 2.5 s periods take the exact
+    # integer fallback (int64 sums of squares could overflow there).
+    rng = np.random.default_rng(window)
+    dts = period_ns * (1.0 + rng.normal(0.0, 0.03, 1500))
+    events = rng.choice(len(dts), 80, replace=False)
+    dts[events[:20]] = 0.0
+    dts[events[20:40]] = -300.0 * period_ns
+    dts[events[40:]] *= rng.uniform(2.0, 20.0, 40)
+    stamps = (10 ** 18 + np.cumsum(np.round(dts))).astype(np.int64)
+    options = {'window': window, 'gap_factor': 4.0, 'rate_change_tolerance': 0.05}
+    checks = stream(stamps, **options)
+    blocks = PeriodEstimator(**options)
+    reports, start = [], 0
+    while start < len(stamps):
+        size = int(rng.integers(1, 150))
+        reports.append(blocks.update_many(stamps[start:start + size]))
+        start += size
+    for field in ('kind', 'dt_s', 'missed', 'period_s', 'jitter_s', 'rate_changed'):
+        np.testing.assert_array_equal([getattr(c, field) for c in checks],
+                                      np.concatenate([getattr(r, field) for r in reports]),
+                                      err_msg=field)
+    reference = PeriodEstimator(**options)
+    for stamp in stamps:
+        reference.update(stamp)
+    assert (blocks.period_s, blocks.jitter_s, blocks.achieved_rate_hz) == (
+        reference.period_s, reference.jitter_s, reference.achieved_rate_hz)
 
 
 def test_window_statistics_of_the_streaming_estimator():

@@ -10,8 +10,8 @@ import scipy.signal
 
 from npts_ros.errors import ParameterError
 from npts_ros.iso2631 import (
-    analog_weighting, EXPOSURE_INDEX_NOTE, health_guidance, rms_caution_zone, running_rms,
-    WbvMeter, WbvMetrics, wbv_metrics, weighted, weighting_filter, zone)
+    analog_weighting, EXPOSURE_INDEX_NOTE, health_guidance, push_meters, rms_caution_zone,
+    running_rms, WbvMeter, WbvMetrics, wbv_metrics, weighted, weighting_filter, zone)
 
 # Weighting factors x 1000 at the one-third-octave bands, as printed in ISO 2631-1:1997.
 # Typed in by hand; NOT computed by any code. Band number x: exact centre 10^(x/10) Hz.
@@ -179,6 +179,25 @@ def test_streaming_meter_equals_batch(chunking: str) -> None:
     assert meter.running_rms == pytest.approx(float(running_rms(aw, fs)[-1]), rel=1e-10)
     meter.reset()
     assert meter.samples == 0 and math.isnan(meter.metrics().a_w)
+
+
+def test_meters_pushed_together_equal_meters_pushed_apart() -> None:
+    fs = 500.0
+    x = np.random.default_rng(4).standard_normal((6000, 3)) * [1.0, 0.3, 2.0]
+    together = [WbvMeter(fs, skip_s=0.5) for _ in range(3)]
+    apart = [WbvMeter(fs, skip_s=0.5) for _ in range(3)]
+    out, start = [], 0
+    for size in (1, 5, 300, 8, 9, 2000, 3677):      # single samples queue between blocks
+        out.append(push_meters(together, x[start:start + size]))
+        start += size
+    for j, meter in enumerate(apart):
+        np.testing.assert_allclose(np.vstack(out)[:, j], meter.push(x[:, j]), rtol=1e-12,
+                                   atol=1e-15)
+        for name in ('a_w', 'mtvv', 'vdv', 'peak', 'rms', 'samples'):
+            assert getattr(together[j].metrics(), name) == pytest.approx(
+                getattr(meter.metrics(), name), rel=1e-12), name
+    with pytest.raises(ParameterError, match='same filter'):
+        push_meters([WbvMeter(fs), WbvMeter(2 * fs)], x[:100, :2])
 
 
 def test_metrics_dict_and_empty_record() -> None:

@@ -7,7 +7,7 @@ import scipy.signal
 
 from npts_ros.errors import InputError
 from npts_ros.model import frequency_response, state_space
-from npts_ros.stepper import ModelStepper, discretise
+from npts_ros.stepper import ModelStepper, discretise, discretise_modal, system_modes
 
 
 def _band_limited_noise(n, fs, *, seed=0, cutoff_hz=40.0):
@@ -154,6 +154,42 @@ def test_discretisation_matches_cont2discrete_zoh_and_foh(paper_params):
                                atol=1e-16)
     np.testing.assert_allclose(system.D + system.C @ foh.gamma_next, dd, rtol=1e-10,
                                atol=1e-14)
+
+
+@pytest.mark.parametrize('hold', ['foh', 'zoh'])
+def test_modal_discretisation_matches_cont2discrete(paper_params, hold):
+    # Through the eigen-decomposition of A instead of expm: scipy's matrices to rounding.
+    system = state_space(paper_params)
+    modes = system_modes(system)
+    abcd = (system.A, system.B, system.C, system.D)
+    for dt in (1e-4, 1 / 400, 1e-2, 0.1):
+        modal = discretise_modal(modes, dt, hold=hold)
+        ad, bd, _, dd, _ = scipy.signal.cont2discrete(abcd, dt, method=hold)
+        np.testing.assert_allclose(modal.phi, ad, rtol=0, atol=1e-13 * abs(ad).max())
+        if hold == 'zoh':
+            np.testing.assert_allclose(modal.gamma_prev, bd, rtol=0, atol=1e-13 * abs(bd).max())
+            assert not modal.gamma_next.any()
+        else:   # scipy's foh state: Bd = Gamma_prev + Phi Gamma_next, Dd = D + C Gamma_next
+            np.testing.assert_allclose(modal.gamma_prev + modal.phi @ modal.gamma_next, bd,
+                                       rtol=0, atol=1e-12 * abs(bd).max())
+            np.testing.assert_allclose(system.D + system.C @ modal.gamma_next, dd, rtol=0,
+                                       atol=1e-12 * abs(dd).max())
+
+
+def test_modal_stepper_equals_the_expm_stepper(paper_params):
+    fs = 1000.0
+    u = _band_limited_noise(20000, fs, seed=3)
+    system = state_space(paper_params)
+    expm = ModelStepper(system)
+    reference = expm.run(u, 1 / fs)
+    modal = ModelStepper(system, discretisation='modal')
+    steps = ModelStepper(system, discretisation='modal')
+    whole = np.vstack([modal.run(chunk, 1 / fs) for chunk in np.split(u, [1, 7, 20, 5000])])
+    one_by_one = np.array([steps.step(sample, 1 / fs) for sample in u[:3000]])
+    scale = np.abs(reference).max()
+    np.testing.assert_allclose(whole, reference, rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(one_by_one, reference[:3000], rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(modal.state, expm.state, rtol=1e-10, atol=1e-15)
 
 
 def test_bad_period_and_shape_are_rejected(paper_params):
