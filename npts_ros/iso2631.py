@@ -52,6 +52,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 import scipy.signal
 
+from npts_ros.checks import check_fs
 from npts_ros.errors import InputError, ParameterError
 
 #: Label every neonate figure carries: exposure indices, not a health verdict.
@@ -137,17 +138,6 @@ def _weighting_key(weighting: str) -> str:
         raise ParameterError(f"weighting must be one of 'k', 'd', 'e', 'f' (or 'Wk', ...), "
                              f'got {weighting!r}')
     return key
-
-
-def _check_fs(fs: float) -> float:
-    """Return ``fs`` as float if finite and positive (Hz), else ParameterError."""
-    try:
-        value = float(fs)
-    except (TypeError, ValueError) as err:
-        raise ParameterError(f'fs must be a sample rate in Hz, got {fs!r}') from err
-    if not math.isfinite(value) or value <= 0.0:
-        raise ParameterError(f'fs must be finite and > 0 Hz, got {fs!r}')
-    return value
 
 
 def _quadratic_roots(w: float, q: float) -> NDArray[np.complex128]:
@@ -243,7 +233,7 @@ def weighting_filter(
     :returns: the filter, its sample rate and the realised band limits.
     :raises ParameterError: if ``fs`` is too low for the weighting's other corners.
     """
-    fs = _check_fs(fs)
+    fs = check_fs(fs)
     key = _weighting_key(weighting)
     if not 0.0 < f2_limit < 1.0:
         raise ParameterError(f'f2_limit must be in (0, 1), got {f2_limit!r}')
@@ -317,7 +307,7 @@ def running_rms(a_w: ArrayLike, fs: float, *, tau_s: float = TAU_S) -> NDArray[n
     :returns: running r.m.s. at samples ``M-1 .. n-1`` (``M = round(tau fs)``); empty if
         ``n < M``.
     """
-    fs = _check_fs(fs)
+    fs = check_fs(fs)
     m = _window_samples(tau_s, fs)
     sq = np.asarray(a_w, dtype=float) ** 2
     if sq.ndim != 1:
@@ -398,7 +388,7 @@ def wbv_metrics(
     :param skip_s: settling time excluded from the figures, s.
     :returns: the figures.
     """
-    fs = _check_fs(fs)
+    fs = check_fs(fs)
     data = np.asarray(x, dtype=float)
     if data.ndim != 1:
         raise InputError(f'x must be 1-D (one channel), got shape {data.shape}')
@@ -438,7 +428,7 @@ class WbvMeter:
         :param tau_s: running r.m.s. integration time for MTVV, s.
         :param skip_s: settling time excluded from the figures, s.
         """
-        self._fs = _check_fs(fs)
+        self._fs = check_fs(fs)
         self._filter = weighting_filter(self._fs, weighting=weighting)
         self._m = _window_samples(tau_s, self._fs)
         self._skip = _skip_samples(skip_s, self._fs)

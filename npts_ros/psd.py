@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 import scipy.signal
 
+from npts_ros.checks import check_fs
 from npts_ros.errors import InputError, ParameterError
 
 #: Detrending applied to each segment before windowing (scipy's ``detrend`` vocabulary).
@@ -31,17 +32,6 @@ Window = Union[str, tuple, ArrayLike]
 
 #: Re-add the running sum when a bin drops below 1/this of the segment leaving it.
 _CANCELLATION_RATIO = 1e3
-
-
-def _check_fs(fs: float) -> float:
-    """Return ``fs`` as float if it is a finite positive sample rate in Hz, else raise."""
-    try:
-        value = float(fs)
-    except (TypeError, ValueError) as err:
-        raise ParameterError(f'fs must be a sample rate in Hz, got {fs!r}') from err
-    if not math.isfinite(value) or value <= 0.0:
-        raise ParameterError(f'fs must be finite and > 0 Hz, got {fs!r}')
-    return value
 
 
 def _check_segmenting(nperseg: int, noverlap: int | None) -> tuple[int, int]:
@@ -110,7 +100,7 @@ def welch_psd(
         non-finite values.
     :raises ParameterError: for a bad ``fs``, ``nperseg``, ``noverlap``, window or detrend.
     """
-    fs = _check_fs(fs)
+    fs = check_fs(fs)
     nperseg, noverlap = _check_segmenting(nperseg, noverlap)
     detrend = _check_detrend(detrend)
     win = _window_samples(window, nperseg)
@@ -212,7 +202,7 @@ class RollingWelch:
         :param detrend: ``'constant'``, ``'linear'`` or ``False``, per segment.
         :raises ParameterError: for any invalid option.
         """
-        self._fs = _check_fs(fs)
+        self._fs = check_fs(fs)
         self._nperseg, self._noverlap = _check_segmenting(nperseg, noverlap)
         self._detrend = _check_detrend(detrend)
         self._window = _window_samples(window, self._nperseg)
@@ -317,7 +307,7 @@ class RollingWelch:
         :param rtol: relative change tolerated without a reset.
         :returns: ``True`` if the estimator was reset.
         """
-        fs = _check_fs(fs)
+        fs = check_fs(fs)
         changed = abs(fs - self._fs) > rtol * self._fs
         self._fs = fs
         if changed:
