@@ -324,6 +324,7 @@ def test_mounting_given_and_found_from_gravity(tmp_path, road_data):
     plain = replay_offline(level, tmp_path / 'plain', plots=False)
     given = replay_offline(tilted, tmp_path / 'given', mounting=parse_mounting('90deg,0,0'),
                            plots=False)
+    assert math.degrees(given.metrics['mounting']['roll_rad']) == pytest.approx(90.0, abs=1e-9)
     found = replay_offline(tilted, tmp_path / 'found', mounting='auto', plots=False)
     wrong = replay_offline(tilted, tmp_path / 'wrong', plots=False)
     a = read_predicted_csv(tmp_path / 'plain' / 'predicted.csv')
