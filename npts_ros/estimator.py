@@ -82,7 +82,7 @@ class EstimatorConfig:
     hold: str = 'foh'
     period_window: int = 64
     gap_factor: float = 5.0
-    period_tolerance: float = 2e-3
+    period_tolerance: float = 5e-4
     warmup_samples: int = 32
     psd_nperseg: int = 1000
     psd_noverlap: int | None = None
