@@ -18,3 +18,33 @@ estimator:
       d1: 0.99       # m, CoM to foot of stretcher (Table I)
       d2: 1.04       # m, CoM to head of stretcher (Table I)
       f: 0.335       # m, forward offset of the neonate from the CoM (Table I)
+    # Node settings of `estimator` (these are the defaults; `python -m npts_ros estimator
+    # --help` lists every parameter with its unit and range).
+    input:
+      stamp_source: auto        # header | receive | auto (reception time where a stamp is 0)
+      expected_frame_id: ''     # IMU frame_id to expect ('' checks nothing)
+      batch_period_s: 0.02      # s, collect messages this long before processing (0: at once)
+    mounting:                   # sensor frame in the vehicle frame (REP 103, URDF rpy), rad
+      roll_rad: 0.0
+      pitch_rad: 0.0
+      yaw_rad: 0.0
+    output:
+      frame_id: base_link       # frame_id of npts/accel and neonate/accel
+    psd:
+      rate_hz: 1.0              # Hz, publishing rate of the psd topic
+      nperseg: 1000             # samples per segment (paper: 1000)
+      noverlap: -1              # samples, -1: nperseg // 2 (paper: 50 %)
+      segments: 8               # segments averaged
+      window: hann
+      detrend: constant         # constant | linear | none
+    metrics:
+      tau_s: 1.0                # s, ISO 2631-1 running r.m.s. (MTVV)
+      exposure_s: 28800.0       # s, daily exposure for the Annex B caution zones
+    diagnostics:
+      period_s: 1.0             # s
+    # QoS overrides (read at start-up), e.g. for a bridge that publishes reliable:
+    # qos_overrides:
+    #   /floor/imu:
+    #     subscription:
+    #       reliability: reliable
+    #       depth: 1000
