@@ -20,11 +20,15 @@ Every topic's history, depth, reliability and durability can be overridden at st
 with rclpy's QoS overriding parameters, e.g.
 ``-p qos_overrides./floor/imu.subscription.reliability:=reliable``.
 
-Falling behind: the subscription is raw (CDR bytes). Each callback takes every message that
-is waiting (up to ``input.max_batch``) with the subscription handle's ``take_message`` and
-decodes and processes them as one block, so the per-call cost of the core is shared by the
-backlog; nothing is dropped while the queue (depth) holds it. ``input.batch_period_s`` > 0
-collects messages for that long (steady clock) before processing, to save CPU at high rates.
+Blocks, not messages: the subscription is raw (CDR bytes) and its messages are taken with
+the subscription handle's ``take_message`` and decoded (numpy) and processed as one block,
+so the per-call cost of the core and of the executor is shared. With
+``input.batch_period_s`` > 0 (default 0.05 s) the subscription sits in a callback group the
+executor never runs, and a steady-clock timer takes everything waiting every period: no
+executor wake-up per message. With 0, each message's callback takes every other one waiting.
+Either way a backlog (the node fell behind) is processed in blocks of up to
+``input.max_batch``; nothing is dropped while the subscription's history (depth) holds it,
+so the depth must cover ``rate * (batch_period + longest stall)``.
 
 Model parameters (``model.K1`` ...) can be changed at run time (``ros2 param set``): the
 whole set is validated by :class:`~npts_ros.params.NptsParameters`, an invalid value is
@@ -48,6 +52,7 @@ import numpy as np
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
+from rclpy.callback_groups import CallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
@@ -142,8 +147,8 @@ def _specs() -> tuple[ParameterSpec, ...]:
     cfg, thr = _DEFAULT_CONFIG, _DEFAULT_THRESHOLDS
     model = tuple(
         ParameterSpec(f'model.{symbol}', getattr(_DEFAULT_PARAMS, symbol),
-                      f'{meaning} [{unit}]; settable at run time, the whole set is '
-                      f'validated (NptsParameters) and the model re-discretised',
+                      f'{meaning} [{unit}]; a change is validated with the whole set '
+                      f'(NptsParameters) and re-discretises the model',
                       read_only=False, range=_MODEL_RANGES[symbol])
         for symbol, (unit, meaning) in PARAMETER_INFO.items())
     pi = math.pi
@@ -156,7 +161,7 @@ def _specs() -> tuple[ParameterSpec, ...]:
                       'frame_id the IMU should report; other frames are counted and warned '
                       'about on /diagnostics, the samples are kept ("" checks nothing)',
                       read_only=False),
-        ParameterSpec('input.batch_period_s', 0.02,
+        ParameterSpec('input.batch_period_s', 0.05,
                       'collect messages this long (steady clock) before processing them as '
                       'one block [s]; 0 processes on arrival (a backlog still goes in one '
                       'block)', range=(0.0, 1.0)),
@@ -367,12 +372,13 @@ class EstimatorNode(Node):
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
                                                       copy.copy(STATE_QOS),
                                                       qos_overriding_options=overrides)
-        self._imu_sub = self.create_subscription(Imu, IMU_TOPIC, self._on_imu,
-                                                 copy.copy(IMU_QOS),
-                                                 qos_overriding_options=overrides, raw=True)
         settings = self._settings
-        if settings.batch_period_s > 0:
-            self.create_timer(settings.batch_period_s, self._process_pending,
+        polled = settings.batch_period_s > 0
+        self._imu_sub = self.create_subscription(
+            Imu, IMU_TOPIC, self._on_imu, copy.copy(IMU_QOS), qos_overriding_options=overrides,
+            raw=True, callback_group=_PolledGroup() if polled else None)
+        if polled:
+            self.create_timer(settings.batch_period_s, self._poll,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
         if settings.psd_rate_hz > 0:
             self.create_timer(1.0 / settings.psd_rate_hz, self._publish_psd)
@@ -418,7 +424,22 @@ class EstimatorNode(Node):
         """Take this message and every other one waiting; process them as one block."""
         self._pending_raw.append(raw)
         self._pending_receive.append(int(info.get('received_timestamp', 0)))
-        handle = self._imu_sub.handle
+        self._take_waiting()
+        self._process_pending()
+
+    def _poll(self) -> None:
+        """Batch timer: take what waits in the subscription queue, a block at a time."""
+        for _ in range(_POLL_BLOCKS):
+            if not self._take_waiting():
+                break
+            full = len(self._pending_raw) >= self._settings.max_batch
+            self._process_pending()
+            if not full:
+                break
+
+    def _take_waiting(self) -> int:
+        """Take waiting messages (up to ``input.max_batch`` pending); return how many."""
+        handle, taken_count = self._imu_sub.handle, 0
         with handle:
             while len(self._pending_raw) < self._settings.max_batch:
                 taken = handle.take_message(Imu, True)
@@ -426,10 +447,10 @@ class EstimatorNode(Node):
                     break
                 self._pending_raw.append(taken[0])
                 self._pending_receive.append(int(taken[1].get('received_timestamp', 0)))
-        self._last_arrival = time.monotonic()
-        if self._settings.batch_period_s <= 0 or \
-                len(self._pending_raw) >= self._settings.max_batch:
-            self._process_pending()
+                taken_count += 1
+        if self._pending_raw:
+            self._last_arrival = time.monotonic()
+        return taken_count
 
     def _process_pending(self) -> None:
         """Decode, estimate and publish the collected messages; never raise."""
@@ -559,6 +580,28 @@ class EstimatorNode(Node):
 
 
 _SPEC_NAMES = frozenset(spec.name for spec in PARAMETERS)
+# Blocks of input.max_batch one batch-timer tick may process when behind.
+_POLL_BLOCKS = 5
+
+
+class _PolledGroup(CallbackGroup):
+    """
+    A callback group the executor never runs: its subscription stays out of the wait set.
+
+    With ``input.batch_period_s`` > 0 the IMU subscription is in one, and the batch timer
+    takes its messages (``take_message``) instead: no executor wake-up per message.
+    """
+
+    def can_execute(self, entity: Any) -> bool:
+        """Never: the entity is polled."""
+        return False
+
+    def beginning_execution(self, entity: Any) -> bool:
+        """Never."""
+        return False
+
+    def ending_execution(self, entity: Any) -> None:
+        """Nothing to release."""
 
 
 def parameter_table() -> str:

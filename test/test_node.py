@@ -272,8 +272,15 @@ class Probe:
         return min(len(raw) for raw in self._raw.values())
 
     def connected(self) -> bool:
-        """Whether the estimator's four publishers are matched."""
-        return all(sub.get_publisher_count() > 0 for sub in self._subs)
+        """
+        Whether the estimator's publishers are matched both ways.
+
+        The probe seeing the writers does not mean the writers see the probe yet (anything
+        published before that is lost to it): two diagnostics received show the node's side
+        has matched the probe's readers, announced together.
+        """
+        return all(sub.get_publisher_count() > 0 for sub in self._subs) and \
+            len(self.diagnostics) >= 2
 
     def call(self, srv_type, name: str, request):
         client = self.node.create_client(srv_type, name)
@@ -492,8 +499,10 @@ def test_bad_messages_are_counted_survived_and_do_not_corrupt_later_outputs(tmp_
     deep = [arg for topic in ('/floor/imu.subscription', '/npts/accel.publisher',
                               '/neonate/accel.publisher')
             for arg in ('-p', f'qos_overrides.{topic}.depth:=5000')]
+    # On arrival (batch_period 0): the burst's backlog is taken by the message callbacks.
     node = NodeProcess(tmp_path, domain, *RELIABLE_INPUT, *deep, '-p',
-                       'input.stamp_source:=header', '-p', 'input.expected_frame_id:=imu_link')
+                       'input.stamp_source:=header', '-p', 'input.expected_frame_id:=imu_link',
+                       '-p', 'input.batch_period_s:=0.0')
     publisher = Publisher(tmp_path, domain, record, rate=0.0)   # a burst: the node falls behind
     probe = Probe(domain)
     try:
