@@ -18,7 +18,10 @@ Per-sample decisions (counted in :class:`Health`):
 * a gap longer than ``gap_factor`` periods restarts the model and the PSD at the sample
   after the gap (``gap``): the motion in the gap is unknown, so it is not bridged;
 * the period in use follows the robust stamp period (:class:`~npts_ros.imu.PeriodEstimator`)
-  but changes only when the estimate moves by more than ``period_tolerance``; a change
+  but changes only when the estimate moves by more than ``period_tolerance`` or, when the
+  stamps jitter, by more than four standard errors of the estimate itself
+  (``4 jitter / (window period)``: the mean of ``window`` jittered stamp differences errs by
+  ``jitter / window``), so stamp jitter never re-discretises the model; a change
   re-discretises the model with no jump in its state, re-designs the gravity tracker, and
   (beyond 1 %) restarts the PSD and starts new ISO meters (metrics are combined over them).
 
@@ -275,7 +278,7 @@ class Estimator:
                 stamp = int(stamps[i])
                 check = self._periods.update(stamp)
                 self._admit(batch, i, stamp, check.kind, check.dt_s, check.missed,
-                            check.period_s)
+                            check.period_s, check.jitter_s)
         else:
             self._process_block(batch)
         result = batch.finish()
@@ -288,7 +291,7 @@ class Estimator:
         events: list[str] = []
         if not self._warm():
             return _empty_predictions()
-        held = self._release_pending(events, self._periods.period_s)
+        held = self._release_pending(events, self._periods.period_s, self._periods.jitter_s)
         return dataclasses.replace(held, events=tuple(events)) if events else held
 
     # --- results ------------------------------------------------------------------------
@@ -369,7 +372,7 @@ class Estimator:
         """Admit a block's samples given their stamp checks; ordinary runs at once."""
         kinds = report.kind
         period = report.period_s
-        tolerance = self._config.period_tolerance
+        tolerance = self._tolerance(report.jitter_s, period)
         events = np.flatnonzero(kinds != 'ok').tolist() + [len(rows)]
         k = 0
         for event in events:
@@ -378,7 +381,8 @@ class Estimator:
                     self._admit_row(batch, rows, stamps, report, k)
                     k += 1
                     continue
-                leaves = np.abs(period[k:event] / self._period_in_use - 1.0) > tolerance
+                leaves = (np.abs(period[k:event] / self._period_in_use - 1.0)
+                          > tolerance[k:event])
                 stop = k + int(np.argmax(leaves)) if leaves.any() else event
                 self._counts['missed'] += int(report.missed[k:stop].sum())
                 batch.run.append(rows[k:stop])
@@ -393,14 +397,15 @@ class Estimator:
     def _admit_row(self, batch: _Batch, rows: NDArray[np.intp], stamps: NDArray[np.int64],
                    report: StampReport, k: int) -> None:
         self._admit(batch, int(rows[k]), int(stamps[k]), str(report.kind[k]),
-                    float(report.dt_s[k]), int(report.missed[k]), float(report.period_s[k]))
+                    float(report.dt_s[k]), int(report.missed[k]), float(report.period_s[k]),
+                    float(report.jitter_s[k]))
 
     def _admit(self, batch: _Batch, i: int, stamp: int, kind: str, dt_s: float, missed: int,
-               estimate: float) -> None:
+               estimate: float, jitter: float) -> None:
         """
         One sample with a good stamp: the per-sample decisions of the module docstring.
 
-        ``estimate`` is the stamp period estimate after this stamp.
+        ``estimate`` and ``jitter`` are the stamp period and jitter estimates after this stamp.
         """
         if kind == 'duplicate':
             self._counts['duplicate'] += 1
@@ -410,26 +415,38 @@ class Estimator:
             batch.flush()
             self._counts[kind] += 1
             batch.events.append(_event_text(kind, stamp, dt_s))
-            batch.parts.append(self._restart(keep_periods=kind == 'gap', estimate=estimate))
+            batch.parts.append(self._restart(keep_periods=kind == 'gap', estimate=estimate,
+                                             jitter=jitter))
             if kind == 'backwards':
-                self._periods.update(stamp)     # the first stamp of the new run
-                estimate = self._periods.period_s
+                check = self._periods.update(stamp)     # the first stamp of the new run
+                estimate, jitter = check.period_s, check.jitter_s
         if math.isnan(self._period_in_use) or self._pending:
             self._pending.append((stamp, batch.forces[i], batch.rates[i]))
             if math.isfinite(estimate) and len(self._pending) >= self._config.warmup_samples:
-                batch.parts.append(self._release_pending(batch.events, estimate))
+                batch.parts.append(self._release_pending(batch.events, estimate, jitter))
             return
-        if abs(estimate / self._period_in_use - 1.0) > self._config.period_tolerance:
+        if abs(estimate / self._period_in_use - 1.0) > self._tolerance(jitter, estimate):
             batch.flush()
             _note(batch.events, self._adopt_period(estimate))
         batch.run.append(i)
 
-    def _release_pending(self, events: list[str], estimate: float) -> Predictions:
+    def _tolerance(self, jitter_s: ArrayLike, period_s: ArrayLike) -> NDArray[np.float64]:
+        """
+        Relative period move that counts (per sample): the configured tolerance, or four
+        standard errors of the window's period estimate where the stamps jitter more.
+        """
+        window_error = np.nan_to_num(np.asarray(jitter_s, dtype=float)) / (
+            self._config.period_window * np.asarray(period_s, dtype=float))
+        return np.maximum(self._config.period_tolerance, 4.0 * window_error)
+
+    def _release_pending(self, events: list[str], estimate: float,
+                         jitter: float) -> Predictions:
         """Process the samples held in warm-up, at the period ``estimate`` (s)."""
         if not self._pending:
             return _empty_predictions()
         if (math.isnan(self._period_in_use)
-                or abs(estimate / self._period_in_use - 1.0) > self._config.period_tolerance):
+                or abs(estimate / self._period_in_use - 1.0)
+                > self._tolerance(jitter, estimate)):
             _note(events, self._adopt_period(estimate))
         stamps = np.array([p[0] for p in self._pending], dtype=np.int64)
         forces = np.array([p[1] for p in self._pending])
@@ -437,11 +454,11 @@ class Estimator:
         self._pending.clear()
         return self._run(stamps, forces, rates)
 
-    def _restart(self, *, keep_periods: bool, estimate: float) -> Predictions:
+    def _restart(self, *, keep_periods: bool, estimate: float, jitter: float) -> Predictions:
         """Start a new run: process what warm-up holds, then forget model and PSD history."""
         held: Predictions = _empty_predictions()
         if self._pending and math.isfinite(estimate):
-            held = self._release_pending([], estimate)
+            held = self._release_pending([], estimate, jitter)
         self._pending.clear()
         self._stepper.reset()
         if self._psd is not None:
