@@ -65,15 +65,14 @@ def _floor_record(n: int, fs: float, *, seed: int, start_ns: int = START_NS) -> 
                             0.03 * np.sin(2 * np.pi * 3.1 * t) + 0.003 * rng.standard_normal(n),
                             0.002 * rng.standard_normal(n)])
     return {'stamp_ns': start_ns + np.arange(n, dtype=np.int64) * int(round(1e9 / fs)),
-            'accel': accel, 'gyro': gyro, 'frame_id': np.array(['imu_link'] * n),
+            'accel': accel, 'gyro': gyro, 'frame_id': np.full(n, 'imu_link', dtype='<U32'),
             'orientation_covariance0': np.zeros(n), 'segments': np.array([n])}
 
 
-def _offline(record: dict, *, params=None, stamps=None) -> Estimator:
+def _offline(record: dict) -> Estimator:
     """The offline core with the params file's model, fed the whole record at once."""
-    estimator = Estimator(params or load_parameters(CONFIG), EstimatorConfig())
-    estimator.process(record['stamp_ns'] if stamps is None else stamps, record['accel'],
-                      record['gyro'])
+    estimator = Estimator(load_parameters(CONFIG), EstimatorConfig())
+    estimator.process(record['stamp_ns'], record['accel'], record['gyro'])
     return estimator
 
 
@@ -355,7 +354,7 @@ def test_declared_defaults_give_the_core_defaults_and_the_params_file_agrees():
     for name, value in from_file.items():
         if name in defaults and not name.startswith('model.'):
             assert value == defaults[name], name
-    assert settings.params == load_parameters(CONFIG).replace(**{})  # same paper model
+    assert settings.params == load_parameters(CONFIG)     # the paper's model
 
 
 def test_invalid_settings_are_refused_with_the_name():
@@ -563,9 +562,10 @@ def test_parameter_set_is_validated_and_re_discretises_without_restart(tmp_path)
 
         publisher.go(0)
         _wait(lambda: _received(probe, 1000), 'the first 1000 predictions', log=node)
-        result = probe.set_parameter(Parameter('model.k', value=12000.0))
+        # An integer, as `ros2 param set /estimator model.k 12000` sends it, is fine too.
+        result = probe.set_parameter(Parameter('model.k', value=12000))
         assert result.successful, result.reason
-        assert probe.get_parameter('model.k') == 12000.0
+        assert probe.get_parameter('model.k') == 12000
         # Raised ERROR thresholds turn the neonate's ERROR (above the caution zone) to WARN.
         for name, value in (('diagnostics.a_w_error', 100.0), ('diagnostics.vdv_error', 1e3)):
             result = probe.set_parameter(Parameter(name, value=value))
