@@ -150,3 +150,20 @@ def test_new_parameters_take_effect_without_a_restart(paper_params):
     assert estimator.params.k == 4000.0
     result = estimator.process(stamps[2000:], force[2000:], gyro[2000:])
     assert len(result) == 1000 and np.all(np.isfinite(result.outputs))
+
+
+@pytest.mark.parametrize('chunk', [1, 7, 100, 1000, 20000])
+def test_rate_change_inside_one_block_equals_sample_by_sample(paper_params, chunk):
+    # 1 kHz then 500 Hz, jittered: one call with everything must adopt the new rate at the
+    # same sample as the sample-by-sample path.
+    a = _record(n=6000, fs=1000.0, seed=8, jitter_s=2e-5)
+    b = _record(n=4000, fs=500.0, seed=9, jitter_s=2e-5, start_s=1.7e9 + 6.0 + 2e-3)
+    stamps, force, gyro = (np.concatenate([x, y]) for x, y in zip(a, b))
+    reference = Estimator(paper_params)
+    one = _run(reference, stamps, force, gyro, chunk=1)
+    estimator = Estimator(paper_params)
+    result = _run(estimator, stamps, force, gyro, chunk=chunk)
+    np.testing.assert_array_equal(result.stamp_ns, one.stamp_ns)
+    np.testing.assert_allclose(result.outputs, one.outputs, rtol=0, atol=1e-9)
+    assert estimator.health().rate_changes == reference.health().rate_changes == 1
+    assert estimator.health().rate_hz == pytest.approx(500.0, rel=1e-3)
