@@ -18,7 +18,8 @@ from npts_ros.imu import (
 from npts_ros.imu import _gravity_sos
 
 G = 9.80665
-RL_BAG = Path('/work/shared/external-bags/robot_localization/test1.bag')
+RL_BAG = (Path(__file__).resolve().parents[2] / 'shared' / 'external-bags'
+          / 'robot_localization' / 'test1.bag')
 
 
 def fake_imu(*, sec=1_700_000_000, nanosec=123_456_789, frame_id='imu_link',
