@@ -55,6 +55,7 @@ import rclpy
 from rclpy.callback_groups import CallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.executors import ExternalShutdownException
 import rclpy.logging
 from rclpy.node import Node
@@ -646,6 +647,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except _rclpy.RCLError:
+        # SIGINT/SIGTERM can shut the context down while the executor builds its wait set;
+        # rclpy then raises RCLError instead of ExternalShutdownException. That is still a
+        # requested shutdown; anything else is a real error.
+        if rclpy.ok():
+            raise
     except (ParameterError, InvalidParameterTypeException,
             InvalidParameterValueException) as err:
         print(f'npts_ros estimator: error: {err}', file=sys.stderr)

@@ -128,6 +128,10 @@ def run(args: argparse.Namespace) -> int:
                 player.play_once()
                 if not args.loop:
                     break
+            # Reliable subscribers may still be owed the last messages: let them arrive
+            # before the publishers go away with the process.
+            for publisher in publishers.values():
+                publisher.wait_for_all_acked(Duration(seconds=2.0))
         except (KeyboardInterrupt, ExternalShutdownException):
             interrupted = True
         finally:
