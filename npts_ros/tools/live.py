@@ -114,7 +114,8 @@ def run(args: argparse.Namespace) -> int:
                           for t in plan}
             clock = (node.create_publisher(_clock_class(), '/clock', CLOCK_QOS)
                      if args.clock_hz > 0 else None)
-            _wait_for_subscribers(node, args.wait_for, args.wait_timeout)
+            _wait_for_subscribers(node, args.wait_for, args.wait_timeout,
+                                  list(publishers.values()))
             if args.delay > 0:
                 time.sleep(args.delay)
             names = ', '.join(f'{t.stored}' + (f' as {t.published}' if t.published != t.stored
@@ -259,11 +260,22 @@ def _clock_class() -> type:
     return cls
 
 
-def _wait_for_subscribers(node: Node, topics: Sequence[str], timeout_s: float) -> None:
-    """Block until every topic has a subscriber, or raise after ``timeout_s``."""
+def _wait_for_subscribers(node: Node, topics: Sequence[str], timeout_s: float,
+                          publishers: Sequence[Publisher] = ()) -> None:
+    """
+    Block until every topic has a subscriber, or raise after ``timeout_s``.
+
+    For a topic this node publishes, the subscriber must also be matched by our own
+    publisher (DDS discovery is not symmetric: the graph can show a subscriber before our
+    writer has matched it, and a best-effort message sent then is lost).
+    """
     deadline = time.monotonic() + timeout_s
+    ours = {p.topic_name: p for p in publishers}
     for topic in topics:
-        while not node.count_subscribers(topic):
+        name = topic if topic.startswith('/') else '/' + topic
+        publisher = ours.get(name)
+        while not (node.count_subscribers(topic) and
+                   (publisher is None or publisher.get_subscription_count())):
             if time.monotonic() > deadline:
                 raise BagError(f'no subscriber on {topic} after {timeout_s:g} s '
                                '(is the estimator running on this ROS_DOMAIN_ID?)')
