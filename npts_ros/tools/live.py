@@ -94,6 +94,10 @@ class PlannedTopic:
     msg_class: type
 
 
+#: Time given to the middleware to deliver the last messages before the node goes, s.
+_LINGER_S = 0.5
+
+
 def run(args: argparse.Namespace) -> int:
     """Publish ``args.bag`` (options of :func:`npts_ros.tools.replay.add_arguments`)."""
     if not (math.isfinite(args.rate) and args.rate > 0):
@@ -129,10 +133,13 @@ def run(args: argparse.Namespace) -> int:
                 player.play_once()
                 if not args.loop:
                     break
-            # Reliable subscribers may still be owed the last messages: let them arrive
-            # before the publishers go away with the process.
+            # Subscribers may still be owed the last messages: reliable ones are waited for
+            # (acknowledgements), best-effort ones have none, and the middleware sends
+            # asynchronously, so linger a moment before the publishers go away with the
+            # process (without it the last best-effort message was sometimes lost).
             for publisher in publishers.values():
                 publisher.wait_for_all_acked(Duration(seconds=2.0))
+            time.sleep(_LINGER_S)
         except (KeyboardInterrupt, ExternalShutdownException):
             interrupted = True
         finally:
