@@ -78,8 +78,7 @@ def _live(bag: Path, *, rate: float, env: dict[str, str]) -> int:
     """Node + live replay + listener; print what the node published."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
-    from geometry_msgs.msg import AccelStamped
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    import rclpy.executors
     from std_msgs.msg import Float64MultiArray
 
     from npts_ros.messages import psd_from_message, status_values
@@ -91,21 +90,12 @@ def _live(bag: Path, *, rate: float, env: dict[str, str]) -> int:
     node = subprocess.Popen(node_cmd, env=env)
     rclpy.init()
     listener = rclpy.create_node('npts_demo_listener')
-    seen = {'neonate': 0, 'npts': 0}
     latest: dict[str, object] = {}
-    reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-
-    def count(key: str):
-        return lambda msg: seen.__setitem__(key, seen[key] + 1)
 
     def diagnostics(msg: DiagnosticArray) -> None:
         for status in msg.status:
             latest[status.name.split(': ', 1)[-1]] = (status.message, status_values(status))
 
-    # raw: counting needs no deserialisation, so the listener keeps up on two busy cores
-    listener.create_subscription(AccelStamped, 'neonate/accel', count('neonate'), reliable,
-                                 raw=True)
-    listener.create_subscription(AccelStamped, 'npts/accel', count('npts'), reliable, raw=True)
     listener.create_subscription(Float64MultiArray, 'psd',
                                  lambda msg: latest.__setitem__('psd', msg), 10)
     listener.create_subscription(DiagnosticArray, '/diagnostics', diagnostics, 10)
@@ -113,8 +103,10 @@ def _live(bag: Path, *, rate: float, env: dict[str, str]) -> int:
                            '--topics', '/floor/imu', '--wait-for', 'floor/imu']
     print('== live: ' + ' '.join(['python -m npts_ros'] + replay_cmd[3:]))
     replay = subprocess.Popen(replay_cmd, env=env)
-    from rclpy.experimental import EventsExecutor
-    executor = EventsExecutor()   # fast enough for ~3 k predictions/s on a busy machine
+    # The listener reads only the low-rate topics (PSD, diagnostics): counting 3 k
+    # predictions/s in Python would take a core from the node on a 2-core machine. The node
+    # logs its own counts when it stops.
+    executor = rclpy.executors.SingleThreadedExecutor()
     executor.add_node(listener)
     try:
         while replay.poll() is None and node.poll() is None:
@@ -133,11 +125,8 @@ def _live(bag: Path, *, rate: float, env: dict[str, str]) -> int:
         listener.destroy_node()
         rclpy.try_shutdown()
 
-    health = latest.get('input', ('', {}))[1]
-    print(f'\nlive results: the estimator took {health.get("received", "?")} floor/imu '
-          f'messages and published {health.get("used", "?")} predictions; the listener '
-          f'received {seen["npts"]} npts/accel and {seen["neonate"]} neonate/accel; '
-          f'estimator exit status {node_code}')
+    print(f'\nlive results (estimator exit status {node_code}; its counts are in the last '
+          '[INFO] line above), from the latest /diagnostics:')
     for channel in ('floor', 'npts', 'neonate'):
         message, _ = latest.get(f'{channel} vibration', ('no diagnostics received', {}))
         print(f'  {channel:8s} {message}')
@@ -147,4 +136,4 @@ def _live(bag: Path, *, rate: float, env: dict[str, str]) -> int:
                           if math.isfinite(snapshot.peak_hz(name)))
         print(f'  rolling PSD peaks above 0.5 Hz ({snapshot.segments} x {snapshot.nperseg}-point '
               f'Hann segments at {snapshot.fs_hz:.1f} Hz): {peaks}')
-    return 0 if node_code == 0 and seen['neonate'] else 1
+    return 0 if node_code == 0 and 'neonate vibration' in latest else 1
