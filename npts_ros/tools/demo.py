@@ -3,7 +3,7 @@
 
 1. Live: the estimator node starts as a user starts it (``python -m npts_ros estimator``
    with ``config/npts_pitch.yaml`` and ``use_sim_time``), ``replay --live`` publishes the
-   sample bag with ``/clock``, and a listener counts the predictions and reads the node's
+   sample bag with ``/clock``, and a listener reads the node's
    ``/diagnostics`` and ``psd`` topics; the node is then stopped with SIGINT.
 2. Offline: ``replay`` writes the report folder (CSV, metrics.json, bag, plots).
 
