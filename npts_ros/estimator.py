@@ -44,6 +44,7 @@ from npts_ros.iso2631 import WbvMeter, WbvMetrics, health_guidance, push_meters
 from npts_ros.model import OUTPUT_NAMES, state_space
 from npts_ros.params import NptsParameters
 from npts_ros.psd import RollingWelch
+from npts_ros.quality import count_clipped
 from npts_ros.stepper import ModelStepper
 
 #: Channels of the rolling PSD, with units of the density.
@@ -265,8 +266,8 @@ class Estimator:
             raise InputError(f'stamp_ns, specific_force and angular_velocity have '
                              f'{len(stamps)}, {len(forces)} and {len(rates)} rows')
         if self._config.full_scale_m_s2 is not None:
-            limit = self._config.full_scale_m_s2 * (1.0 - 1e-6)
-            self._counts['clipped'] += int(np.sum(np.any(np.abs(forces) >= limit, axis=1)))
+            self._counts['clipped'] += count_clipped(forces, self._config.full_scale_m_s2,
+                                                     rtol=1e-6, axis=1)
         self._counts['received'] += len(stamps)
         batch = _Batch(self, stamps, forces, rates)
         if len(stamps) <= _SAMPLEWISE_ROWS:

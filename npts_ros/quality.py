@@ -92,7 +92,8 @@ def sample_rate_stats(stamps_s: ArrayLike, *, gap_factor: float = 1.5) -> Sample
     )
 
 
-def count_clipped(x: ArrayLike, full_scale: float, *, rtol: float = 1e-3) -> int:
+def count_clipped(x: ArrayLike, full_scale: float, *, rtol: float = 1e-3,
+                  axis: int | None = None) -> int:
     """
     Samples at or beyond the sensor's full scale: ``|x| >= full_scale * (1 - rtol)``.
 
@@ -100,14 +101,16 @@ def count_clipped(x: ArrayLike, full_scale: float, *, rtol: float = 1e-3) -> int
     :param full_scale: the sensor's full-scale magnitude in that unit (e.g. 16 g =
         156.9 m/s^2), > 0.
     :param rtol: relative margin below full scale that still counts as clipped.
-    :returns: number of clipped samples (over all channels).
+    :param axis: ``None`` counts every clipped value; an axis counts the samples with any
+        clipped component along it (e.g. ``axis=1`` for (n, 3) IMU rows).
+    :returns: number of clipped values or samples.
     """
     if not math.isfinite(full_scale) or full_scale <= 0.0:
         raise ParameterError(f'full_scale must be finite and > 0, got {full_scale!r}')
     if not 0.0 <= rtol < 1.0:
         raise ParameterError(f'rtol must be in [0, 1), got {rtol!r}')
-    data = np.abs(np.asarray(x, dtype=float))
-    return int(np.count_nonzero(data >= full_scale * (1.0 - rtol)))
+    clipped = np.abs(np.asarray(x, dtype=float)) >= full_scale * (1.0 - rtol)
+    return int(np.count_nonzero(clipped if axis is None else clipped.any(axis=axis)))
 
 
 @dataclasses.dataclass(frozen=True)

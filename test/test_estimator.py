@@ -167,3 +167,13 @@ def test_rate_change_inside_one_block_equals_sample_by_sample(paper_params, chun
     np.testing.assert_allclose(result.outputs, one.outputs, rtol=0, atol=1e-9)
     assert estimator.health().rate_changes == reference.health().rate_changes == 1
     assert estimator.health().rate_hz == pytest.approx(500.0, rel=1e-3)
+
+
+def test_clipped_samples_are_counted_and_kept(paper_params):
+    stamps, force, gyro = _record(n=2000, seed=10)
+    force[[100, 700], 2] = 16 * G                   # a 16 g sensor at full scale
+    force[700, 0] = -16 * G                         # two axes, one sample
+    estimator = Estimator(paper_params, EstimatorConfig(full_scale_m_s2=16 * G))
+    result = _run(estimator, stamps, force, gyro, chunk=500)
+    assert estimator.health().clipped == 2
+    assert len(result) == len(stamps)

@@ -67,6 +67,9 @@ def test_clipping_count_at_full_scale() -> None:
     x[4, 1] = full_scale * 0.99           # not clipped
     assert count_clipped(x, full_scale) == 6
     assert count_clipped(x, full_scale, rtol=0.0) == 5
+    x[5, 2] = full_scale                  # a second clipped axis in the same sample
+    assert count_clipped(x, full_scale) == 7
+    assert count_clipped(x, full_scale, axis=1) == 6     # samples, not values
     with pytest.raises(ParameterError, match='full_scale'):
         count_clipped(x, 0.0)
 
