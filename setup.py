@@ -44,7 +44,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'estimator = npts_ros.node:main',
+            'estimator = npts_ros.node.estimator_node:main',
             'replay = npts_ros.cli:replay_main',
             'synth = npts_ros.cli:synth_main',
             'modes = npts_ros.cli:modes_main',

@@ -86,7 +86,7 @@ def core_memory(samples: int, fs: float, out: str) -> None:
     import psutil
 
     from npts_ros.estimator import Estimator
-    from npts_ros.params import PAPER_PARAMETERS
+    from npts_ros.physics.params import PAPER_PARAMETERS
 
     process = psutil.Process()
     rng = np.random.default_rng(0)

@@ -19,7 +19,8 @@ from npts_ros.errors import NptsError
 #: tool name -> (module, one-line help)
 TOOLS: dict[str, tuple[str, str]] = {
     'modes': ('npts_ros.tools.modes', 'modal analysis of the NPTS model (Eq. 31)'),
-    'estimator': ('npts_ros.node', 'the live estimator node (same as ros2 run npts_ros estimator)'),
+    'estimator': ('npts_ros.node.estimator_node',
+                  'the live estimator node (same as ros2 run npts_ros estimator)'),
     'replay': ('npts_ros.tools.replay', 'replay a bag offline (report) or live (publish)'),
     'synth': ('npts_ros.tools.synth', 'synthesise a road bag (ISO 8608 road, half-car, IMU)'),
     'fit': ('npts_ros.tools.fit', 'fit stiffness and damping to measured PSDs'),

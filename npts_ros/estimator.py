@@ -40,12 +40,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from npts_ros.errors import InputError, ParameterError
 from npts_ros.imu import GRAVITY_CUTOFF_HZ, FloorInputStream, PeriodEstimator, StampReport
-from npts_ros.iso2631 import WbvMeter, WbvMetrics, health_guidance, push_meters
-from npts_ros.model import OUTPUT_NAMES, state_space
-from npts_ros.params import NptsParameters
-from npts_ros.psd import RollingWelch
-from npts_ros.quality import count_clipped
-from npts_ros.stepper import ModelStepper
+from npts_ros.vibration import WbvMeter, WbvMetrics, health_guidance, push_meters
+from npts_ros.physics.model import OUTPUT_NAMES, state_space
+from npts_ros.physics.params import NptsParameters
+from npts_ros.vibration.psd import RollingWelch
+from npts_ros.imu.guards import count_clipped
+from npts_ros.physics.stepper import ModelStepper
 
 #: Channels of the rolling PSD, with units of the density.
 PSD_CHANNELS = ('floor_z_acc', 'npts_z_acc', 'neonate_z_acc', 'npts_pitch_acc')
@@ -550,7 +550,7 @@ def combine_metrics(parts: list[WbvMetrics]) -> WbvMetrics:
 
 
 def output_index(name: str) -> int:
-    """Column of a model output by name (:data:`npts_ros.model.OUTPUT_NAMES`)."""
+    """Column of a model output by name (:data:`npts_ros.physics.model.OUTPUT_NAMES`)."""
     return OUTPUT_NAMES.index(name)
 
 

@@ -7,10 +7,10 @@ curves" (Sec. V) and names automatic optimisation as future work. This module do
 log-PSD least squares (:func:`scipy.optimize.least_squares`) over a band.
 
 Prediction, not simulation. For a linear model ``Y(f) = H(f) U(f)`` driven by the floor
-(inputs :data:`npts_ros.model.INPUT_NAMES`), the output spectral matrix is
+(inputs :data:`npts_ros.physics.model.INPUT_NAMES`), the output spectral matrix is
 ``S_yy = H S_uu H^H`` with ``S_uu`` the 3 x 3 cross-spectral matrix of the measured floor
 inputs. ``S_uu`` is estimated once (:func:`measured_spectra`); each evaluation of the
-objective then costs one frequency response of the model (:func:`npts_ros.model.state_space`)
+objective then costs one frequency response of the model (:func:`npts_ros.physics.model.state_space`)
 and some matrix products: no re-simulation, so a 278 s bag fits in well under a second.
 
 Welch-consistent prediction. A Welch estimate is not the spectrum at a bin but the spectrum
@@ -88,9 +88,9 @@ import scipy.signal
 from numpy.typing import ArrayLike, NDArray
 
 from npts_ros.errors import InputError, ParameterError
-from npts_ros.model import STATE_NAMES, LinearSystem, modal_analysis, state_space
-from npts_ros.params import PAPER_PARAMETERS, PARAMETER_INFO, STIFFNESS_DAMPING, NptsParameters
-from npts_ros.psd import Detrend, Window, welch_psd
+from npts_ros.physics.model import STATE_NAMES, LinearSystem, modal_analysis, state_space
+from npts_ros.physics.params import PAPER_PARAMETERS, PARAMETER_INFO, STIFFNESS_DAMPING, NptsParameters
+from npts_ros.vibration.psd import Detrend, Window, welch_psd
 
 Spectrum = Literal['auto', 'coherent']
 Loss = Literal['linear', 'soft_l1', 'huber', 'cauchy', 'arctan']
@@ -146,7 +146,7 @@ class MeasuredSpectra:
 
     Conventions: one-sided densities with :func:`scipy.signal.welch`'s scaling; matrices are
     ``E[X X^H]``: ``s_uu[i, a, b] = csd(u_b, u_a)[i]`` (3 x 3 Hermitian, inputs
-    :data:`npts_ros.model.INPUT_NAMES`), ``s_yu[i, t, j] = csd(u_j, y_t)[i]``,
+    :data:`npts_ros.physics.model.INPUT_NAMES`), ``s_yu[i, t, j] = csd(u_j, y_t)[i]``,
     ``s_yy[i, t] = welch(y_t)[i]`` with ``y_t`` the measured series of ``targets[t]``
     (:attr:`TargetInfo.measured`: the pitch target as pitch *rate*). ``fine_*`` hold the input
     matrix at ``fine_nperseg`` samples per segment for the Welch-consistent prediction.
@@ -682,7 +682,7 @@ def fit_parameters(spectra: MeasuredSpectra, *, start: NptsParameters = PAPER_PA
 
     :param spectra: from :func:`measured_spectra`.
     :param start: starting (and fixed, for the others) parameters; default the paper's.
-    :param free: parameters to fit, from :data:`npts_ros.params.STIFFNESS_DAMPING`.
+    :param free: parameters to fit, from :data:`npts_ros.physics.params.STIFFNESS_DAMPING`.
     :param targets: targets to fit (default: all in ``spectra``).
     :param band_hz: ``(f_lo, f_hi)``, Hz (see :func:`check_band`).
     :param spectrum: ``'auto'`` or ``'coherent'`` (see the module docstring).

@@ -8,7 +8,7 @@ replay tool (and anyone else, e.g. ``fit``) produces the same files:
   the time column is written exactly from integer nanoseconds), :func:`read_predicted_csv`
   reads it back;
 * :func:`record_psd` is the whole-record Welch PSD of the paper's Section IV (Hann,
-  1000-point segments, 50 % overlap, through :func:`npts_ros.psd.welch_psd`, the one PSD of
+  1000-point segments, 50 % overlap, through :func:`npts_ros.vibration.psd.welch_psd`, the one PSD of
   the package), averaged over the contiguous runs of a record so that a gap or a restart is
   never bridged; :func:`choose_nperseg` is the documented fallback for short records;
 * :func:`psd_peak_hz`, :func:`log_psd_rmse_db` (the paper's "root-mean-square error between
@@ -34,7 +34,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from npts_ros.errors import InputError, ParameterError
-from npts_ros.psd import welch_psd
+from npts_ros.vibration.psd import welch_psd
 
 #: ``predicted.csv`` header (ARCHITECTURE.md), in this order.
 CSV_COLUMNS = ('time_s', 'floor_z_acc', 'floor_x_acc', 'floor_pitch_rate', 'npts_z_acc',
@@ -247,7 +247,7 @@ def record_psd(stamp_ns: ArrayLike, x: ArrayLike, *, fs: float, nperseg: int,
     Welch PSD of a record, channels along the last axis, averaged over its contiguous runs.
 
     Each run (:func:`contiguous_runs`) at least ``nperseg`` long whose own median period is
-    within ``rate_tolerance`` of ``1/fs`` is estimated with :func:`npts_ros.psd.welch_psd`
+    within ``rate_tolerance`` of ``1/fs`` is estimated with :func:`npts_ros.vibration.psd.welch_psd`
     (Hann, 50 % overlap, constant detrend); the run PSDs are averaged weighted by their
     segment counts, which for one run is exactly ``welch_psd`` of the record.
 

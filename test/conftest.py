@@ -13,5 +13,5 @@ os.environ.setdefault('ROS_DOMAIN_ID', str(random.Random(os.getpid()).randint(10
 @pytest.fixture
 def paper_params():
     """The paper's parameters (Tables I and III)."""
-    from npts_ros.params import PAPER_PARAMETERS
+    from npts_ros.physics.params import PAPER_PARAMETERS
     return PAPER_PARAMETERS

@@ -5,10 +5,10 @@ import pytest
 
 from npts_ros.estimator import Estimator, EstimatorConfig, Predictions
 from npts_ros.imu import floor_inputs, mounting_rotation
-from npts_ros.iso2631 import wbv_metrics
-from npts_ros.model import state_space
-from npts_ros.psd import welch_psd
-from npts_ros.stepper import ModelStepper
+from npts_ros.vibration import wbv_metrics
+from npts_ros.physics.model import state_space
+from npts_ros.vibration.psd import welch_psd
+from npts_ros.physics.stepper import ModelStepper
 
 G = 9.80665
 

@@ -27,9 +27,9 @@ import scipy.signal
 from npts_ros.errors import InputError, ParameterError
 from npts_ros.fit import (SpectrumPredictor, _welch_kernels, check_band, fit_parameters,
                           measured_spectra)
-from npts_ros.model import LinearSystem, state_space
-from npts_ros.params import PAPER_PARAMETERS, STIFFNESS_DAMPING, load_parameters
-from npts_ros.stepper import ModelStepper
+from npts_ros.physics.model import LinearSystem, state_space
+from npts_ros.physics.params import PAPER_PARAMETERS, STIFFNESS_DAMPING, load_parameters
+from npts_ros.physics.stepper import ModelStepper
 
 FS = 500.0
 STIFFNESS = ('K1', 'K2', 'k')

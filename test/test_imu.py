@@ -15,7 +15,7 @@ from npts_ros.imu import (
     MODEL_INPUT_NAMES, FloorInputStream, GravityRemover, ImuArrays, ImuSample, PeriodEstimator,
     check_stamps, estimate_mounting, floor_inputs, imu_arrays_from_msgs, imu_sample_from_msg,
     model_inputs, mounting_rotation, remove_gravity, sample_problem)
-from npts_ros.imu import _gravity_sos
+from npts_ros.imu.gravity import _gravity_sos
 
 G = 9.80665
 RL_BAG = (Path(__file__).resolve().parents[2] / 'shared' / 'external-bags'
@@ -490,7 +490,7 @@ def test_model_inputs_order_and_names():
 
 
 def test_model_input_names_match_the_model():
-    model = pytest.importorskip('npts_ros.model')
+    model = pytest.importorskip('npts_ros.physics.model')
     assert MODEL_INPUT_NAMES == model.INPUT_NAMES
 
 

@@ -1,4 +1,4 @@
-"""Tests of npts_ros.iso2631 against ISO 2631-1:1997's tables and analytic tone results."""
+"""Tests of npts_ros.vibration against ISO 2631-1:1997's tables and analytic tone results."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 import scipy.signal
 
 from npts_ros.errors import ParameterError
-from npts_ros.iso2631 import (
+from npts_ros.vibration import (
     analog_weighting, EXPOSURE_INDEX_NOTE, health_guidance, push_meters, rms_caution_zone,
     running_rms, WbvMeter, WbvMetrics, wbv_metrics, weighted, weighting_filter, zone)
 

@@ -236,8 +236,8 @@ def test_live_bad_bag_and_bad_options_are_one_line(tmp_path):
 
 # --- offline equals live ------------------------------------------------------------------
 
-@pytest.mark.skipif(importlib.util.find_spec('npts_ros.node') is None,
-                    reason='npts_ros.node (the live estimator node) does not exist yet')
+@pytest.mark.skipif(importlib.util.find_spec('npts_ros.node.estimator_node') is None,
+                    reason='npts_ros.node.estimator_node (the live estimator node) does not exist yet')
 def test_offline_equals_live_through_the_estimator_node(tmp_path, listener):
     from geometry_msgs.msg import AccelStamped
 

@@ -16,11 +16,11 @@ from rclpy.serialization import deserialize_message, serialize_message  # noqa: 
 from sensor_msgs.msg import Imu  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
-from npts_ros import messages  # noqa: E402
+from npts_ros.node import messages  # noqa: E402
 from npts_ros.errors import InputError, ParameterError  # noqa: E402
 from npts_ros.estimator import Estimator, EstimatorConfig, Health, Predictions  # noqa: E402
-from npts_ros.iso2631 import WbvMetrics, health_guidance  # noqa: E402
-from npts_ros.params import PAPER_PARAMETERS  # noqa: E402
+from npts_ros.vibration import WbvMetrics, health_guidance  # noqa: E402
+from npts_ros.physics.params import PAPER_PARAMETERS  # noqa: E402
 
 NS = 1_000_000_000
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from npts_ros.model import (damping_matrix, frequency_response, mass_matrix, modal_analysis,
+from npts_ros.physics.model import (damping_matrix, frequency_response, mass_matrix, modal_analysis,
                             state_space, stiffness_matrix)
 
 PAPER_NATURAL_HZ = [7.93, 9.26, 12.41]      # paper Sec. V

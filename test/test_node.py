@@ -39,10 +39,10 @@ from rclpy.serialization import deserialize_message  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
-from npts_ros import messages  # noqa: E402
+from npts_ros.node import messages  # noqa: E402
 from npts_ros.estimator import Estimator, EstimatorConfig, Predictions  # noqa: E402
-from npts_ros.node import PARAMETERS, NodeSettings, parameter_table  # noqa: E402
-from npts_ros.params import load_parameters, read_ros_parameters  # noqa: E402
+from npts_ros.node.estimator_node import PARAMETERS, NodeSettings, parameter_table  # noqa: E402
+from npts_ros.physics.params import load_parameters, read_ros_parameters  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / 'config' / 'npts_pitch.yaml'

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from npts_ros.model import damping_matrix, mass_matrix, state_space, stiffness_matrix
-from npts_ros.nonlinear import (FloorMotion, accelerations, neonate_vertical_acc,
+from npts_ros.physics.model import damping_matrix, mass_matrix, state_space, stiffness_matrix
+from npts_ros.physics.nonlinear import (FloorMotion, accelerations, neonate_vertical_acc,
                                 simulate_nonlinear)
-from npts_ros.stepper import ModelStepper
+from npts_ros.physics.stepper import ModelStepper
 
 
 def _floor(scale):

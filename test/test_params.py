@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from npts_ros.errors import ParameterError
-from npts_ros.model import mass_matrix
-from npts_ros.params import (PAPER_PARAMETERS, NptsParameters, dump_parameters,
+from npts_ros.physics.model import mass_matrix
+from npts_ros.physics.params import (PAPER_PARAMETERS, NptsParameters, dump_parameters,
                              load_parameters, parameters_from_mapping)
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'npts_pitch.yaml'

@@ -1,4 +1,4 @@
-"""Tests of npts_ros.psd against scipy.signal.welch, Parseval and analytic tones."""
+"""Tests of npts_ros.vibration.psd against scipy.signal.welch, Parseval and analytic tones."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 import scipy.signal
 
 from npts_ros.errors import InputError, ParameterError
-from npts_ros.psd import band_rms, RollingWelch, welch_psd
+from npts_ros.vibration.psd import band_rms, RollingWelch, welch_psd
 
 
 def _rel_err(a: np.ndarray, b: np.ndarray) -> float:
@@ -198,7 +198,7 @@ def test_errors_name_what_was_wrong() -> None:
 
 
 def test_core_imports_without_ros() -> None:
-    code = ('import sys; import npts_ros.psd, npts_ros.iso2631, npts_ros.quality; '
+    code = ('import sys; import npts_ros.vibration.psd, npts_ros.vibration.wbv, npts_ros.imu; '
             'bad = [m for m in sys.modules if m.split(".")[0] in ("rclpy", "rosbags")]; '
             'sys.exit(str(bad) if bad else 0)')
     subprocess.run([sys.executable, '-c', code], check=True, timeout=60)

@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 
 from npts_ros.errors import InputError, ParameterError
-from npts_ros.quality import count_clipped, sample_rate_stats, weighting_coverage
+from npts_ros.imu.guards import count_clipped
+from npts_ros.imu.stamps import sample_rate_stats
+from npts_ros.vibration.weighting import weighting_coverage
 
 # ISO 2631-1:1997 Table 3, Wk factors at 0.5 .. 80 Hz (bands x = -3 .. 19), typed in.
 TABLE3_WK_05_80 = [0.418, 0.459, 0.477, 0.482, 0.484, 0.494, 0.531, 0.631, 0.804, 0.967,
@@ -87,7 +89,7 @@ def test_weighting_coverage_reports_realised_band() -> None:
 
 @pytest.mark.parametrize('fs', [100.0, 200.0, 250.0, 500.0, 1000.0])
 def test_below_accurate_to_the_filter_meets_the_table(fs: float) -> None:
-    from npts_ros.iso2631 import weighting_filter
+    from npts_ros.vibration import weighting_filter
     cov = weighting_coverage(fs)
     f = 10.0 ** (np.arange(-3, 20) / 10.0)
     w = np.asarray(TABLE3_WK_05_80)

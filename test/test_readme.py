@@ -12,8 +12,8 @@ README = (Path(__file__).resolve().parents[1] / 'README.md').read_text()
 
 def test_psd_subscriber_example_decodes_the_node_message(capsys):
     from npts_ros.estimator import Estimator
-    from npts_ros.messages import psd_message, psd_snapshot
-    from npts_ros.params import PAPER_PARAMETERS
+    from npts_ros.node.messages import psd_message, psd_snapshot
+    from npts_ros.physics.params import PAPER_PARAMETERS
 
     code = re.search(r'```python\n(import numpy as np\nimport rclpy.*?)```', README, re.S)
     callback = code.group(1).split('\n\nrclpy.init()')[0]   # everything but the spinning

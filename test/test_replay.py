@@ -26,9 +26,9 @@ from npts_ros.bag import BagReader
 from npts_ros.bag.writer import RELIABLE_QOS, BagWriter, imu_cdr
 from npts_ros.estimator import Estimator, EstimatorConfig
 from npts_ros.imu import STANDARD_GRAVITY_MPS2, mounting_rotation
-from npts_ros.iso2631 import EXPOSURE_INDEX_NOTE, wbv_metrics
-from npts_ros.model import STATE_NAMES, state_space
-from npts_ros.params import PAPER_PARAMETERS
+from npts_ros.vibration import EXPOSURE_INDEX_NOTE, wbv_metrics
+from npts_ros.physics.model import STATE_NAMES, state_space
+from npts_ros.physics.params import PAPER_PARAMETERS
 from npts_ros.report import CSV_COLUMNS, read_predicted_csv
 from npts_ros.tools.replay import parse_mounting, replay_offline
 

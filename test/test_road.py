@@ -1,10 +1,10 @@
-"""Tests of npts_ros.road against ISO 8608 numbers, analytic mechanics and scipy."""
+"""Tests of npts_ros.sim.road against ISO 8608 numbers, analytic mechanics and scipy."""
 
 import numpy as np
 import pytest
 from scipy import linalg, signal
 
-from npts_ros import road
+from npts_ros.sim import road
 from npts_ros.errors import InputError, ParameterError
 
 # ISO 8608:2016 class geometric means of Gd(n0), typed here from the standard (m^3).

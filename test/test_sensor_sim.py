@@ -1,4 +1,4 @@
-"""Tests of npts_ros.sensor_sim against REP 145 facts, scipy rotations and Welch PSDs."""
+"""Tests of npts_ros.sim.sensor against REP 145 facts, scipy rotations and Welch PSDs."""
 
 import numpy as np
 import pytest
@@ -6,7 +6,7 @@ from scipy import signal
 from scipy.spatial.transform import Rotation
 
 from npts_ros.errors import InputError, ParameterError
-from npts_ros.sensor_sim import gravity_in_vehicle_frame, simulate_imu
+from npts_ros.sim.sensor import gravity_in_vehicle_frame, simulate_imu
 
 G = 9.80665
 QUIET = dict(accel_noise_density=0.0, gyro_noise_density=0.0)

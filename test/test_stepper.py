@@ -6,8 +6,8 @@ import scipy.integrate
 import scipy.signal
 
 from npts_ros.errors import InputError
-from npts_ros.model import frequency_response, state_space
-from npts_ros.stepper import ModelStepper, discretise, discretise_modal, system_modes
+from npts_ros.physics.model import frequency_response, state_space
+from npts_ros.physics.stepper import ModelStepper, discretise, discretise_modal, system_modes
 
 
 def _band_limited_noise(n, fs, *, seed=0, cutoff_hz=40.0):

@@ -8,8 +8,8 @@ import pytest
 
 from npts_ros.bag.reader import BagReader
 from npts_ros.imu import remove_gravity
-from npts_ros.psd import welch_psd
-from npts_ros.synth import synthesize_recording
+from npts_ros.vibration.psd import welch_psd
+from npts_ros.sim.synth import synthesize_recording
 
 
 def test_deterministic_for_a_seed():

@@ -81,7 +81,7 @@ def _live(bag: Path, *, rate: float, env: dict[str, str]) -> int:
     import rclpy.executors
     from std_msgs.msg import Float64MultiArray
 
-    from npts_ros.messages import psd_from_message, status_values
+    from npts_ros.node.messages import psd_from_message, status_values
 
     python = [sys.executable, '-m', 'npts_ros']
     node_cmd = python + ['estimator', '--ros-args', '--params-file',

@@ -53,10 +53,10 @@ from npts_ros.bag.writer import ACCEL_STAMPED_TYPE, BagWriter, accel_stamped_cdr
 from npts_ros.errors import BagError, InputError, NptsError, ParameterError
 from npts_ros.estimator import Estimator, EstimatorConfig, Predictions
 from npts_ros.imu import GRAVITY_CUTOFF_HZ, estimate_mounting, mounting_rotation, remove_gravity
-from npts_ros.iso2631 import EXPOSURE_INDEX_NOTE, wbv_metrics, weighting_filter
-from npts_ros.model import modal_analysis
-from npts_ros.params import PAPER_PARAMETERS, PARAMETER_INFO, NptsParameters, load_parameters
-from npts_ros.quality import weighting_coverage
+from npts_ros.vibration import EXPOSURE_INDEX_NOTE, wbv_metrics, weighting_filter
+from npts_ros.physics.model import modal_analysis
+from npts_ros.physics.params import PAPER_PARAMETERS, PARAMETER_INFO, NptsParameters, load_parameters
+from npts_ros.vibration.weighting import weighting_coverage
 from npts_ros.report import (
     COMPARISON_BAND_HZ,
     CSV_COLUMNS,

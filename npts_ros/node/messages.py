@@ -1,7 +1,7 @@
 """
 ROS-side conversions of the estimator node: messages in, messages out, diagnostics.
 
-The node (:mod:`npts_ros.node`) is glue; what it converts lives here, so it can be tested
+The node (:mod:`npts_ros.node.estimator_node`) is glue; what it converts lives here, so it can be tested
 without a running graph:
 
 * raw ``sensor_msgs/msg/Imu`` messages (CDR bytes, as a raw subscription takes them) ->
@@ -29,7 +29,7 @@ PSD message layout (``psd`` topic), all float64, row-major::
     layout.dim[1]        bins: label names the header fields, window and detrend, size n
 
 One-sided density (``scipy.signal.welch(scaling='density')``), the Welch average of the last
-``segments`` segments (:class:`~npts_ros.psd.RollingWelch`).
+``segments`` segments (:class:`~npts_ros.vibration.psd.RollingWelch`).
 """
 
 from __future__ import annotations
@@ -53,7 +53,7 @@ from npts_ros.errors import InputError, ParameterError
 from npts_ros.estimator import (METRIC_CHANNELS, PSD_CHANNELS, PSD_UNITS, Estimator, Health,
                                 output_index, Predictions)
 from npts_ros.imu import imu_sample_from_msg
-from npts_ros.iso2631 import EXPOSURE_INDEX_NOTE, HealthGuidance, VDV_CAUTION_ZONE, WbvMetrics
+from npts_ros.vibration import EXPOSURE_INDEX_NOTE, HealthGuidance, VDV_CAUTION_ZONE, WbvMetrics
 
 StampSource = Literal['header', 'receive', 'auto']
 STAMP_SOURCES: tuple[str, ...] = ('header', 'receive', 'auto')
@@ -495,7 +495,7 @@ def vibration_status(name: str, channel: str, *, metrics: WbvMetrics,
 
     The level compares ``k * a_w`` and the VDV extrapolated to the exposure duration with
     the thresholds (the caution zone by default); every figure is an exposure index for a
-    neonate (:data:`~npts_ros.iso2631.EXPOSURE_INDEX_NOTE`).
+    neonate (:data:`~npts_ros.vibration.EXPOSURE_INDEX_NOTE`).
     """
     values: dict[str, object] = {
         'weighting': metrics.weighting, 'a_w': metrics.a_w, 'running_rms': running_rms,

@@ -2,7 +2,7 @@
 The live estimator node: ``ros2 run npts_ros estimator`` (or ``python -m npts_ros estimator``).
 
 Glue only (STYLE.md rule 2): parameters -> a frozen :class:`NodeSettings` -> one
-:class:`~npts_ros.estimator.Estimator`; IMU messages -> :mod:`npts_ros.messages` -> the
+:class:`~npts_ros.estimator.Estimator`; IMU messages -> :mod:`npts_ros.node.messages` -> the
 estimator -> messages -> publishers. The numbers are the offline replay's: the same
 estimator, the same IMU decoder.
 
@@ -12,7 +12,7 @@ Topics (relative names, remappable with ``--ros-args -r``):
   history of 1000 so a backlog waits in the queue instead of being overwritten;
 * ``npts/accel``, ``neonate/accel`` out, geometry_msgs/msg/AccelStamped, one per accepted
   sample, reliable keep-last 2000;
-* ``psd`` out, std_msgs/msg/Float64MultiArray (layout: :mod:`npts_ros.messages`), at
+* ``psd`` out, std_msgs/msg/Float64MultiArray (layout: :mod:`npts_ros.node.messages`), at
   ``psd.rate_hz`` when new samples arrived;
 * ``/diagnostics`` out, diagnostic_msgs/msg/DiagnosticArray, every ``diagnostics.period_s``.
 
@@ -31,7 +31,7 @@ Either way a backlog (the node fell behind) is processed in blocks of up to
 so the depth must cover ``rate * (batch_period + longest stall)``.
 
 Model parameters (``model.K1`` ...) can be changed at run time (``ros2 param set``): the
-whole set is validated by :class:`~npts_ros.params.NptsParameters`, an invalid value is
+whole set is validated by :class:`~npts_ros.physics.params.NptsParameters`, an invalid value is
 refused with the reason and the model is untouched, a valid one re-discretises the model
 from the next sample on, keeping its state.
 """
@@ -66,11 +66,11 @@ from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64MultiArray
 
-from npts_ros import messages
+from npts_ros.node import messages
 from npts_ros.errors import NptsError, ParameterError
 from npts_ros.estimator import Estimator, EstimatorConfig
 from npts_ros.imu import mounting_rotation
-from npts_ros.params import NptsParameters, PARAMETER_INFO, parameters_from_mapping
+from npts_ros.physics.params import NptsParameters, PARAMETER_INFO, parameters_from_mapping
 
 NODE_NAME = 'estimator'
 IMU_TOPIC = 'floor/imu'

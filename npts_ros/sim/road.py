@@ -19,7 +19,7 @@ about +y, so a positive pitch angle is nose DOWN (the +x axis turns towards -z).
 the body at longitudinal position x (m, forward of the sprung centre of mass) and height z
 (m, above it) moves by dz = -x theta vertically and dx = z theta longitudinally for a small
 pitch angle theta. All quantities are SI and relative to static equilibrium (gravity is
-not in the model; the sensor model :mod:`npts_ros.sensor_sim` adds it).
+not in the model; the sensor model :mod:`npts_ros.sim.sensor` adds it).
 
 Road synthesis (why it is done this way): the profile is a sum of cosines at the spatial
 frequencies n_j = j / X of a road of length X, with deterministic amplitudes

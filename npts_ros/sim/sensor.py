@@ -29,7 +29,7 @@ of the shortest sample period so that stamps stay in order.
 Left out on purpose: bias drift, scale-factor and cross-axis errors, quantisation,
 saturation and the sensor's internal low-pass filter.
 
-Example, from :mod:`npts_ros.road` floor motion::
+Example, from :mod:`npts_ros.sim.road` floor motion::
 
     imu = simulate_imu(motion.t_s, motion.linear_acceleration(), motion.angular_velocity(),
                        pitch_rad=motion.floor_pitch_rad, seed=1)

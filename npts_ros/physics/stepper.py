@@ -34,7 +34,7 @@ import scipy.signal
 from numpy.typing import ArrayLike, NDArray
 
 from npts_ros.errors import InputError
-from npts_ros.model import LinearSystem
+from npts_ros.physics.model import LinearSystem
 
 Hold = Literal['foh', 'zoh']
 InitialState = Literal['steady', 'rest']
@@ -272,7 +272,7 @@ class ModelStepper:
 
     @property
     def state(self) -> NDArray[np.float64] | None:
-        """Physical state (see :data:`npts_ros.model.STATE_NAMES`); None before any input."""
+        """Physical state (see :data:`npts_ros.physics.model.STATE_NAMES`); None before any input."""
         return None if self._state is None else self._state.copy()
 
     def set_system(self, system: LinearSystem) -> None:

@@ -36,7 +36,7 @@ import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
 if TYPE_CHECKING:   # params validates with mass_matrix, so model must not import it at run time
-    from npts_ros.params import NptsParameters
+    from npts_ros.physics.params import NptsParameters
 
 Axes = Literal['rep103', 'sae']
 

@@ -1,9 +1,9 @@
 """
 Synthetic road data: what the floor IMU (and, for ``fit``, the NPTS and manikin IMUs) record.
 
-ROS-free. The floor motion comes from :mod:`npts_ros.road` (ISO 8608 profile through a
-van-ambulance half-car), the IMU readings from :mod:`npts_ros.sensor_sim`. With
-``with_measured`` the NPTS model (:mod:`npts_ros.model`, the same discretisation the node
+ROS-free. The floor motion comes from :mod:`npts_ros.sim.road` (ISO 8608 profile through a
+van-ambulance half-car), the IMU readings from :mod:`npts_ros.sim.sensor`. With
+``with_measured`` the NPTS model (:mod:`npts_ros.physics.model`, the same discretisation the node
 uses) is driven by the *true* floor motion and its outputs are read by two more simulated
 IMUs, at the stretcher's centre of mass (``npts/imu``) and at the manikin's chest
 (``neonate/imu``): ground truth for ``fit`` and for predicted-vs-measured plots.
@@ -20,13 +20,13 @@ import dataclasses
 import numpy as np
 from numpy.typing import NDArray
 
-from npts_ros.model import LinearSystem, state_space
-from npts_ros.params import NptsParameters
-from npts_ros.road import FloorMotion, SpeedEvent, synthesize_floor_motion
-from npts_ros.sensor_sim import ImuRecord, simulate_imu
-from npts_ros.stepper import ModelStepper
+from npts_ros.physics.model import LinearSystem, state_space
+from npts_ros.physics.params import NptsParameters
+from npts_ros.sim.road import FloorMotion, SpeedEvent, synthesize_floor_motion
+from npts_ros.sim.sensor import ImuRecord, simulate_imu
+from npts_ros.physics.stepper import ModelStepper
 
-_PITCH_RATE_STATE = 4      # q2' in npts_ros.model.STATE_NAMES
+_PITCH_RATE_STATE = 4      # q2' in npts_ros.physics.model.STATE_NAMES
 _REL_PITCH_STATE = 1       # w2 = q2 - theta
 
 
@@ -81,7 +81,7 @@ def synthesize_recording(*, duration_s: float, fs: float, road_class: str = 'C',
     if not with_measured:
         return RoadRecording(floor=floor, motion=motion)
 
-    from npts_ros.params import PAPER_PARAMETERS
+    from npts_ros.physics.params import PAPER_PARAMETERS
     system = state_space(params or PAPER_PARAMETERS)
     # Extra outputs: the NPTS absolute pitch rate and its pitch relative to the floor, for
     # the gyro and the gravity tilt the measured IMUs see.

@@ -19,11 +19,11 @@ import math
 from typing import Literal, Union
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
 import scipy.signal
+from numpy.typing import ArrayLike, NDArray
 
-from npts_ros.checks import check_fs
 from npts_ros.errors import InputError, ParameterError
+from npts_ros.vibration.checks import check_fs
 
 #: Detrending applied to each segment before windowing (scipy's ``detrend`` vocabulary).
 Detrend = Literal['constant', 'linear', False]

@@ -43,7 +43,7 @@ import numpy as np
 import scipy.integrate
 from numpy.typing import NDArray
 
-from npts_ros.params import NptsParameters
+from npts_ros.physics.params import NptsParameters
 
 
 @dataclasses.dataclass(frozen=True)

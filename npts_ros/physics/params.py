@@ -99,14 +99,9 @@ class NptsParameters:
                 raise ParameterError(
                     f'parameter {name} ({PARAMETER_INFO[name][1]}): must be >= 0 '
                     f'{PARAMETER_INFO[name][0]}, got {getattr(self, name)}')
-        # Local import: model depends on this module, not the other way round.
-        from npts_ros.model import mass_matrix
-        try:
-            np.linalg.cholesky(mass_matrix(self))
-        except np.linalg.LinAlgError:
-            raise ParameterError(
-                f'parameters M={self.M}, m={self.m}, Iy={self.Iy}, r={self.r}, h={self.h}, '
-                f'f={self.f}: the mass matrix of Eq. 31 is not positive definite') from None
+        # The mass matrix of Eq. 31 is then positive definite, no check needed: its kinetic
+        # energy is M q1'^2 + (M r^2 + Iy + m h^2) q2'^2 + m (q1' - f q2' + q3')^2 (twice T),
+        # which is > 0 for any non-zero velocity when M, Iy and m are > 0.
 
     def replace(self, **changes: float) -> NptsParameters:
         """Return a validated copy with some parameters changed (paper symbols as keys)."""

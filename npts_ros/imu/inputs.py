@@ -1,0 +1,126 @@
+"""
+The model's inputs ``u = [z'', theta', x'']`` from vehicle-frame IMU quantities.
+
+:class:`FloorInputStream` chains mounting, gravity removal and input ordering sample by
+sample; :func:`floor_inputs` is its batch twin.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from npts_ros.errors import InputError
+from npts_ros.imu.gravity import GRAVITY_CUTOFF_HZ, GravityRemover, remove_gravity
+from npts_ros.imu.mounting import as_rotation
+from npts_ros.imu.samples import as_vectors
+
+#: The model's inputs in order (REP 103): heave acc. (m/s^2), pitch rate (rad/s), surge acc.
+MODEL_INPUT_NAMES = ('floor_z_acc', 'floor_pitch_rate', 'floor_x_acc')
+
+
+# --- model inputs ---------------------------------------------------------------------------
+
+def model_inputs(floor_accel_vehicle: ArrayLike,
+                 angular_velocity_vehicle: ArrayLike) -> NDArray[np.float64]:
+    """
+    Arrange vehicle-frame floor motion as the model's inputs, REP 103 axes.
+
+    Columns :data:`MODEL_INPUT_NAMES`: ``floor_z_acc`` (m/s^2, up +), ``floor_pitch_rate``
+    (rad/s about +y, which points left, so positive is nose down), ``floor_x_acc`` (m/s^2,
+    forward +) - the inputs ``u = [z'', theta', x'']`` of MODEL.md in REP 103.
+
+    :param floor_accel_vehicle: (3,) or (n, 3) specific force with gravity removed, m/s^2.
+    :param angular_velocity_vehicle: same shape, gyro in the vehicle frame, rad/s.
+    """
+    accel = np.asarray(floor_accel_vehicle, dtype=float)
+    rate = np.asarray(angular_velocity_vehicle, dtype=float)
+    as_vectors('floor_accel_vehicle', accel)
+    if rate.shape != accel.shape:
+        raise InputError(f'angular_velocity_vehicle has shape {rate.shape}, expected '
+                         f'{accel.shape} like floor_accel_vehicle')
+    return _arranged(accel, rate)
+
+
+def _arranged(accel: NDArray[np.float64], rate: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The columns of :func:`model_inputs`, shapes already checked."""
+    return np.concatenate((accel[..., 2:3], rate[..., 1:2], accel[..., 0:1]), axis=-1)
+
+
+class FloorInputStream:
+    """
+    Sensor-frame IMU data to model inputs, sample by sample: rotate, remove gravity, arrange.
+
+    ``u = model_inputs(GravityRemover(R f), R w)`` with ``R`` the vehicle_from_sensor
+    mounting rotation (:func:`mounting_rotation`); gravity is tracked in the vehicle frame.
+    A constant gyro bias needs no removal: it is a constant floor pitch rate, which moves
+    nothing in the model.
+
+    :param rotation: (3, 3) vehicle_from_sensor rotation.
+    :param fs: sample rate (Hz); :meth:`set_fs` when it changes.
+    :param gravity_cutoff_hz: cutoff of the gravity tracker (Hz).
+    """
+
+    def __init__(self, *, rotation: ArrayLike, fs: float,
+                 gravity_cutoff_hz: float = GRAVITY_CUTOFF_HZ) -> None:
+        """Check the rotation and design the gravity tracker."""
+        self._rotation_t = as_rotation(rotation).T
+        self._rotation_rows = self._rotation_t.T.tolist()
+        self._gravity = GravityRemover(fs=fs, cutoff_hz=gravity_cutoff_hz)
+
+    @property
+    def gravity_remover(self) -> GravityRemover:
+        """The vehicle-frame gravity tracker (for its ``gravity`` and ``fs``)."""
+        return self._gravity
+
+    def set_fs(self, fs: float) -> None:
+        """Re-design the gravity tracker for a new sample rate (Hz)."""
+        self._gravity.set_fs(fs)
+
+    def reset(self) -> None:
+        """Restart the gravity tracker on the next sample."""
+        self._gravity.reset()
+
+    def update(self, specific_force: ArrayLike,
+               angular_velocity: ArrayLike) -> NDArray[np.float64]:
+        """
+        Model inputs for one sample (3,) -> (3,) or a block (n, 3) -> (n, 3).
+
+        :param specific_force: sensor frame, m/s^2, gravity included.
+        :param angular_velocity: sensor frame, rad/s.
+        """
+        forces = np.asarray(specific_force, dtype=float)
+        rates = np.asarray(angular_velocity, dtype=float)
+        if forces.size == 3 and forces.shape == rates.shape and forces.shape[-1] == 3:
+            return self._update_one(forces, rates)     # the live path, in Python floats
+        forces = forces @ self._rotation_t
+        rates = rates @ self._rotation_t
+        if rates.shape != forces.shape:
+            raise InputError(f'angular_velocity has shape {rates.shape}, expected '
+                             f'{forces.shape} like specific_force')
+        return _arranged(self._gravity.update(forces), rates)
+
+    def _update_one(self, force: NDArray[np.float64],
+                    rate: NDArray[np.float64]) -> NDArray[np.float64]:
+        """:meth:`update` for one sample, shape (3,) or (1, 3) kept."""
+        f = force.ravel().tolist()
+        w = rate.ravel().tolist()
+        rows = self._rotation_rows
+        vehicle = [r[0] * f[0] + r[1] * f[1] + r[2] * f[2] for r in rows]
+        pitch = rows[1][0] * w[0] + rows[1][1] * w[1] + rows[1][2] * w[2]
+        accel = self._gravity.remove_one(vehicle)
+        return np.array([accel[2], pitch, accel[0]]).reshape(force.shape)
+
+
+def floor_inputs(specific_force: ArrayLike, angular_velocity: ArrayLike, *,
+                 rotation: ArrayLike, fs: float,
+                 gravity_cutoff_hz: float = GRAVITY_CUTOFF_HZ) -> NDArray[np.float64]:
+    """
+    Batch twin of :class:`FloorInputStream`: (n, 3) sensor-frame arrays to (n, 3) inputs.
+
+    Columns :data:`MODEL_INPUT_NAMES`; options as for :class:`FloorInputStream`.
+    """
+    rotation_t = as_rotation(rotation).T
+    forces = as_vectors('specific_force', specific_force) @ rotation_t
+    rates = as_vectors('angular_velocity', angular_velocity) @ rotation_t
+    return model_inputs(remove_gravity(forces, fs=fs, cutoff_hz=gravity_cutoff_hz), rates)
