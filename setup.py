@@ -16,6 +16,9 @@ setup(
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/bags', glob('bags/*.md')),
         ('share/' + package_name + '/bags/arterial_b70', glob('bags/arterial_b70/*')),
+        # What `ros2 run npts_ros <tool>` finds (lib/<package>/<executable>); kept off the
+        # PATH of a virtual environment, where the single `npts` command serves instead.
+        ('lib/' + package_name, sorted(glob('scripts/*'))),
     ],
     python_requires='>=3.10',
     install_requires=[
@@ -43,12 +46,6 @@ setup(
     description='NPTS pitch-plane vibration estimator for neonatal transport (ROS 2 Jazzy).',
     license='Apache-2.0',
     entry_points={
-        'console_scripts': [
-            'estimator = npts_ros.node.estimator_node:main',
-            'replay = npts_ros.cli:replay_main',
-            'synth = npts_ros.cli:synth_main',
-            'modes = npts_ros.cli:modes_main',
-            'fit = npts_ros.cli:fit_main',
-        ],
+        'console_scripts': ['npts = npts_ros.cli:main'],
     },
 )

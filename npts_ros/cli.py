@@ -1,5 +1,6 @@
 """
-Command-line dispatcher: ``python -m npts_ros <tool> ...`` and the console scripts.
+Command-line dispatcher: ``python -m npts_ros <tool> ...``, ``npts <tool> ...`` and the
+``ros2 run npts_ros <tool>`` launchers (``scripts/``).
 
 Each tool lives in its own module and exposes ``add_arguments(parser)`` and ``run(args)``;
 this module only wires them up and turns :class:`~npts_ros.errors.NptsError` (a user
@@ -34,7 +35,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not argv or argv[0] in ('-h', '--help') or argv[0] not in TOOLS:
         width = max(map(len, TOOLS))
         lines = [f'  {name:<{width}}  {help_}' for name, (_, help_) in TOOLS.items()]
-        text = 'usage: python -m npts_ros <tool> [options]\n\ntools:\n' + '\n'.join(lines)
+        text = ('usage: python -m npts_ros <tool> [options]   (or: npts <tool> [options])\n\n'
+                'tools:\n' + '\n'.join(lines))
         if argv and argv[0] not in ('-h', '--help'):
             print(f'npts_ros: unknown tool {argv[0]!r}\n{text}', file=sys.stderr)
             return 2
@@ -60,17 +62,3 @@ def run_tool(name: str, argv: Sequence[str]) -> int:
     except KeyboardInterrupt:
         print(f'npts_ros {name}: interrupted', file=sys.stderr)
         return 130
-
-
-def _entry(name: str):
-    def entry() -> None:
-        sys.exit(run_tool(name, sys.argv[1:]))
-    entry.__name__ = f'{name}_main'
-    entry.__doc__ = f'Console script ``{name}``: {TOOLS[name][1]}.'
-    return entry
-
-
-modes_main = _entry('modes')
-replay_main = _entry('replay')
-synth_main = _entry('synth')
-fit_main = _entry('fit')

@@ -1,51 +1,63 @@
 """
-The estimation pipeline, ROS-free: floor IMU samples in, predictions, spectra and metrics out.
+The estimation pipeline, ROS-free: raw floor IMU rows in, predictions, spectra and metrics out.
 
-One code path serves the live node (a sample, or a backlog, at a time) and the offline
-replay (a whole bag in chunks), so both give the same numbers to float rounding::
+One code path serves the live node (a message, or a backlog, at a time) and the offline
+tools (a whole bag in chunks), so both give the same numbers to float rounding::
 
-    stamps ──> PeriodEstimator ──> period in use ──────────────┐
-    specific force, gyro ──> mounting, gravity (FloorInputStream) ──> ModelStepper
-        ──> RollingWelch (floor, NPTS, neonate vertical; NPTS pitch)
-        ──> WbvMeter (ISO 2631-1 Wk: floor, NPTS, neonate vertical)
+    header stamps, reception times, specific force, gyro
+      ──> SampleGate: sample time (header | receive | auto), guards, exact duplicates
+      ──> SampleClock: long-run period, drops, gaps, rate changes, stamp restarts
+      ──> mounting (given or auto), lever arm, gravity removal (FloorInputStream)
+      ──> ModelStepper (exact FOH discretisation at the period in use)
+      ──> RollingWelch (floor, NPTS, neonate vertical; NPTS pitch)
+      ──> WbvMeter (ISO 2631-1 Wk: floor, NPTS, neonate vertical)
 
-Per-sample decisions (counted in :class:`Health`):
+Decisions per sample (all counted in :class:`Health`):
 
-* a sample with a non-finite field or a zero/negative stamp is skipped (``bad``);
-* a duplicated stamp is skipped (``duplicate``);
-* a stamp that goes backwards (a bag loop, a restarted driver) restarts the model, the
-  PSD and the stamp history (``backwards``); metrics keep accumulating;
-* a gap longer than ``gap_factor`` periods restarts the model and the PSD at the sample
-  after the gap (``gap``): the motion in the gap is unknown, so it is not bridged;
-* the period in use follows the robust stamp period (:class:`~npts_ros.imu.PeriodEstimator`)
-  but changes only when the estimate moves by more than ``period_tolerance`` or, when the
-  stamps jitter, by more than four standard errors of the estimate itself
-  (``4 jitter / (window period)``: the mean of ``window`` jittered stamp differences errs by
-  ``jitter / window``), so stamp jitter never re-discretises the model; a change
-  re-discretises the model with no jump in its state, re-designs the gravity tracker, and
-  (beyond 1 %) restarts the PSD and starts new ISO meters (metrics are combined over them).
-
-The first ``warmup_samples`` samples of a run are held until the period is known, then
-processed together; every accepted sample yields exactly one prediction.
+* refused samples (non-finite, unstamped, all-zero, clipped, implausible) and exact repeats
+  never reach the model, the PSD or the meters (:mod:`npts_ros.imu.stage`);
+* the model is stepped at the *long-run* period of the stamps (the slope of stamps against
+  sample count, :class:`~npts_ros.imu.stamps.SampleClock`), not at each stamp difference:
+  coarse clock quanta, jitter and bursts never re-discretise it; the period in use moves
+  only when the estimate moves by more than ``period_tolerance`` and four of its standard
+  errors, and a move re-discretises with no jump in the state (beyond 1 % it is a rate
+  change: PSD and ISO meters restart, metrics are combined over the parts);
+* a gap (a sample far later than the stamp line predicts) restarts the model and the PSD at
+  the sample after it: the motion in the gap is unknown, so it is not bridged;
+* a stamp that goes back (a bag loop, a restarted driver) restarts model, PSD and clock;
+* a rate change found in the stamps keeps the model state and holds the samples until the
+  new period is known;
+* until the period is known (and, with ``mounting_mode='auto'``, until
+  ``mounting_auto_s`` of data give the mounting) samples are held, then processed together;
+* a model state that is no longer finite is restarted and reported; an unexpected error in
+  one block leaves the estimator ready for the next (:class:`ProcessingError`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections import Counter
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from npts_ros.errors import InputError, ParameterError
-from npts_ros.imu import GRAVITY_CUTOFF_HZ, FloorInputStream, PeriodEstimator, StampReport
-from npts_ros.vibration import WbvMeter, WbvMetrics, health_guidance, push_meters
-from npts_ros.physics.model import OUTPUT_NAMES, state_space
+from npts_ros.errors import InputError, NptsError, ParameterError
+from npts_ros.imu.gravity import GRAVITY_CUTOFF_HZ
+from npts_ros.imu.guards import MAX_ANGULAR_VELOCITY_RAD_S, MAX_SPECIFIC_FORCE_M_S2
+from npts_ros.imu.inputs import FloorInputStream
+from npts_ros.imu.mounting import estimate_mounting, gravity_tilt_deg
+from npts_ros.imu.samples import NS_PER_S
+from npts_ros.imu.stage import GatedSamples, SampleGate
+from npts_ros.imu.stamps import SampleClock, StampReport, StampSummary
+from npts_ros.physics.model import modal_analysis, state_space
 from npts_ros.physics.params import NptsParameters
-from npts_ros.vibration.psd import RollingWelch
-from npts_ros.imu.guards import count_clipped
 from npts_ros.physics.stepper import ModelStepper
+from npts_ros.vibration.guidance import health_guidance
+from npts_ros.vibration.psd import RollingWelch
+from npts_ros.vibration.wbv import WbvMeter, WbvMetrics, combine_metrics, push_meters
+from npts_ros.vibration.weighting import weighting_filter
 
 #: Channels of the rolling PSD, with units of the density.
 PSD_CHANNELS = ('floor_z_acc', 'npts_z_acc', 'neonate_z_acc', 'npts_pitch_acc')
@@ -54,7 +66,11 @@ PSD_UNITS = ('(m/s^2)^2/Hz', '(m/s^2)^2/Hz', '(m/s^2)^2/Hz', '(rad/s^2)^2/Hz')
 METRIC_CHANNELS = ('floor', 'npts', 'neonate')
 
 _REBUILD_TOLERANCE = 0.01   # relative rate change that restarts PSD and ISO meters
-_SAMPLEWISE_ROWS = 8        # calls up to this many rows are handled sample by sample
+_IDENTITY = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+
+
+class ProcessingError(NptsError, RuntimeError):
+    """One block could not be processed; the estimator restarted and takes the next."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,13 +79,21 @@ class EstimatorConfig:
     Settings of the pipeline (the model parameters are separate: :class:`NptsParameters`).
 
     :param mounting: (3, 3) vehicle_from_sensor rotation (REP 103 vehicle frame).
+    :param mounting_mode: ``'fixed'`` (``mounting``) or ``'auto'`` (roll and pitch from the
+        gravity direction over the first ``mounting_auto_s``; the yaw of ``mounting`` kept).
+    :param mounting_auto_s: data averaged for the auto mounting, s.
+    :param imu_position_m: floor IMU position relative to the model's reference point (the
+        floor under the NPTS centre of mass), REP 103 (x forward, y left, z up), m.
+    :param tilt_warn_deg: gravity further than this from the vehicle's up axis after the
+        mounting rotation is reported (upside down or tilted), deg.
+    :param time_source: ``'header'``, ``'receive'`` or ``'auto'`` (:mod:`npts_ros.imu.stage`).
     :param gravity_cutoff_hz: cutoff of the gravity tracker, Hz.
     :param hold: input interpolation between samples, ``'foh'`` or ``'zoh'``.
-    :param period_window: stamp differences in the drifting period estimate.
-    :param gap_factor: a stamp difference above this many periods is a gap.
+    :param gap_factor: a sample later than the stamp line predicts by this many periods
+        (beyond the stamp pattern's own spread) is a gap.
     :param period_tolerance: relative move of the period estimate that changes the period in
         use (and re-discretises).
-    :param warmup_samples: samples held at the start of a run until the period is known.
+    :param warmup_samples: samples of a run before its period is trusted.
     :param psd_nperseg: PSD segment length, samples (paper: 1000).
     :param psd_noverlap: PSD overlap, samples (None: 50 %, the paper's).
     :param psd_segments: segments averaged by the rolling PSD.
@@ -77,14 +101,19 @@ class EstimatorConfig:
     :param psd_detrend: ``'constant'``, ``'linear'`` or ``False``.
     :param wbv_tau_s: running r.m.s. integration time (ISO 2631-1 6.3.1), s.
     :param exposure_s: daily exposure duration for the Annex B caution zones, s.
-    :param full_scale_m_s2: accelerometer full scale; samples at it count as clipped.
+    :param full_scale_m_s2: accelerometer full scale; samples at it are refused (clipped).
+    :param max_specific_force_m_s2: plausibility limit per component, m/s^2.
+    :param max_angular_velocity_rad_s: plausibility limit per component, rad/s.
     """
 
-    mounting: tuple[tuple[float, float, float], ...] = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0),
-                                                        (0.0, 0.0, 1.0))
+    mounting: tuple[tuple[float, float, float], ...] = _IDENTITY
+    mounting_mode: str = 'fixed'
+    mounting_auto_s: float = 2.0
+    imu_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    tilt_warn_deg: float = 10.0
+    time_source: str = 'auto'
     gravity_cutoff_hz: float = GRAVITY_CUTOFF_HZ
     hold: str = 'foh'
-    period_window: int = 64
     gap_factor: float = 5.0
     period_tolerance: float = 5e-4
     warmup_samples: int = 32
@@ -96,14 +125,25 @@ class EstimatorConfig:
     wbv_tau_s: float = 1.0
     exposure_s: float = 8 * 3600.0
     full_scale_m_s2: float | None = None
+    max_specific_force_m_s2: float = MAX_SPECIFIC_FORCE_M_S2
+    max_angular_velocity_rad_s: float = MAX_ANGULAR_VELOCITY_RAD_S
 
     def __post_init__(self) -> None:
+        """Check the settings that the pipeline's parts do not check themselves."""
         mounting = np.asarray(self.mounting, dtype=float)
         if mounting.shape != (3, 3) or not np.allclose(mounting @ mounting.T, np.eye(3),
                                                        atol=1e-6):
             raise ParameterError(f'mounting must be a (3, 3) rotation matrix, got '
                                  f'{mounting.tolist()}')
         object.__setattr__(self, 'mounting', tuple(map(tuple, mounting.tolist())))
+        object.__setattr__(self, 'imu_position_m',
+                           tuple(float(v) for v in self.imu_position_m))
+        if self.mounting_mode not in ('fixed', 'auto'):
+            raise ParameterError(f"mounting_mode must be 'fixed' or 'auto', got "
+                                 f'{self.mounting_mode!r}')
+        if self.time_source not in ('header', 'receive', 'auto'):
+            raise ParameterError(f"time_source must be 'header', 'receive' or 'auto', got "
+                                 f'{self.time_source!r}')
         if self.warmup_samples < 2:
             raise ParameterError(f'warmup_samples must be >= 2, got {self.warmup_samples}')
         if not 0.0 < self.period_tolerance < 0.5:
@@ -111,8 +151,11 @@ class EstimatorConfig:
                                  f'{self.period_tolerance}')
         if self.hold not in ('foh', 'zoh'):
             raise ParameterError(f"hold must be 'foh' or 'zoh', got {self.hold!r}")
-        if self.exposure_s <= 0:
-            raise ParameterError(f'exposure_s must be > 0 s, got {self.exposure_s}')
+        for name in ('exposure_s', 'mounting_auto_s', 'tilt_warn_deg',
+                     'max_specific_force_m_s2', 'max_angular_velocity_rad_s'):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value <= 0:
+                raise ParameterError(f'{name} must be finite and > 0, got {value}')
 
 
 @dataclasses.dataclass(frozen=True)
@@ -120,10 +163,11 @@ class Predictions:
     """
     Predictions for the accepted samples of one :meth:`Estimator.process` call.
 
-    ``stamp_ns`` (k,) header stamps the predictions belong to; ``floor`` (k, 3) model inputs
+    ``stamp_ns`` (k,) sample times the predictions belong to; ``floor`` (k, 3) model inputs
     ``[floor_z_acc m/s^2, floor_pitch_rate rad/s, floor_x_acc m/s^2]``; ``outputs`` (k, 3)
     ``[npts_z_acc m/s^2, npts_pitch_acc rad/s^2, neonate_z_acc m/s^2]``; all REP 103,
-    gravity removed. ``events`` are one-line notes of resets and rate changes.
+    gravity removed. ``events`` are one-line notes (time source, mounting, restarts, rate
+    changes).
     """
 
     stamp_ns: NDArray[np.int64]
@@ -150,14 +194,19 @@ class Predictions:
 @dataclasses.dataclass(frozen=True)
 class Health:
     """
-    Input health: counts since start and the current stamp statistics.
+    Input health since the start; every refused or lost sample is counted once, by name.
 
-    ``received`` samples given; ``used`` that produced a prediction; ``bad`` per reason
-    (field or stamp problem); ``duplicate``, ``backwards``, ``gap`` stamp events;
-    ``missed`` samples apparently dropped before gaps and late stamps; ``rate_changes``
-    changes of the period in use; ``clipped`` samples at the accelerometer full scale;
-    ``period_s``, ``rate_hz`` the period in use; ``jitter_s`` stamp jitter (std, s);
-    ``achieved_rate_hz`` samples per second received over the stamp window.
+    ``received`` rows given; ``used`` rows that produced a prediction; ``bad`` refused rows
+    per reason (:data:`npts_ros.imu.guards.REASONS`, plus ``'model state not finite'`` and
+    ``'run too short for a period'``); ``duplicate`` exact repeats dropped; ``backwards``,
+    ``gap``, ``rate_changes`` stamp events; ``missed`` samples the stamps show were dropped
+    before they reached us; ``period_s``/``rate_hz`` the period in use; ``jitter_s`` r.m.s.
+    of the stamps about their long-run line; ``stamps`` the sample clock's summary;
+    ``time_source`` the sample time in use and why; ``mounting`` how the mounting was set;
+    ``tilt_deg`` angle of gravity from the vehicle's up axis after the mounting (NaN before
+    data); ``state_restarts`` model restarts for a non-finite state; ``processing_errors``
+    blocks that failed and were skipped; ``refusal`` why the current sample rate cannot be
+    used (None when it can).
     """
 
     received: int
@@ -168,21 +217,34 @@ class Health:
     gap: int
     missed: int
     rate_changes: int
-    clipped: int
     period_s: float
     rate_hz: float
     jitter_s: float
-    achieved_rate_hz: float
+    stamps: StampSummary
+    time_source: str
+    mounting: str
+    tilt_deg: float
+    state_restarts: int
+    processing_errors: int
+    refusal: str | None = None
+
+    @property
+    def clipped(self) -> int:
+        """Samples refused at the accelerometer's full scale."""
+        return self.bad.get('clipped', 0)
 
     @property
     def skipped(self) -> int:
-        """Samples that produced no prediction (bad or duplicate)."""
+        """Rows that produced no prediction and are not held (bad or duplicate)."""
         return sum(self.bad.values()) + self.duplicate
 
     def as_dict(self) -> dict[str, object]:
         """Plain-JSON dict; NaN becomes None."""
-        out = dataclasses.asdict(self)
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        out['stamps'] = self.stamps.as_dict()
+        out['bad'] = dict(self.bad)
         out['skipped'] = self.skipped
+        out['clipped'] = self.clipped
         return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
                 for k, v in out.items()}
 
@@ -197,14 +259,20 @@ class Estimator:
 
     def __init__(self, params: NptsParameters, config: EstimatorConfig | None = None) -> None:
         """Build the pipeline; nothing runs until samples arrive."""
-        self._config = config or EstimatorConfig()
+        cfg = self._config = config or EstimatorConfig()
         self._params = params
+        self._gate = SampleGate(time_source=cfg.time_source, full_scale_m_s2=cfg.full_scale_m_s2,
+                                max_specific_force_m_s2=cfg.max_specific_force_m_s2,
+                                max_angular_velocity_rad_s=cfg.max_angular_velocity_rad_s)
+        self._clock = SampleClock(gap_factor=cfg.gap_factor, warmup_samples=cfg.warmup_samples)
         # 'modal': a refined period re-discretises in ~50 us (expm: ~100 us, ms with threads)
-        self._stepper = ModelStepper(state_space(params), hold=self._config.hold,  # type: ignore
+        self._stepper = ModelStepper(self._system(params), hold=cfg.hold,  # type: ignore[arg-type]
                                      discretisation='modal')
-        self._periods = PeriodEstimator(window=self._config.period_window,
-                                        gap_factor=self._config.gap_factor)
-        self._mounting = np.asarray(self._config.mounting)
+        self._rotation: NDArray[np.float64] | None = (
+            np.asarray(cfg.mounting) if cfg.mounting_mode == 'fixed' else None)
+        self._mounting_note = ('as configured' if cfg.mounting_mode == 'fixed'
+                               else f'auto: from the first {cfg.mounting_auto_s:g} s of data')
+        self._tilt_deg = math.nan
         self._floor_stream: FloorInputStream | None = None
         self._psd: RollingWelch | None = None
         self._meters: dict[str, WbvMeter] = {}
@@ -212,10 +280,11 @@ class Estimator:
         self._period_in_use = math.nan
         self._fs_applied = math.nan      # rate the gravity tracker, PSD and meters are set to
         self._structures_fs = math.nan   # rate the PSD and meters were built for
-        self._pending: list[tuple[int, NDArray[np.float64], NDArray[np.float64]]] = []
+        self._pending: list[GatedSamples] = []
         self._counts: Counter[str] = Counter()
-        self._bad: Counter[str] = Counter()
+        self._lost: Counter[str] = Counter()
         self._newest_stamp_ns: int | None = None
+        self._unusable: str | None = None    # why the current sample rate is refused
 
     # --- configuration ------------------------------------------------------------------
 
@@ -236,64 +305,73 @@ class Estimator:
 
     @property
     def newest_stamp_ns(self) -> int | None:
-        """Header stamp of the newest accepted sample, ns."""
+        """Sample time of the newest prediction, ns."""
         return self._newest_stamp_ns
+
+    @property
+    def rotation(self) -> NDArray[np.float64] | None:
+        """vehicle_from_sensor rotation in use (None while the auto mounting waits)."""
+        return None if self._rotation is None else self._rotation.copy()
 
     def set_parameters(self, params: NptsParameters) -> None:
         """Use new model parameters from the next sample on; the state is kept."""
-        self._stepper.set_system(state_space(params))
+        self._stepper.set_system(self._system(params))
         self._params = params
+
+    def remount(self) -> None:
+        """Find the mounting again from the next ``mounting_auto_s`` of data (auto mode)."""
+        if self._config.mounting_mode == 'auto':
+            self._rotation = None
 
     # --- processing ---------------------------------------------------------------------
 
     def process(self, stamp_ns: ArrayLike, specific_force: ArrayLike,
-                angular_velocity: ArrayLike) -> Predictions:
+                angular_velocity: ArrayLike, *,
+                receive_ns: ArrayLike | None = None) -> Predictions:
         """
-        Process samples in arrival order and return the predictions they complete.
+        Process rows in arrival order and return the predictions they complete.
 
-        Any chunking gives the same predictions, counts and metrics (to float rounding): a
-        single sample (the live path) is handled sample by sample, a block (replay, a live
-        backlog) vectorised between the stamp events, which are few.
+        Any chunking gives the same predictions, counts and metrics (to float rounding).
 
         :param stamp_ns: (n,) header stamps, integer ns.
         :param specific_force: (n, 3) accelerometer, sensor frame, m/s^2, gravity included.
         :param angular_velocity: (n, 3) gyro, sensor frame, rad/s.
+        :param receive_ns: (n,) reception times, integer ns (None: unknown; the time source
+            is then the header stamps).
+        :raises InputError: the arrays do not match in length (nothing is changed).
+        :raises ProcessingError: the block failed; it is counted, the model restarted, and
+            the next block is processed normally.
         """
-        stamps = np.atleast_1d(np.asarray(stamp_ns))
-        forces = np.asarray(specific_force, dtype=float).reshape(-1, 3)
-        rates = np.asarray(angular_velocity, dtype=float).reshape(-1, 3)
-        if not (len(stamps) == len(forces) == len(rates)):
-            raise InputError(f'stamp_ns, specific_force and angular_velocity have '
-                             f'{len(stamps)}, {len(forces)} and {len(rates)} rows')
-        if self._config.full_scale_m_s2 is not None:
-            self._counts['clipped'] += count_clipped(forces, self._config.full_scale_m_s2,
-                                                     rtol=1e-6, axis=1)
-        self._counts['received'] += len(stamps)
-        batch = _Batch(self, stamps, forces, rates)
-        if len(stamps) <= _SAMPLEWISE_ROWS:
-            for i in range(len(stamps)):
-                problem = _sample_problem(int(stamps[i]), forces[i], rates[i])
-                if problem is not None:
-                    self._bad[problem] += 1
-                    continue
-                stamp = int(stamps[i])
-                check = self._periods.update(stamp)
-                self._admit(batch, i, stamp, check.kind, check.dt_s, check.missed,
-                            check.period_s, check.jitter_s)
-        else:
-            self._process_block(batch)
-        result = batch.finish()
-        if len(result):
-            self._newest_stamp_ns = int(result.stamp_ns[-1])
-        return result
+        batch = _Batch(self)
+        try:
+            gated = self._gate.push(stamp_ns, specific_force, angular_velocity, receive_ns)
+            batch.events.extend(self._gate.take_events())
+            if len(gated):
+                self._admit(batch, gated)
+            return self._finish(batch)
+        except InputError:
+            raise
+        except Exception as err:  # noqa: BLE001 - any failure must leave us ready
+            self._recover()
+            msg = f'could not process a block of samples ({type(err).__name__}: {err}); ' \
+                'model and PSD restarted'
+            raise ProcessingError(msg) from err
 
     def flush(self) -> Predictions:
-        """Process samples still held in warm-up (at the end of a record)."""
-        events: list[str] = []
-        if not self._warm():
-            return _empty_predictions()
-        held = self._release_pending(events, self._periods.period_s, self._periods.jitter_s)
-        return dataclasses.replace(held, events=tuple(events)) if events else held
+        """Process samples still held (at the end of a record)."""
+        batch = _Batch(self)
+        gated = self._gate.flush()
+        batch.events.extend(self._gate.take_events())
+        if len(gated):
+            self._admit(batch, gated)
+        if self._pending:
+            if self._rotation is None:
+                self._find_mounting(batch.events)
+            period = self._period_in_use
+            if math.isnan(period):
+                period = self._clock.summary().period_s
+            self._release(batch, period)
+        return self._finish(batch)
 
     # --- results ------------------------------------------------------------------------
 
@@ -330,160 +408,204 @@ class Estimator:
 
     def health(self) -> Health:
         """Input health so far."""
-        c = self._counts
+        stamps = self._clock.summary()
+        bad = dict(self._gate.bad)
+        bad.update(self._lost)
+        tilt = self._tilt_deg
+        if self._floor_stream is not None and self._floor_stream.gravity_remover.gravity \
+                is not None:
+            tilt = gravity_tilt_deg(self._floor_stream.gravity_remover.gravity)
         return Health(
-            received=c['received'], used=c['used'], bad=dict(self._bad),
-            duplicate=c['duplicate'], backwards=c['backwards'], gap=c['gap'],
-            missed=c['missed'], rate_changes=c['rate_changes'], clipped=c['clipped'],
+            received=self._gate.received, used=self._counts['used'], bad=bad,
+            duplicate=self._gate.duplicate, backwards=stamps.backwards, gap=stamps.gaps,
+            missed=stamps.missed, rate_changes=stamps.rate_changes,
             period_s=self._period_in_use, rate_hz=1.0 / self._period_in_use,
-            jitter_s=self._periods.jitter_s, achieved_rate_hz=self._periods.achieved_rate_hz)
+            jitter_s=stamps.jitter_s, stamps=stamps,
+            time_source=self._gate.time_source_reason or 'deciding',
+            mounting=self._mounting_note, tilt_deg=tilt,
+            state_restarts=self._counts['state_restarts'],
+            processing_errors=self._counts['processing_errors'], refusal=self._unusable)
 
     # --- internals ----------------------------------------------------------------------
 
-    def _warm(self) -> bool:
-        return math.isfinite(self._periods.period_s)
+    def _system(self, params: NptsParameters):  # noqa: ANN202 - LinearSystem
+        return state_space(params, imu_x_m=self._config.imu_position_m[0])
 
-    def _process_block(self, batch: _Batch) -> None:
-        """
-        :meth:`process` for a block: stamps checked in one vectorised pass, and runs of
-        ordinary samples (no stamp event, warm, period within tolerance) taken at once.
-        """
-        stamps = batch.stamps.astype(np.int64, copy=False)
-        problems = _sample_problems(stamps, batch.forces, batch.rates)
-        if problems:
-            for reason in problems.values():
-                self._bad[reason] += 1
-            rows = np.setdiff1d(np.arange(len(stamps)), list(problems), assume_unique=True)
-        else:
-            rows = np.arange(len(stamps))
-        good = stamps[rows]
-        last = self._periods.last_stamp_ns
-        # A backward step resets the stamp history: update_many stops after each one.
-        steps = np.diff(good, prepend=good[:1] if last is None else last)
-        ends = [*(np.flatnonzero(steps < 0) + 1).tolist(), len(good)]
+    def _finish(self, batch: _Batch) -> Predictions:
+        result = batch.finish()
+        if len(result):
+            self._newest_stamp_ns = int(result.stamp_ns[-1])
+        return result
+
+    def _holding(self) -> bool:
+        return bool(self._pending) or math.isnan(self._period_in_use) or self._rotation is None
+
+    def _admit(self, batch: _Batch, gated: GatedSamples) -> None:
+        """Run the clock over the block; walk its ordinary stretches and its events."""
+        report = self._clock.update_many(gated.stamp_ns)
+        events = np.flatnonzero(report.kind != 'ok').tolist()
         start = 0
-        for end in ends:
-            if end > start:
-                report = self._periods.update_many(good[start:end])
-                self._walk(batch, rows[start:end], good[start:end], report)
-            start = end
+        for event in events + [len(gated)]:
+            if event > start:
+                self._admit_rows(batch, gated, report, start, event)
+            if event < len(gated):
+                self._stamp_event(batch, gated, report, event)
+                self._admit_rows(batch, gated, report, event, event + 1)
+            start = event + 1
 
-    def _walk(self, batch: _Batch, rows: NDArray[np.intp], stamps: NDArray[np.int64],
-              report: StampReport) -> None:
-        """Admit a block's samples given their stamp checks; ordinary runs at once."""
-        kinds = report.kind
+    def _admit_rows(self, batch: _Batch, gated: GatedSamples, report: StampReport,
+                    k: int, end: int) -> None:
+        """Rows ``k:end`` with ordinary stamps: held, released, or run at the period."""
         period = report.period_s
-        tolerance = self._tolerance(report.jitter_s, period)
-        events = np.flatnonzero(kinds != 'ok').tolist() + [len(rows)]
-        k = 0
-        for event in events:
-            while k < event:
-                if self._pending or math.isnan(self._period_in_use):
-                    self._admit_row(batch, rows, stamps, report, k)
-                    k += 1
-                    continue
-                leaves = (np.abs(period[k:event] / self._period_in_use - 1.0)
-                          > tolerance[k:event])
-                stop = k + int(np.argmax(leaves)) if leaves.any() else event
-                self._counts['missed'] += int(report.missed[k:stop].sum())
-                batch.run.append(rows[k:stop])
-                k = stop
-                if k < event:           # the period moved: adopt it at this sample
-                    self._admit_row(batch, rows, stamps, report, k)
-                    k += 1
-            if event < len(rows):
-                self._admit_row(batch, rows, stamps, report, event)
-                k = event + 1
+        while k < end:
+            if self._holding():
+                ready = np.isfinite(period[k:end])
+                if self._rotation is None:
+                    first = self._pending[0].stamp_ns[0] if self._pending else \
+                        gated.stamp_ns[k]
+                    ready &= (gated.stamp_ns[k:end] - first
+                              >= self._config.mounting_auto_s * NS_PER_S)
+                if not ready.any():
+                    self._pending.append(_rows(gated, k, end))
+                    return
+                j = k + int(np.argmax(ready))
+                self._pending.append(_rows(gated, k, j + 1))
+                if self._rotation is None:
+                    self._find_mounting(batch.events)
+                self._release(batch, float(period[j]))
+                k = j + 1
+                continue
+            tolerance = self._tolerance(report.rel_stderr[k:end])
+            with np.errstate(invalid='ignore'):
+                leaves = ~(np.abs(period[k:end] / self._period_in_use - 1.0) <= tolerance)
+            stop = k + int(np.argmax(leaves)) if leaves.any() else end
+            batch.run.append((gated, k, stop))
+            k = stop
+            if k < end:
+                batch.flush()
+                if math.isfinite(period[k]):
+                    _note(batch.events, self._adopt_period(float(period[k])))
+                    batch.run.append((gated, k, k + 1))
+                else:                       # the clock lost its period: hold until it is back
+                    self._pending.append(_rows(gated, k, k + 1))
+                k += 1
 
-    def _admit_row(self, batch: _Batch, rows: NDArray[np.intp], stamps: NDArray[np.int64],
-                   report: StampReport, k: int) -> None:
-        self._admit(batch, int(rows[k]), int(stamps[k]), str(report.kind[k]),
-                    float(report.dt_s[k]), int(report.missed[k]), float(report.period_s[k]),
-                    float(report.jitter_s[k]))
-
-    def _admit(self, batch: _Batch, i: int, stamp: int, kind: str, dt_s: float, missed: int,
-               estimate: float, jitter: float) -> None:
-        """
-        One sample with a good stamp: the per-sample decisions of the module docstring.
-
-        ``estimate`` and ``jitter`` are the stamp period and jitter estimates after this stamp.
-        """
-        if kind == 'duplicate':
-            self._counts['duplicate'] += 1
+    def _stamp_event(self, batch: _Batch, gated: GatedSamples, report: StampReport,
+                     i: int) -> None:
+        """A gap, a backward step or a rate change at row ``i`` (before row ``i`` is taken)."""
+        kind = str(report.kind[i])
+        stamp, dt = int(gated.stamp_ns[i]), float(report.dt_s[i])
+        batch.flush()
+        if kind == 'rate_change':
+            batch.events.append(f'sample rate change in the stamps at {stamp / NS_PER_S:.6f} s:'
+                                ' holding samples until the new period is known (model state '
+                                'kept)')
             return
-        self._counts['missed'] += missed
-        if kind in ('backwards', 'gap'):
-            batch.flush()
-            self._counts[kind] += 1
-            batch.events.append(_event_text(kind, stamp, dt_s))
-            batch.parts.append(self._restart(keep_periods=kind == 'gap', estimate=estimate,
-                                             jitter=jitter))
-            if kind == 'backwards':
-                check = self._periods.update(stamp)     # the first stamp of the new run
-                estimate, jitter = check.period_s, check.jitter_s
-        if math.isnan(self._period_in_use) or self._pending:
-            self._pending.append((stamp, batch.forces[i], batch.rates[i]))
-            if math.isfinite(estimate) and len(self._pending) >= self._config.warmup_samples:
-                batch.parts.append(self._release_pending(batch.events, estimate, jitter))
-            return
-        if abs(estimate / self._period_in_use - 1.0) > self._tolerance(jitter, estimate):
-            batch.flush()
-            _note(batch.events, self._adopt_period(estimate))
-        batch.run.append(i)
-
-    def _tolerance(self, jitter_s: ArrayLike, period_s: ArrayLike) -> NDArray[np.float64]:
-        """
-        Relative period move that counts (per sample): the configured tolerance, or four
-        standard errors of the window's period estimate where the stamps jitter more.
-        """
-        window_error = np.nan_to_num(np.asarray(jitter_s, dtype=float)) / (
-            self._config.period_window * np.asarray(period_s, dtype=float))
-        return np.maximum(self._config.period_tolerance, 4.0 * window_error)
-
-    def _release_pending(self, events: list[str], estimate: float,
-                         jitter: float) -> Predictions:
-        """Process the samples held in warm-up, at the period ``estimate`` (s)."""
-        if not self._pending:
-            return _empty_predictions()
-        if (math.isnan(self._period_in_use)
-                or abs(estimate / self._period_in_use - 1.0)
-                > self._tolerance(jitter, estimate)):
-            _note(events, self._adopt_period(estimate))
-        stamps = np.array([p[0] for p in self._pending], dtype=np.int64)
-        forces = np.array([p[1] for p in self._pending])
-        rates = np.array([p[2] for p in self._pending])
-        self._pending.clear()
-        return self._run(stamps, forces, rates)
-
-    def _restart(self, *, keep_periods: bool, estimate: float, jitter: float) -> Predictions:
-        """Start a new run: process what warm-up holds, then forget model and PSD history."""
-        held: Predictions = _empty_predictions()
-        if self._pending and math.isfinite(estimate):
-            held = self._release_pending([], estimate, jitter)
-        self._pending.clear()
+        self._release_or_drop(batch)
         self._stepper.reset()
         if self._psd is not None:
             self._psd.reset()
-        if not keep_periods:
-            self._periods.reset()
+        if self._floor_stream is not None:
+            self._floor_stream.new_run()
+        if kind == 'gap':
+            batch.events.append(f'gap of {dt:.6f} s before {stamp / NS_PER_S:.6f} s: model and'
+                                ' PSD restarted after it (not bridged)')
+        else:
+            batch.events.append(f'stamp went back {-dt:.6f} s at {stamp / NS_PER_S:.6f} s '
+                                '(bag loop or driver restart): model and PSD restarted')
+            self._gate.reset()
             self._period_in_use = math.nan
-        return held
+
+    def _release_or_drop(self, batch: _Batch) -> None:
+        """Held samples of a run that ends: run them if a period is known, else count them."""
+        if not self._pending:
+            return
+        period = self._period_in_use
+        if math.isnan(period) or self._rotation is None:
+            held = sum(len(p) for p in self._pending)
+            self._lost['run too short for a period'] += held
+            batch.events.append(f'{held} samples before a stamp restart were too few for a '
+                                'period (or the mounting): not processed')
+            self._pending.clear()
+            return
+        self._release(batch, period)
+
+    def _release(self, batch: _Batch, period_s: float) -> None:
+        """Process the held samples at ``period_s`` (adopting it if it moved)."""
+        if not self._pending or not math.isfinite(period_s):
+            held = sum(len(p) for p in self._pending)
+            if held:
+                self._lost['run too short for a period'] += held
+            self._pending.clear()
+            return
+        batch.flush()
+        held = _concatenate(self._pending)
+        self._pending.clear()
+        if math.isnan(self._period_in_use) or abs(period_s / self._period_in_use - 1.0) \
+                > self._tolerance(self._clock.rel_stderr):
+            _note(batch.events, self._adopt_period(period_s))
+        if math.isnan(self._tilt_deg):
+            self._check_tilt(batch.events, held.specific_force)
+        batch.parts.append(self._run(held))
+
+    def _find_mounting(self, events: list[str]) -> None:
+        """Roll and pitch from the held samples' gravity direction (auto mounting)."""
+        forces = np.concatenate([p.specific_force for p in self._pending]) \
+            if self._pending else np.empty((0, 3))
+        yaw = float(np.arctan2(self._config.mounting[1][0], self._config.mounting[0][0]))
+        try:
+            found = estimate_mounting(forces, yaw_rad=yaw)
+        except InputError as err:
+            self._rotation = np.asarray(self._config.mounting)
+            self._mounting_note = f'auto failed ({err}): as configured'
+            events.append(f'mounting auto: {err}; using the configured mounting')
+            return
+        self._rotation = found.rotation
+        self._mounting_note = f'auto: {found.summary()}'
+        if self._floor_stream is not None:
+            self._floor_stream.set_rotation(found.rotation)
+        events.append(f'mounting auto: {found.summary()}')
+
+    def _check_tilt(self, events: list[str], forces: NDArray[np.float64]) -> None:
+        """Gravity direction after the mounting rotation: upside down or tilted?"""
+        assert self._rotation is not None
+        mean = forces.mean(axis=0) @ self._rotation.T
+        self._tilt_deg = gravity_tilt_deg(mean)
+        if self._tilt_deg > self._config.tilt_warn_deg:
+            events.append(
+                f'gravity is {self._tilt_deg:.1f} deg from the vehicle up axis after the '
+                f'mounting rotation (more than {self._config.tilt_warn_deg:g} deg: '
+                + ('upside down?' if self._tilt_deg > 90 else 'tilted?')
+                + ' check mounting.roll_rad/pitch_rad or use mounting.mode auto)')
+
+    def _tolerance(self, rel_stderr: ArrayLike) -> NDArray[np.float64]:
+        """
+        Relative period move that counts (per sample): the configured tolerance, or four
+        standard errors of the long-run estimate where that is larger.
+        """
+        error = np.nan_to_num(np.asarray(rel_stderr, dtype=float))
+        return np.maximum(self._config.period_tolerance, 4.0 * error)
 
     def _adopt_period(self, period_s: float) -> str | None:
         """Use a new period; say so when it is a rate change (beyond 1 %), not a refinement."""
         previous_fs = self._fs_applied
         self._period_in_use = float(period_s)
         fs = 1.0 / self._period_in_use
-        self._fs_applied = fs
-        if math.isnan(previous_fs):
+        problem = rate_problem(fs, self._params)
+        if problem is not None:
+            new = problem != self._unusable
+            self._unusable = problem
+            return f'{problem}: samples are counted, not processed' if new else None
+        self._unusable = None
+        if math.isnan(previous_fs) or self._psd is None or self._floor_stream is None:
             self._build_structures(fs)
+            self._fs_applied = fs
             return f'sample rate {fs:.3f} Hz'
-        assert self._floor_stream is not None and self._psd is not None
+        self._fs_applied = fs
         self._floor_stream.set_fs(fs)
         if abs(fs / self._structures_fs - 1.0) <= _REBUILD_TOLERANCE:
             self._psd.set_fs(fs, rtol=_REBUILD_TOLERANCE)   # a refined estimate, in place
             return None
-        self._counts['rate_changes'] += 1
         for channel, meter in self._meters.items():
             self._finished_metrics[channel].append(meter.metrics())
         self._build_structures(fs, keep_floor_stream=True)
@@ -491,9 +613,11 @@ class Estimator:
 
     def _build_structures(self, fs: float, *, keep_floor_stream: bool = False) -> None:
         cfg = self._config
-        if not keep_floor_stream:
-            self._floor_stream = FloorInputStream(rotation=self._mounting, fs=fs,
-                                                  gravity_cutoff_hz=cfg.gravity_cutoff_hz)
+        assert self._rotation is not None
+        if not keep_floor_stream or self._floor_stream is None:
+            self._floor_stream = FloorInputStream(rotation=self._rotation, fs=fs,
+                                                  gravity_cutoff_hz=cfg.gravity_cutoff_hz,
+                                                  position_m=cfg.imu_position_m)
         self._psd = RollingWelch(fs, n_channels=len(PSD_CHANNELS), nperseg=cfg.psd_nperseg,
                                  noverlap=cfg.psd_noverlap, n_segments=cfg.psd_segments,
                                  window=cfg.psd_window, detrend=cfg.psd_detrend)
@@ -501,12 +625,25 @@ class Estimator:
                         for c in METRIC_CHANNELS}
         self._structures_fs = fs
 
-    def _run(self, stamps: NDArray[np.int64], forces: NDArray[np.float64],
-             rates: NDArray[np.float64]) -> Predictions:
+    def _run(self, rows: GatedSamples) -> Predictions:
         """Process accepted, contiguous samples at the period in use (vectorised)."""
+        if self._unusable is not None:
+            self._lost['sample rate unusable'] += len(rows)
+            return _empty_predictions()
         assert self._floor_stream is not None and self._psd is not None
-        floor = self._floor_stream.update(forces, rates)
+        floor = self._floor_stream.update(rows.specific_force, rows.angular_velocity)
         outputs = self._stepper.run(floor, self._period_in_use)
+        stamps = rows.stamp_ns
+        if not np.isfinite(outputs).all():
+            good = int(np.argmin(np.isfinite(outputs).all(axis=1)))
+            self._lost['model state not finite'] += len(stamps) - good
+            self._counts['state_restarts'] += 1
+            floor, outputs, stamps = floor[:good], outputs[:good], stamps[:good]
+            self._stepper.reset()
+            self._psd.reset()
+            self._floor_stream.new_run()
+        if not len(stamps):
+            return _empty_predictions()
         meters = self._meters
         if len(stamps) == 1:                    # the live path: no block machinery
             floor_z, npts_z, npts_pitch, neonate_z = (floor[0, 0], *outputs[0].tolist())
@@ -523,108 +660,100 @@ class Estimator:
         return Predictions(stamp_ns=np.asarray(stamps, dtype=np.int64), floor=floor,
                            outputs=outputs)
 
+    def _recover(self) -> None:
+        """After a failed block: forget the run (held samples, model, PSD), keep the counts."""
+        self._counts['processing_errors'] += 1
+        held = sum(len(p) for p in self._pending)
+        if held:
+            self._lost['run too short for a period'] += held
+        self._pending.clear()
+        self._clock.reset()
+        self._stepper.reset()
+        self._period_in_use = math.nan
+        if self._psd is None or self._floor_stream is None:
+            self._fs_applied = math.nan
+        else:
+            self._psd.reset()
+            self._floor_stream.new_run()
 
-def combine_metrics(parts: list[WbvMetrics]) -> WbvMetrics:
-    """
-    ISO 2631-1 figures of consecutive records from each record's figures.
 
-    Mean squares add weighted by duration (a_w, rms), fourth powers add (VDV, 6.3.2),
-    MTVV and peak are maxima; the crest factor follows from peak and a_w.
+def rate_problem(fs_hz: float, params: NptsParameters) -> str | None:
     """
-    parts = [p for p in parts if p.samples]
-    if not parts:
-        nan = math.nan
-        return WbvMetrics('Wk', nan, nan, nan, nan, nan, nan, 0.0, 0)
-    if len(parts) == 1:
-        return parts[0]
-    duration = sum(p.duration_s for p in parts)
-    a_w = math.sqrt(sum(p.a_w**2 * p.duration_s for p in parts) / duration)
-    peak = max(p.peak for p in parts)
-    mtvvs = [p.mtvv for p in parts if math.isfinite(p.mtvv)]
-    return WbvMetrics(
-        weighting=parts[0].weighting, a_w=a_w, mtvv=max(mtvvs) if mtvvs else math.nan,
-        vdv=sum(p.vdv**4 for p in parts) ** 0.25,
-        crest_factor=peak / a_w if a_w > 0 else math.nan, peak=peak,
-        rms=math.sqrt(sum(p.rms**2 * p.duration_s for p in parts) / duration),
-        duration_s=duration, samples=sum(p.samples for p in parts))
+    Why a sample rate cannot drive the model and the ISO meters, or None if it can.
+
+    Below twice the model's highest natural frequency the record cannot contain the band
+    where the NPTS and the neonate respond (a 20 Hz IMU, Nyquist 10 Hz, misses the 12.4 Hz
+    mode); ISO 2631-1 Wk needs its corners below 0.9 Nyquist.
+    """
+    modes = _natural_frequencies_hz(params)
+    problems = []
+    if fs_hz / 2.0 <= float(np.max(modes)):
+        problems.append(
+            f'its Nyquist frequency {fs_hz / 2.0:.2f} Hz lies below the model\'s natural '
+            f'frequencies ({np.min(modes):.2f}-{np.max(modes):.2f} Hz), so it cannot contain '
+            'the band where the stretcher and the neonate respond')
+    try:
+        weighting_filter(fs_hz, weighting='k')
+    except ParameterError as err:
+        problems.append(f'ISO 2631-1 Wk cannot be realised ({err})')
+    if not problems:
+        return None
+    return f'sample rate {fs_hz:.2f} Hz is too low: ' + '; '.join(problems)
+
+
+@functools.lru_cache(maxsize=16)
+def _natural_frequencies_hz(params: NptsParameters) -> NDArray[np.float64]:
+    return modal_analysis(params).natural_frequencies_hz
 
 
 def output_index(name: str) -> int:
     """Column of a model output by name (:data:`npts_ros.physics.model.OUTPUT_NAMES`)."""
+    from npts_ros.physics.model import OUTPUT_NAMES
     return OUTPUT_NAMES.index(name)
-
-
-def _sample_problem(stamp: int, force: NDArray[np.float64],
-                    rate: NDArray[np.float64]) -> str | None:
-    """Why one sample cannot be used (as :func:`_sample_problems`), or None."""
-    values = force.tolist() + rate.tolist()
-    if all(map(math.isfinite, values)) and stamp > 0:
-        return None
-    return _sample_problems(np.array([stamp]), force[np.newaxis], rate[np.newaxis])[0]
-
-
-def _sample_problems(stamps: NDArray, forces: NDArray[np.float64],
-                     rates: NDArray[np.float64]) -> dict[int, str]:
-    """Vectorised :func:`npts_ros.imu.sample_problem`: the reason per bad row, by index."""
-    problems: dict[int, str] = {}
-    bad_force = ~np.isfinite(forces)
-    bad_rate = ~np.isfinite(rates)
-    for i in np.flatnonzero(bad_force.any(axis=1) | bad_rate.any(axis=1) | (stamps <= 0)):
-        if bad_force[i].any():
-            problems[i] = f'linear_acceleration.{"xyz"[int(np.argmax(bad_force[i]))]} not finite'
-        elif bad_rate[i].any():
-            problems[i] = f'angular_velocity.{"xyz"[int(np.argmax(bad_rate[i]))]} not finite'
-        else:
-            problems[i] = 'header.stamp zero' if stamps[i] == 0 else 'header.stamp negative'
-    return problems
 
 
 class _Batch:
     """The predictions, events and current run of accepted rows of one process call."""
 
-    def __init__(self, estimator: Estimator, stamps: NDArray, forces: NDArray[np.float64],
-                 rates: NDArray[np.float64]) -> None:
+    def __init__(self, estimator: Estimator) -> None:
         self.estimator = estimator
-        self.stamps = stamps
-        self.forces = forces
-        self.rates = rates
         self.parts: list[Predictions] = []
         self.events: list[str] = []
-        self.run: list[int | NDArray[np.intp]] = []   # rows (or arrays of rows) to run
+        self.run: list[tuple[GatedSamples, int, int]] = []   # row ranges to run at once
 
     def flush(self) -> None:
         """Run the accepted rows collected so far (one vectorised run)."""
         if not self.run:
             return
-        if len(self.run) == 1 and isinstance(self.run[0], int):
-            rows: slice | NDArray[np.intp] = slice(self.run[0], self.run[0] + 1)
-        else:
-            rows = np.concatenate([np.atleast_1d(r) for r in self.run])
+        parts = [_rows(g, a, b) for g, a, b in self.run]
         self.run.clear()
-        self.parts.append(self.estimator._run(self.stamps[rows].astype(np.int64, copy=False),
-                                              self.forces[rows], self.rates[rows]))
+        self.parts.append(self.estimator._run(parts[0] if len(parts) == 1
+                                              else _concatenate(parts)))
 
     def finish(self) -> Predictions:
         """Flush and join everything: the result of the call."""
         self.flush()
-        parts = [p for p in self.parts if len(p) or p.events]
+        parts = [p for p in self.parts if len(p)]
         result = parts[0] if len(parts) == 1 else Predictions.concatenate(parts)
         if self.events:
             result = dataclasses.replace(result, events=tuple(self.events) + result.events)
         return result
 
 
+def _rows(gated: GatedSamples, start: int, stop: int) -> GatedSamples:
+    return GatedSamples(gated.stamp_ns[start:stop], gated.specific_force[start:stop],
+                        gated.angular_velocity[start:stop])
+
+
+def _concatenate(parts: list[GatedSamples]) -> GatedSamples:
+    return GatedSamples(np.concatenate([p.stamp_ns for p in parts]),
+                        np.concatenate([p.specific_force for p in parts]),
+                        np.concatenate([p.angular_velocity for p in parts]))
+
+
 def _note(events: list[str], event: str | None) -> None:
     if event is not None:
         events.append(event)
-
-
-def _event_text(kind: str, stamp_ns: int, dt_s: float) -> str:
-    if kind == 'backwards':
-        return (f'stamp went back {-dt_s:.6f} s at {stamp_ns * 1e-9:.6f} s '
-                '(bag loop or driver restart): model and PSD restarted')
-    return (f'gap of {dt_s:.6f} s before {stamp_ns * 1e-9:.6f} s: model and PSD restarted '
-            'after it (not bridged)')
 
 
 def _empty_predictions() -> Predictions:

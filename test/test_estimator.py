@@ -35,7 +35,9 @@ def test_sample_by_sample_equals_blocks_with_bad_input(paper_params):
     stamps, force, gyro = _record(jitter_s=2e-5)
     force[100, 2] = np.nan               # bad field
     gyro[150, 0] = np.inf
-    stamps[200] = stamps[199]            # duplicate
+    stamps[200] = stamps[199]            # an exact repeat of a message: dropped
+    force[200], gyro[200] = force[199], gyro[199]
+    stamps[250] = stamps[249]            # the same stamp with new values: a burst, kept
     stamps[300] = 0                      # unstamped
     stamps[4000:] += int(3e9)            # gap of 3 s
     stamps[8000:] -= int(30e9)           # backwards: a bag loop
@@ -48,10 +50,12 @@ def test_sample_by_sample_equals_blocks_with_bad_input(paper_params):
     assert health.received == len(stamps)
     assert health.used == len(stamps) - 4 == len(many)
     assert health.duplicate == 1 and health.gap == 1 and health.backwards == 1
-    assert sum(health.bad.values()) == 3
-    assert any('linear_acceleration.z' in reason for reason in health.bad)
-    # 3 s at 500 Hz, plus the samples skipped as bad (their stamps look like drops)
-    assert 1500 <= health.missed <= 1506
+    assert health.bad == {'linear_acceleration not finite': 1,
+                          'angular_velocity not finite': 1, 'header.stamp zero': 1}
+    # the gap is time, not missed samples; the three refused samples and the repeat (its
+    # sample's own message never came) leave one-sample holes in the stamp line
+    assert health.stamps.gap_time_s == pytest.approx(3.0, abs=0.01)
+    assert health.missed == 4
     assert health.rate_changes == 0
 
 
@@ -169,11 +173,13 @@ def test_rate_change_inside_one_block_equals_sample_by_sample(paper_params, chun
     assert estimator.health().rate_hz == pytest.approx(500.0, rel=1e-3)
 
 
-def test_clipped_samples_are_counted_and_kept(paper_params):
+def test_clipped_samples_are_counted_once_and_never_reach_the_model(paper_params):
     stamps, force, gyro = _record(n=2000, seed=10)
     force[[100, 700], 2] = 16 * G                   # a 16 g sensor at full scale
     force[700, 0] = -16 * G                         # two axes, one sample
     estimator = Estimator(paper_params, EstimatorConfig(full_scale_m_s2=16 * G))
     result = _run(estimator, stamps, force, gyro, chunk=500)
-    assert estimator.health().clipped == 2
-    assert len(result) == len(stamps)
+    health = estimator.health()
+    assert health.clipped == 2 and health.bad == {'clipped': 2}
+    assert len(result) == len(stamps) - 2
+    assert not np.isin(stamps[[100, 700]], result.stamp_ns).any()

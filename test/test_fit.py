@@ -28,7 +28,8 @@ from npts_ros.errors import InputError, ParameterError
 from npts_ros.fit import (SpectrumPredictor, _welch_kernels, check_band, fit_parameters,
                           measured_spectra)
 from npts_ros.physics.model import LinearSystem, state_space
-from npts_ros.physics.params import PAPER_PARAMETERS, STIFFNESS_DAMPING, load_parameters
+from npts_ros.config import load_parameters
+from npts_ros.physics.params import PAPER_PARAMETERS, STIFFNESS_DAMPING
 from npts_ros.physics.stepper import ModelStepper
 
 FS = 500.0

@@ -12,9 +12,9 @@ import scipy.signal
 
 from npts_ros.errors import InputError, ParameterError
 from npts_ros.imu import (
-    MODEL_INPUT_NAMES, FloorInputStream, GravityRemover, ImuArrays, ImuSample, PeriodEstimator,
-    check_stamps, estimate_mounting, floor_inputs, imu_arrays_from_msgs, imu_sample_from_msg,
-    model_inputs, mounting_rotation, remove_gravity, sample_problem)
+    MODEL_INPUT_NAMES, FloorInputStream, GravityRemover, ImuArrays, ImuSample, analyse_stamps,
+    estimate_mounting, floor_inputs, imu_arrays_from_msgs, imu_sample_from_msg, model_inputs,
+    mounting_rotation, remove_gravity)
 from npts_ros.imu.gravity import _gravity_sos
 
 G = 9.80665
@@ -128,24 +128,6 @@ def test_imu_module_imports_without_rclpy_or_rosbags():
     subprocess.run([sys.executable, '-c', code], check=True)
 
 
-# --- sample validation ----------------------------------------------------------------------
-
-@pytest.mark.parametrize(('kwargs', 'expected'), [
-    ({'acc': (0.0, math.nan, G)}, 'linear_acceleration.y is nan'),
-    ({'acc': (math.inf, 0.0, G)}, 'linear_acceleration.x is inf'),
-    ({'gyro': (0.0, 0.0, -math.inf)}, 'angular_velocity.z is -inf'),
-    ({'stamp_ns': 0}, 'header.stamp is zero'),
-    ({'stamp_ns': -5}, 'header.stamp is negative'),
-])
-def test_sample_problem_names_the_field(kwargs, expected):
-    assert expected in sample_problem(sample(**kwargs))
-
-
-def test_sample_without_orientation_is_fine():
-    s = imu_sample_from_msg(fake_imu(orientation_cov0=-1.0))
-    assert sample_problem(s) is None
-
-
 # --- mounting -------------------------------------------------------------------------------
 
 def test_mounting_rotation_is_rz_ry_rx():
@@ -230,8 +212,7 @@ def test_robot_localization_bag_mounting_and_rate():
     est = estimate_mounting(arrays.specific_force)
     assert math.degrees(est.roll_rad) == pytest.approx(90.0, abs=2.0)   # gravity on +y
     assert math.degrees(est.pitch_rad) == pytest.approx(0.0, abs=2.0)
-    report = check_stamps(arrays.stamp_ns)
-    assert 1.0 / report.period_s[-1] == pytest.approx(30.0, rel=0.01)   # README: 30 Hz
+    assert analyse_stamps(arrays.stamp_ns).rate_hz == pytest.approx(30.0, rel=0.01)  # 30 Hz
 
 
 # --- gravity removal ------------------------------------------------------------------------
@@ -330,151 +311,6 @@ def test_rate_change_keeps_the_tracked_gravity():
 def test_gravity_cutoff_is_checked(fs, cutoff):
     with pytest.raises(ParameterError):
         GravityRemover(fs=fs, cutoff_hz=cutoff)
-
-
-# --- sample period from stamps --------------------------------------------------------------
-
-def stream(stamps, **options):
-    estimator = PeriodEstimator(**options)
-    return [estimator.update(s) for s in stamps]
-
-
-def test_jittered_1khz_stamps_give_the_period_within_0p1_percent():
-    rng = np.random.default_rng(11)
-    n, period, sigma = 20000, 1e-3, 20e-6                 # stamp jitter 2 % of the period
-    stamps = 1_700_000_000 * 10 ** 9 + np.round(np.arange(n) * period * 1e9
-                                                + rng.normal(0.0, sigma * 1e9, n))
-    stamps = stamps.astype(np.int64)
-    stamps[5000] += 400_000                                # a single late stamp
-    stamps[9000:] += 30_000_000                            # a 30 ms gap
-    report = check_stamps(stamps)
-    error = report.period_s[100:] / period - 1.0
-    rms = math.sqrt(np.mean(error ** 2))
-    # In-band mean of 64 telescoping differences: sqrt(2) sigma / 64 = 0.044 % of the period.
-    assert rms < 1e-3
-    assert rms == pytest.approx(math.sqrt(2) * sigma / 64 / period, rel=0.2)
-    assert np.abs(error).max() < 2.5e-3
-    # Differences of jittered stamps have std sqrt(2) sigma.
-    assert np.nanmedian(report.jitter_s) == pytest.approx(math.sqrt(2) * sigma, rel=0.1)
-    assert report.counts()['gap'] == 1 and report.missed[9000] == 30
-    assert not report.rate_changed.any()
-
-
-def test_rate_change_200_to_400_hz_is_reported_once():
-    window = 64
-    stamps = np.concatenate([np.arange(400) * 5_000_000,
-                             399 * 5_000_000 + np.arange(1, 401) * 2_500_000])
-    report = check_stamps(stamps, window=window)
-    # The lower median of 64 differences is 2.5 ms once 32 of them are new: the 32nd new
-    # difference arrives with stamp index 400 + 31.
-    assert np.flatnonzero(report.rate_changed).tolist() == [400 + window // 2 - 1]
-    assert report.period_s[-1] == pytest.approx(2.5e-3, rel=1e-12)
-    assert report.period_s[399] == pytest.approx(5e-3, rel=1e-12)
-    assert set(report.kind[1:]) == {'ok'} and not report.missed.any()
-
-
-def test_rate_drop_to_a_tenth_is_gaps_then_adopted():
-    window = 64
-    stamps = np.concatenate([np.arange(200) * 5_000_000,
-                             199 * 5_000_000 + np.arange(1, 101) * 50_000_000])
-    report = check_stamps(stamps, window=window)
-    # 50 ms > 5 * 5 ms: gaps until the 33rd long difference makes the lower median 50 ms.
-    assert report.counts()['gap'] == window // 2 + 1
-    assert np.flatnonzero(report.rate_changed).tolist() == [200 + window // 2]
-    assert 1.0 / report.period_s[-1] == pytest.approx(20.0, rel=1e-9)
-
-
-def test_duplicates_backwards_and_gaps_are_classified():
-    ms = 1_000_000
-    stamps = np.array([10, 11, 12, 12, 13, 11, 12, 13, 30, 31]) * ms
-    expected = ['first', 'ok', 'ok', 'duplicate', 'ok', 'backwards', 'ok', 'ok', 'gap', 'ok']
-    report = check_stamps(stamps, window=8)
-    assert report.kind.tolist() == expected
-    assert report.missed.tolist() == [0, 0, 0, 0, 0, 0, 0, 0, 16, 0]      # 17 ms at 1 ms
-    np.testing.assert_allclose(report.dt_s[[3, 5, 8]], [0.0, -2e-3, 17e-3], rtol=1e-12)
-    assert [c.kind for c in stream(stamps, window=8)] == expected
-
-
-def test_all_zero_stamps_never_give_a_period():
-    report = check_stamps(np.zeros(10, dtype=np.int64))
-    assert report.counts() == {'first': 1, 'ok': 0, 'duplicate': 9, 'backwards': 0, 'gap': 0}
-    assert np.isnan(report.period_s).all()
-
-
-def test_streaming_period_equals_batch():
-    rng = np.random.default_rng(5)
-    dts = np.concatenate([np.full(300, 5e6), np.full(300, 2.5e6), np.full(200, 10e6)])
-    dts = dts + rng.normal(0.0, 1e5, len(dts))
-    events = rng.choice(len(dts), 40, replace=False)
-    dts[events[:10]] = 0.0                                       # duplicates
-    dts[events[10:20]] = -3e8                                    # loops back
-    dts[events[20:]] *= rng.uniform(2.0, 20.0, 20)               # drops and gaps
-    stamps = (1_600_000_000 * 10 ** 9 + np.cumsum(np.round(dts))).astype(np.int64)
-    report = check_stamps(stamps, window=16, gap_factor=4.0, rate_change_tolerance=0.2)
-    checks = stream(stamps, window=16, gap_factor=4.0, rate_change_tolerance=0.2)
-    assert [c.kind for c in checks] == report.kind.tolist()
-    for field in ('dt_s', 'missed', 'period_s', 'jitter_s', 'rate_changed'):
-        np.testing.assert_array_equal([getattr(c, field) for c in checks],
-                                      getattr(report, field), err_msg=field)
-    assert report.rate_changed.sum() >= 2 and set(report.kind) >= {'duplicate', 'backwards',
-                                                                   'gap'}
-
-
-@pytest.mark.parametrize('period_ns', [1_000_000, 2_500_000_000])
-@pytest.mark.parametrize('window', [3, 16, 64])
-def test_update_many_in_any_chunking_equals_update(period_ns, window):
-    # The vectorised twin carries the state across blocks; 2.5 s periods take the exact
-    # integer fallback (int64 sums of squares could overflow there).
-    rng = np.random.default_rng(window)
-    dts = period_ns * (1.0 + rng.normal(0.0, 0.03, 1500))
-    events = rng.choice(len(dts), 80, replace=False)
-    dts[events[:20]] = 0.0
-    dts[events[20:40]] = -300.0 * period_ns
-    dts[events[40:]] *= rng.uniform(2.0, 20.0, 40)
-    stamps = (10 ** 18 + np.cumsum(np.round(dts))).astype(np.int64)
-    options = {'window': window, 'gap_factor': 4.0, 'rate_change_tolerance': 0.05}
-    checks = stream(stamps, **options)
-    blocks = PeriodEstimator(**options)
-    reports, start = [], 0
-    while start < len(stamps):
-        size = int(rng.integers(1, 150))
-        reports.append(blocks.update_many(stamps[start:start + size]))
-        start += size
-    for field in ('kind', 'dt_s', 'missed', 'period_s', 'jitter_s', 'rate_changed'):
-        np.testing.assert_array_equal([getattr(c, field) for c in checks],
-                                      np.concatenate([getattr(r, field) for r in reports]),
-                                      err_msg=field)
-    reference = PeriodEstimator(**options)
-    for stamp in stamps:
-        reference.update(stamp)
-    assert (blocks.period_s, blocks.jitter_s, blocks.achieved_rate_hz) == (
-        reference.period_s, reference.jitter_s, reference.achieved_rate_hz)
-
-
-def test_window_statistics_of_the_streaming_estimator():
-    rng = np.random.default_rng(2)
-    dts = np.round(rng.uniform(0.9e6, 1.1e6, 500)).astype(np.int64)
-    dts[-10] = 20_000_000                                         # one gap inside the window
-    estimator = PeriodEstimator(window=64)
-    for stamp in np.concatenate([[0], np.cumsum(dts)]) + 10 ** 9:
-        estimator.update(stamp)
-    last = dts[-64:] * 1e-9
-    in_band = np.delete(last, 64 - 10)
-    assert estimator.achieved_rate_hz == pytest.approx(64 / last.sum(), rel=1e-12)
-    assert estimator.period_s == pytest.approx(in_band.mean(), rel=1e-12)
-    assert estimator.jitter_s == pytest.approx(in_band.std(), rel=1e-9)
-    assert estimator.rate_hz == pytest.approx(1.0 / in_band.mean(), rel=1e-12)
-    estimator.reset()
-    assert estimator.update(5).kind == 'first' and math.isnan(estimator.period_s)
-
-
-@pytest.mark.parametrize('options', [{'window': 2}, {'window': 10.5}, {'gap_factor': 1.0},
-                                     {'rate_change_tolerance': 0.0}])
-def test_period_options_are_checked(options):
-    with pytest.raises(ParameterError):
-        PeriodEstimator(**options)
-    with pytest.raises(ParameterError):
-        check_stamps(np.arange(3), **options)
 
 
 # --- model inputs ---------------------------------------------------------------------------

@@ -10,8 +10,20 @@ import scipy.signal
 
 from npts_ros.errors import ParameterError
 from npts_ros.vibration import (
-    analog_weighting, EXPOSURE_INDEX_NOTE, health_guidance, push_meters, rms_caution_zone,
-    running_rms, WbvMeter, WbvMetrics, wbv_metrics, weighted, weighting_filter, zone)
+    EXPOSURE_INDEX_NOTE,
+    WbvMeter,
+    WbvMetrics,
+    analog_weighting,
+    health_guidance,
+    push_meters,
+    rms_caution_zone,
+    running_rms,
+    wbv_metrics,
+    weighted,
+    weighting_filter,
+    zone,
+)
+from npts_ros.vibration.weighting import weighting_coverage
 
 # Weighting factors x 1000 at the one-third-octave bands, as printed in ISO 2631-1:1997.
 # Typed in by hand; NOT computed by any code. Band number x: exact centre 10^(x/10) Hz.
@@ -245,3 +257,33 @@ def test_health_guidance_extrapolates_vdv_to_the_daily_exposure() -> None:
     with pytest.raises(ParameterError, match='Wk or Wd'):
         health_guidance(WbvMetrics('We', 1, 1, 1, 1, 1, 1, 1, 1), 3600.0)
     assert g.as_dict()['rms_bounds'] == list(g.rms_bounds)
+
+
+# ISO 2631-1:1997 Table 3, Wk factors at 0.5 .. 80 Hz (bands x = -3 .. 19), typed in.
+TABLE3_WK_05_80 = [0.418, 0.459, 0.477, 0.482, 0.484, 0.494, 0.531, 0.631, 0.804, 0.967,
+                   1.039, 1.054, 1.036, 0.988, 0.902, 0.768, 0.636, 0.513, 0.405, 0.314,
+                   0.246, 0.186, 0.132]
+
+
+def test_weighting_coverage_reports_realised_band():
+    low = weighting_coverage(100.0)
+    assert low.omitted == ('f2',) and low.f2_hz is None and low.nyquist_hz == 50.0
+    assert 10.0 < low.accurate_to_hz < 25.0
+    high = weighting_coverage(1000.0)
+    assert high.omitted == () and high.f2_hz == 100.0
+    assert high.accurate_to_hz > 80.0
+    assert weighting_coverage(2000.0).accurate_to_hz > high.accurate_to_hz
+    assert high.as_dict()['omitted'] == []
+
+
+@pytest.mark.parametrize('fs', [100.0, 200.0, 250.0, 500.0, 1000.0])
+def test_below_accurate_to_the_filter_meets_the_table(fs: float):
+    from npts_ros.vibration import weighting_filter
+    cov = weighting_coverage(fs)
+    f = 10.0 ** (np.arange(-3, 20) / 10.0)
+    w = np.asarray(TABLE3_WK_05_80)
+    keep = f <= cov.accurate_to_hz
+    assert keep.sum() >= 10
+    dev = 20 * np.log10(np.abs(weighting_filter(fs).response(f[keep])) / w[keep])
+    # Coverage tolerance 0.5 dB plus the printed factors' own 0.25 dB (Wk, 0.5-80 Hz).
+    assert np.max(np.abs(dev)) < 0.75

@@ -3,7 +3,6 @@ ROS-side conversions of the node, checked against rclpy's own (de)serialisers, s
 the documented message layouts; no graph needed.
 """
 
-import math
 
 import numpy as np
 import pytest
@@ -17,9 +16,8 @@ from sensor_msgs.msg import Imu  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
 from npts_ros.node import messages  # noqa: E402
-from npts_ros.errors import InputError, ParameterError  # noqa: E402
-from npts_ros.estimator import Estimator, EstimatorConfig, Health, Predictions  # noqa: E402
-from npts_ros.vibration import WbvMetrics, health_guidance  # noqa: E402
+from npts_ros.errors import InputError  # noqa: E402
+from npts_ros.estimator import Estimator, EstimatorConfig, Predictions  # noqa: E402
 from npts_ros.physics.params import PAPER_PARAMETERS  # noqa: E402
 
 NS = 1_000_000_000
@@ -75,24 +73,11 @@ def test_undecodable_messages_are_counted_and_the_rest_kept():
         messages.imu_batch_from_raw(raws, np.zeros(3, dtype=np.int64))
 
 
-def test_stamp_sources_and_frame_mismatches():
+def test_frame_mismatches():
     msgs, stamps, *_ = _sample_messages()
-    receive = stamps + 5
-    receive[3] = 1_700_000_000 * NS + 3_000_005
-    batch = messages.imu_batch_from_raw([serialize_message(m) for m in msgs], receive)
-    header, count = batch.stamps('header')
-    np.testing.assert_array_equal(header, stamps)
-    assert count == 0
-    got, count = batch.stamps('receive')
-    np.testing.assert_array_equal(got, receive)
-    assert count == 6
-    got, count = batch.stamps('auto')
-    expected = stamps.copy()
-    expected[3] = receive[3]
-    np.testing.assert_array_equal(got, expected)
-    assert count == 1
-    with pytest.raises(ParameterError, match='stamp_source'):
-        batch.stamps('gps')
+    batch = messages.imu_batch_from_raw([serialize_message(m) for m in msgs], stamps + 5)
+    np.testing.assert_array_equal(batch.header_stamp_ns, stamps)
+    np.testing.assert_array_equal(batch.receive_stamp_ns, stamps + 5)
     assert batch.frame_mismatches('imu_link') == 3
     assert batch.frame_mismatches('') == 0
 
@@ -186,106 +171,3 @@ def test_psd_layout_errors_and_foxglove_paths():
     assert spans[0][0] == 8 and spans[-1][1] == 8 + 5 * nfreq - 1
     assert all(b[0] == a[1] + 1 for a, b in zip(spans, spans[1:]))
     assert Estimator(PAPER_PARAMETERS).psd() is None
-
-
-# --- diagnostics ------------------------------------------------------------------------------
-
-def _health(**changes):
-    values = dict(received=1000, used=1000, bad={}, duplicate=0, backwards=0, gap=0, missed=0,
-                  rate_changes=0, clipped=0, period_s=1e-3, rate_hz=1000.0, jitter_s=1e-6,
-                  achieved_rate_hz=1000.0)
-    values.update(changes)
-    return Health(**values)
-
-
-def _input(health, previous=None, *, since=0.01, counters=None, source='header', **thresholds):
-    return messages.input_status(
-        'estimator: input', topic='/floor/imu', health=health, previous=previous,
-        counters=counters or messages.IntakeCounters(), previous_counters=None,
-        since_last_sample_s=since, stamp_source=source, expected_frame_id='imu_link',
-        thresholds=messages.DiagnosticThresholds(**thresholds))
-
-
-def test_input_levels_follow_the_thresholds():
-    assert _input(_health()).level == messages.OK
-    assert _input(_health(), since=math.nan).level == messages.WARN
-    stale = _input(_health(), since=3.0)
-    assert stale.level == messages.ERROR and 'no sample' in stale.message
-    previous = _health()
-    dropped = _input(_health(received=2000, used=2000, missed=100), previous)
-    assert dropped.level == messages.ERROR and '100 samples missed' in dropped.message
-    few = _input(_health(received=2000, used=2000, missed=2), previous)
-    assert few.level == messages.WARN
-    assert _input(_health(received=2000, used=2000, missed=2), previous,
-                  drop_warn_fraction=0.01).level == messages.OK
-    bad = _input(_health(received=2000, used=1999, bad={'header.stamp zero': 1}), previous)
-    assert bad.level == messages.WARN
-    assert messages.status_values(bad)['bad: header.stamp zero'] == '1'
-    back = _input(_health(received=2000, used=2000, backwards=1), previous)
-    assert back.level == messages.WARN and 'stamp went back' in back.message
-    jitter = _input(_health(jitter_s=2e-4))
-    assert jitter.level == messages.WARN and 'jitter' in jitter.message
-    counters = messages.IntakeCounters(frame_mismatch=3, receive_stamped=5)
-    frames = _input(_health(), counters=counters, source='auto')
-    assert frames.level == messages.WARN
-    assert 'frame_id' in frames.message and 'receive time' in frames.message
-    assert _input(_health(rate_hz=math.nan, period_s=math.nan)).message == 'warming up'
-
-
-def _metrics(a_w, duration_s=3600.0):
-    vdv = a_w * duration_s ** 0.25
-    return WbvMetrics('Wk', a_w, 1.2 * a_w, vdv, 3.0, 3.0 * a_w, 1.1 * a_w, duration_s,
-                      int(duration_s * 100))
-
-
-def _vibration(a_w, channel='neonate', **thresholds):
-    metrics = _metrics(a_w)
-    return messages.vibration_status(
-        f'estimator: {channel} vibration', channel, metrics=metrics,
-        guidance=health_guidance(metrics, 8 * 3600.0), running_rms=a_w, psd_peak_hz=8.0,
-        thresholds=messages.DiagnosticThresholds(**thresholds))
-
-
-def test_vibration_levels_use_the_annex_b_caution_zone_by_default():
-    below, inside, above = _vibration(0.1), _vibration(0.6), _vibration(1.5)
-    assert below.level == messages.OK and inside.level == messages.WARN
-    assert above.level == messages.ERROR
-    values = messages.status_values(inside)
-    assert values['rms_zone'] == 'caution' and float(values['a_w']) == 0.6
-    lower, upper = (float(v) for v in values['rms_caution_zone'].split(', '))
-    assert 0.4 < lower < 0.46 and 0.85 < upper < 0.91      # ISO 2631-1 Fig. B.1 at 8 h
-    assert 'exposure index' in inside.message and 'exposure indices' in values['note']
-    assert _vibration(0.1, a_w_warn=0.05).level == messages.WARN
-    assert _vibration(1.5, a_w_error=2.0, vdv_error=100.0).level == messages.WARN
-    floor = _vibration(0.1, channel='floor')
-    assert 'exposure index' not in floor.message
-    empty = messages.vibration_status(
-        'estimator: floor vibration', 'floor',
-        metrics=WbvMetrics('Wk', *(math.nan,) * 6, 0.0, 0), guidance=None,
-        running_rms=math.nan, psd_peak_hz=math.nan, thresholds=messages.DiagnosticThresholds())
-    assert empty.level == messages.STALE
-
-
-def test_thresholds_are_validated():
-    with pytest.raises(ParameterError, match='a_w_warn'):
-        messages.DiagnosticThresholds(a_w_warn=2.0, a_w_error=1.0)
-    with pytest.raises(ParameterError, match='stale_timeout_s'):
-        messages.DiagnosticThresholds(stale_timeout_s=-1.0)
-    with pytest.raises(ParameterError, match='drop_warn_fraction'):
-        messages.DiagnosticThresholds(drop_warn_fraction=math.nan)
-
-
-def test_intake_counters_count_frames_orientation_and_blocks():
-    msgs, stamps, *_ = _sample_messages()
-    batch = messages.imu_batch_from_raw([serialize_message(m) for m in msgs],
-                                        np.zeros(6, dtype=np.int64))
-    counters = messages.IntakeCounters()
-    counters.add(batch, messages=6, receive_stamped=1, expected_frame_id='imu_link')
-    counters.add(batch, messages=6, receive_stamped=1, expected_frame_id='imu_link')
-    assert counters.messages == 12 and counters.batches == 2 and counters.max_batch == 6
-    assert counters.frame_mismatch == 6 and counters.no_orientation == 4
-    assert counters.receive_stamped == 2
-    assert counters.frame_ids == {'imu_link': 6, 'imu': 2, 'a_much_longer_frame_name': 2,
-                                  '': 2}
-    counters.add_events(['a', 'b', 'c', 'd', 'e', 'f'])
-    assert counters.event_count == 6 and counters.events == ['b', 'c', 'd', 'e', 'f']

@@ -39,10 +39,9 @@ from rclpy.serialization import deserialize_message  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
-from npts_ros.node import messages  # noqa: E402
+from npts_ros.node import diagnostics, messages  # noqa: E402
 from npts_ros.estimator import Estimator, EstimatorConfig, Predictions  # noqa: E402
-from npts_ros.node.estimator_node import PARAMETERS, NodeSettings, parameter_table  # noqa: E402
-from npts_ros.physics.params import load_parameters, read_ros_parameters  # noqa: E402
+from npts_ros.config import load_parameters  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / 'config' / 'npts_pitch.yaml'
@@ -303,7 +302,7 @@ class Probe:
     def last_status(self, suffix: str, where=lambda values: True):
         for array_msg in reversed(list(self.diagnostics)):
             for status in array_msg.status:
-                if status.name.endswith(suffix) and where(messages.status_values(status)):
+                if status.name.endswith(suffix) and where(diagnostics.status_values(status)):
                     return status
         return None
 
@@ -341,33 +340,6 @@ def _clean_exit(node: NodeProcess, sig: int) -> None:
     output = node.output()
     assert code == 0, output[-3000:]
     assert 'Traceback' not in output, output[-3000:]
-
-
-# --- unit checks of the parameter surface (no graph) -----------------------------------------
-
-def test_declared_defaults_give_the_core_defaults_and_the_params_file_agrees():
-    defaults = {spec.name: spec.default for spec in PARAMETERS}
-    settings = NodeSettings.from_values(defaults)
-    assert settings.config == EstimatorConfig()
-    assert settings.stamp_source == 'auto' and settings.frame_id == 'base_link'
-    from_file = read_ros_parameters(CONFIG)
-    for name, value in from_file.items():
-        if name in defaults and not name.startswith('model.'):
-            assert value == defaults[name], name
-    assert settings.params == load_parameters(CONFIG)     # the paper's model
-
-
-def test_invalid_settings_are_refused_with_the_name():
-    values = {spec.name: spec.default for spec in PARAMETERS}
-    with pytest.raises(ValueError, match='input.stamp_source'):
-        NodeSettings.from_values({**values, 'input.stamp_source': 'gps'})
-    with pytest.raises(ValueError, match=r'parameter k .*> 0'):
-        NodeSettings.from_values({**values, 'model.k': 0.0})
-    with pytest.raises(ValueError, match='diagnostics.a_w_warn'):
-        NodeSettings.from_values({**values, 'diagnostics.a_w_warn': 2.0,
-                                  'diagnostics.a_w_error': 1.0})
-    table = parameter_table()
-    assert all(f'`{spec.name}`' in table for spec in PARAMETERS)
 
 
 # --- a clean 1 kHz stream, shared by several tests ---------------------------------------------
@@ -447,18 +419,18 @@ def test_diagnostics_report_iso_metrics_and_input_health(stream):
     health, metrics, guidance = offline.health(), offline.metrics(), offline.guidance()
     f_hz, psd = offline.psd()
     final = probe.last_status(': input', lambda v: v['received'] == str(n))
-    values = messages.status_values(final)
+    values = diagnostics.status_values(final)
     assert int(values['used']) == n and int(values['bad']) == 0 and int(values['missed']) == 0
     assert float(values['rate_hz']) == health.rate_hz
     assert float(values['jitter_s']) == health.jitter_s
     assert int(values['messages']) == n and int(values['batches']) >= 1
     during = probe.last_status(': input', lambda v: 0 < int(v['received']) < n)
-    assert during is not None and during.level == messages.OK, during
+    assert during is not None and during.level == diagnostics.OK, during
     for channel in ('floor', 'neonate', 'npts'):
         status = probe.last_status(f': {channel} vibration',
                                    lambda v: v['samples'] == str(metrics[channel].samples))
         assert status is not None, channel
-        values = messages.status_values(status)
+        values = diagnostics.status_values(status)
         for key in ('a_w', 'vdv', 'mtvv', 'crest_factor', 'rms'):
             assert float(values[key]) == pytest.approx(getattr(metrics[channel], key),
                                                        rel=1e-9), (channel, key)
@@ -514,7 +486,7 @@ def test_bad_messages_are_counted_survived_and_do_not_corrupt_later_outputs(tmp_
         _wait(lambda: probe.last_status(': input', lambda v: v['received'] == '3000'),
               'diagnostics', log=node)
         _assert_matches(probe, reference)
-        values = messages.status_values(
+        values = diagnostics.status_values(
             probe.last_status(': input', lambda v: v['received'] == '3000'))
         health = offline.health()
         assert health.duplicate == 1 and health.backwards == 1 and health.gap == 1
@@ -587,10 +559,10 @@ def test_parameter_set_is_validated_and_re_discretises_without_restart(tmp_path)
         assert np.max(np.abs(neonate[1000:] - control.outputs[1000:, 2])) > 1e-3  # k mattered
         assert 'model parameters changed (k 8000.0 -> 12000.0)' in node.output()
         _wait(lambda: (probe.last_status(': neonate vibration') is not None
-                       and probe.last_status(': neonate vibration').level == messages.WARN),
+                       and probe.last_status(': neonate vibration').level == diagnostics.WARN),
               'the neonate WARN from the raised thresholds', log=node)
         status = probe.last_status(': neonate vibration')
-        assert messages.status_values(status)['rms_zone'] == 'above'
+        assert diagnostics.status_values(status)['rms_zone'] == 'above'
         assert publisher.finished()
         _clean_exit(node, signal.SIGINT)
     finally:
@@ -631,9 +603,9 @@ def test_use_sim_time_and_receive_stamps_follow_clock(tmp_path):
         publisher.go()
         _wait(lambda: probe.last_status(': input', lambda v: v['received'] == '300'),
               'diagnostics of all 300 samples', log=node)
-        values = messages.status_values(
+        values = diagnostics.status_values(
             probe.last_status(': input', lambda v: v['received'] == '300'))
-        assert int(values['receive_stamped']) == 300
+        assert values['time_source'].startswith('receive'), values['time_source']
         # Receive stamps jitter (a busy publisher, /clock steps): each run's warm-up holds
         # samples, so the count comes from the node; every one carries simulated time.
         _wait(lambda: _received(probe, int(values['used'])), 'the predictions', log=node)
@@ -642,7 +614,7 @@ def test_use_sim_time_and_receive_stamps_follow_clock(tmp_path):
         assert np.all(stamps >= sim_start_ns) and np.all(stamps < sim_start_ns + 120e9)
         assert all(sim_start_ns <= _stamp_ns(m) < sim_start_ns + 120e9
                    for m in probe.diagnostics)
-        assert 'using the reception time' in node.output()
+        assert 'sample times: receive' in node.output()
         assert publisher.finished()
         _clean_exit(node, signal.SIGTERM)
     finally:

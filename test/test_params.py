@@ -8,8 +8,8 @@ import pytest
 
 from npts_ros.errors import ParameterError
 from npts_ros.physics.model import mass_matrix
-from npts_ros.physics.params import (PAPER_PARAMETERS, NptsParameters, dump_parameters,
-                             load_parameters, parameters_from_mapping)
+from npts_ros.config import dump_parameters, load_parameters
+from npts_ros.physics.params import PAPER_PARAMETERS, NptsParameters, parameters_from_mapping
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'npts_pitch.yaml'
 

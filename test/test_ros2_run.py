@@ -59,8 +59,11 @@ def test_colcon_build_and_the_ros2_run_lookup_start_the_node(tmp_path, monkeypat
     site = install / 'lib' / f'python{sys.version_info.major}.{sys.version_info.minor}' / \
         'site-packages'
     domain = random.SystemRandom().randint(100, 200)
+    # The launchers start `python3` from the PATH, as ros2 run does in a sourced ROS
+    # environment; here the environment is the test's own interpreter.
+    path = os.pathsep.join([str(Path(sys.executable).parent), os.environ.get('PATH', '')])
     env = dict(os.environ, AMENT_PREFIX_PATH=str(install), ROS_DOMAIN_ID=str(domain),
-               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PATH=path,
                PYTHONPATH=os.pathsep.join([str(site), os.environ.get('PYTHONPATH', '')]))
     where = subprocess.run([sys.executable, '-c', 'import npts_ros; print(npts_ros.__file__)'],
                            env=env, cwd=tmp_path, capture_output=True, text=True,

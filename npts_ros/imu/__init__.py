@@ -1,79 +1,116 @@
 """
-From floor IMU messages to the model's inputs: samples, mounting, gravity, sample period.
+The input stage: raw floor IMU rows to the model's inputs, one code path for node and tools.
 
-The live node and the offline replay both go through this module, so they cannot diverge:
+In the order the data flow (every module ROS-free; rclpy messages and rosbags dataclasses
+enter through :func:`imu_sample_from_msg` or the numpy CDR decoder as arrays):
 
-1. :func:`imu_sample_from_msg` turns a ``sensor_msgs/msg/Imu`` into an :class:`ImuSample`. It
-   reads fields by name only, so rclpy messages and rosbags dataclasses (ROS 2 and ROS 1 bags)
-   give the same sample; :func:`sample_problem` says why a sample cannot be used.
-2. :func:`mounting_rotation` (or :func:`estimate_mounting` for ``--mounting auto``) gives the
-   rotation from the sensor frame into the vehicle frame of REP 103 (x forward, y left, z up).
-3. :class:`GravityRemover` subtracts the slowly tracked static part of the specific force
-   (gravity plus any mounting tilt, REP 145 specific force includes gravity): that part is
-   not floor motion (MODEL.md, "Stepping it in real time").
-4. :class:`PeriodEstimator` finds the sample period from header stamps robustly and
-   classifies every stamp (duplicate, backwards, gap).
-5. :func:`model_inputs` orders the vehicle-frame quantities as the model's inputs
-   ``u = [z'', theta', x'']`` (MODEL.md, "Driving it from a floor IMU"), in REP 103 axes; the
-   model converts to the paper's SAE axes itself. :class:`FloorInputStream` chains 2, 3 and 5.
+1. :mod:`~npts_ros.imu.stage` (:class:`SampleGate`): the sample time (header stamp,
+   reception time, or auto: decided once from the first samples and stated), the guards
+   of :mod:`~npts_ros.imu.guards` (non-finite, unstamped, all-zero, clipped and implausible
+   samples are refused and counted under one reason each), exact repeats dropped.
+2. :mod:`~npts_ros.imu.stamps` (:class:`SampleClock`): the long-run sample period, the
+   least-squares slope of stamps against sample count within each run, robust to jitter,
+   coarse clock quanta, bursts, drops and float-rounded stamps; gaps, backward steps and
+   rate changes found and classified. :func:`analyse_stamps` is its batch twin, the one
+   rate estimate of the code base.
+3. :mod:`~npts_ros.imu.mounting`: sensor frame -> vehicle frame (REP 103: x forward,
+   y left, z up), given or found from gravity (:func:`estimate_mounting`), and the gravity
+   direction check (:func:`gravity_tilt_deg`).
+4. :mod:`~npts_ros.imu.inputs`: the lever arm of an IMU away from the reference point
+   (:class:`LeverArm`; the pitch lever of the vertical input is taken exactly by the
+   model), gravity removal (:mod:`~npts_ros.imu.gravity`) and the model's inputs
+   ``u = [z'', theta', x'']`` (:class:`FloorInputStream`, batch twin :func:`floor_inputs`).
 
-Every streaming class has a batch twin giving the same numbers: :class:`GravityRemover` and
-:func:`remove_gravity`, :class:`PeriodEstimator` and :func:`check_stamps`,
-:class:`FloorInputStream` and :func:`floor_inputs`. Stamps are integer nanoseconds, as in
-``builtin_interfaces/msg/Time`` and rosbag2, so differences are exact even at epoch times.
-This package imports neither rclpy nor any message package.
+:class:`~npts_ros.estimator.Estimator` chains them, live and offline alike. Stamps are integer
+nanoseconds (:data:`NS_PER_S`), as in ``builtin_interfaces/msg/Time`` and rosbag2, so
+differences are exact even at epoch times. This package imports neither rclpy nor any
+message package.
 """
 
 from npts_ros.imu.gravity import (
     GRAVITY_CUTOFF_HZ,
-    STANDARD_GRAVITY_MPS2,
     GravityRemover,
+    STANDARD_GRAVITY_MPS2,
     remove_gravity,
 )
+from npts_ros.imu.guards import (
+    MAX_ANGULAR_VELOCITY_RAD_S,
+    MAX_FRAME_ID_LENGTH,
+    MAX_SPECIFIC_FORCE_M_S2,
+    REASONS,
+    count_clipped,
+    sample_problems,
+)
 from npts_ros.imu.inputs import (
-    MODEL_INPUT_NAMES,
     FloorInputStream,
+    LeverArm,
+    MODEL_INPUT_NAMES,
     floor_inputs,
     model_inputs,
 )
 from npts_ros.imu.mounting import (
     MountingEstimate,
     estimate_mounting,
+    gravity_tilt_deg,
     mounting_rotation,
 )
 from npts_ros.imu.samples import (
     ImuArrays,
     ImuSample,
+    NS_PER_S,
     imu_arrays_from_msgs,
     imu_sample_from_msg,
-    sample_problem,
+)
+from npts_ros.imu.stage import (
+    DECIDE_SAMPLES,
+    GatedSamples,
+    SampleGate,
 )
 from npts_ros.imu.stamps import (
-    PeriodEstimator,
+    STAMP_KINDS,
+    SampleClock,
     StampCheck,
     StampReport,
-    check_stamps,
+    StampSummary,
+    analyse_stamps,
+    choose_time_source,
+    stamp_quantum_ns,
 )
 
 __all__ = [
+    'DECIDE_SAMPLES',
     'FloorInputStream',
     'GRAVITY_CUTOFF_HZ',
+    'GatedSamples',
     'GravityRemover',
     'ImuArrays',
     'ImuSample',
+    'LeverArm',
+    'MAX_ANGULAR_VELOCITY_RAD_S',
+    'MAX_FRAME_ID_LENGTH',
+    'MAX_SPECIFIC_FORCE_M_S2',
     'MODEL_INPUT_NAMES',
     'MountingEstimate',
-    'PeriodEstimator',
+    'NS_PER_S',
+    'REASONS',
+    'STAMP_KINDS',
     'STANDARD_GRAVITY_MPS2',
+    'SampleClock',
+    'SampleGate',
     'StampCheck',
     'StampReport',
-    'check_stamps',
+    'StampSummary',
+    'analyse_stamps',
+    'choose_time_source',
+    'count_clipped',
     'estimate_mounting',
     'floor_inputs',
+    'gravity_tilt_deg',
     'imu_arrays_from_msgs',
     'imu_sample_from_msg',
     'model_inputs',
     'mounting_rotation',
     'remove_gravity',
-    'sample_problem',
+    'sample_problems',
+    'stamp_quantum_ns',
 ]

@@ -56,17 +56,25 @@ class FloorInputStream:
     A constant gyro bias needs no removal: it is a constant floor pitch rate, which moves
     nothing in the model.
 
+    An IMU away from the model's reference point (``position_m`` = (x, y, z), REP 103,
+    relative to the floor under the NPTS centre of mass) is corrected by
+    :class:`LeverArm` for everything but the pitch lever ``-x theta''`` of the vertical input,
+    which the model takes exactly (``state_space(..., imu_x_m=x)``).
+
     :param rotation: (3, 3) vehicle_from_sensor rotation.
     :param fs: sample rate (Hz); :meth:`set_fs` when it changes.
     :param gravity_cutoff_hz: cutoff of the gravity tracker (Hz).
+    :param position_m: IMU position relative to the reference point, m (REP 103).
     """
 
     def __init__(self, *, rotation: ArrayLike, fs: float,
-                 gravity_cutoff_hz: float = GRAVITY_CUTOFF_HZ) -> None:
+                 gravity_cutoff_hz: float = GRAVITY_CUTOFF_HZ,
+                 position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
         """Check the rotation and design the gravity tracker."""
         self._rotation_t = as_rotation(rotation).T
         self._rotation_rows = self._rotation_t.T.tolist()
         self._gravity = GravityRemover(fs=fs, cutoff_hz=gravity_cutoff_hz)
+        self._lever = LeverArm(position_m, fs=fs) if any(position_m) else None
 
     @property
     def gravity_remover(self) -> GravityRemover:
@@ -76,10 +84,23 @@ class FloorInputStream:
     def set_fs(self, fs: float) -> None:
         """Re-design the gravity tracker for a new sample rate (Hz)."""
         self._gravity.set_fs(fs)
+        if self._lever is not None:
+            self._lever.fs = fs
 
     def reset(self) -> None:
-        """Restart the gravity tracker on the next sample."""
+        """Restart the gravity tracker (and the lever arm's rate history) on the next sample."""
         self._gravity.reset()
+        self.new_run()
+
+    def new_run(self) -> None:
+        """A new run of samples (after a gap): forget the previous rate, keep gravity."""
+        if self._lever is not None:
+            self._lever.reset()
+
+    def set_rotation(self, rotation: ArrayLike) -> None:
+        """Use another vehicle_from_sensor rotation from the next sample on."""
+        self._rotation_t = as_rotation(rotation).T
+        self._rotation_rows = self._rotation_t.T.tolist()
 
     def update(self, specific_force: ArrayLike,
                angular_velocity: ArrayLike) -> NDArray[np.float64]:
@@ -91,14 +112,19 @@ class FloorInputStream:
         """
         forces = np.asarray(specific_force, dtype=float)
         rates = np.asarray(angular_velocity, dtype=float)
-        if forces.size == 3 and forces.shape == rates.shape and forces.shape[-1] == 3:
+        if forces.size == 3 and forces.shape == rates.shape and forces.shape[-1] == 3 \
+                and self._lever is None:
             return self._update_one(forces, rates)     # the live path, in Python floats
-        forces = forces @ self._rotation_t
-        rates = rates @ self._rotation_t
+        shape = forces.shape
+        forces = forces.reshape(-1, 3) @ self._rotation_t
+        rates = rates.reshape(-1, 3) @ self._rotation_t
         if rates.shape != forces.shape:
             raise InputError(f'angular_velocity has shape {rates.shape}, expected '
                              f'{forces.shape} like specific_force')
-        return _arranged(self._gravity.update(forces), rates)
+        if self._lever is not None:
+            forces = self._lever.update(forces, rates)
+        out = _arranged(self._gravity.update(forces), rates)
+        return out.reshape(shape) if len(shape) == 1 else out
 
     def _update_one(self, force: NDArray[np.float64],
                     rate: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -114,7 +140,9 @@ class FloorInputStream:
 
 def floor_inputs(specific_force: ArrayLike, angular_velocity: ArrayLike, *,
                  rotation: ArrayLike, fs: float,
-                 gravity_cutoff_hz: float = GRAVITY_CUTOFF_HZ) -> NDArray[np.float64]:
+                 gravity_cutoff_hz: float = GRAVITY_CUTOFF_HZ,
+                 position_m: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                 ) -> NDArray[np.float64]:
     """
     Batch twin of :class:`FloorInputStream`: (n, 3) sensor-frame arrays to (n, 3) inputs.
 
@@ -123,4 +151,50 @@ def floor_inputs(specific_force: ArrayLike, angular_velocity: ArrayLike, *,
     rotation_t = as_rotation(rotation).T
     forces = as_vectors('specific_force', specific_force) @ rotation_t
     rates = as_vectors('angular_velocity', angular_velocity) @ rotation_t
+    if any(position_m):
+        forces = LeverArm(position_m, fs=fs).update(forces, rates)
     return model_inputs(remove_gravity(forces, fs=fs, cutoff_hz=gravity_cutoff_hz), rates)
+
+
+class LeverArm:
+    """
+    Specific force at the reference point from an IMU at ``position_m`` on the rigid floor.
+
+    Rigid-body kinematics (REP 103, vehicle frame): ``a_imu = a_ref + alpha x p +
+    omega x (omega x p)``, so ``a_ref = a_imu - alpha x p - omega x (omega x p)`` with
+    ``omega`` the gyro and ``p`` the IMU position. Every term is removed here except
+    ``-alpha_y x`` of the vertical component (the pitch lever of an IMU ahead of or behind
+    the reference point), which the model takes exactly through its state
+    (:func:`npts_ros.physics.model.state_space` ``imu_x_m``), with no differentiation of the
+    gyro. The remaining angular accelerations are the slopes of the gyro rates between
+    samples, ``alpha_k = (omega_k - omega_{k-1}) fs``: the first-order hold's own picture of
+    the rates (piecewise linear), at the cost of half a sample of delay; they are zero on
+    the first sample after a reset. They matter for ``y`` (roll lever on the vertical) and
+    ``z`` (pitch lever on the surge); the centripetal terms are second order in the rates.
+
+    :param position_m: (x, y, z) of the IMU relative to the reference point, m.
+    :param fs: sample rate, Hz.
+    """
+
+    def __init__(self, position_m: tuple[float, float, float], *, fs: float) -> None:
+        """Keep the position; no rate seen yet."""
+        self._p = np.asarray(position_m, dtype=float)
+        self.fs = float(fs)
+        self._previous_rate: NDArray[np.float64] | None = None
+
+    def reset(self) -> None:
+        """Forget the previous rate (a new run)."""
+        self._previous_rate = None
+
+    def update(self, forces: NDArray[np.float64],
+               rates: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Corrected (n, 3) vehicle-frame specific force from (n, 3) forces and rates."""
+        if not len(rates):
+            return forces
+        before = rates[:1] if self._previous_rate is None else self._previous_rate[None]
+        alpha = np.diff(rates, axis=0, prepend=before) * self.fs
+        self._previous_rate = rates[-1].copy()
+        tangential = np.cross(alpha, self._p)
+        tangential[:, 2] += alpha[:, 1] * self._p[0]     # -alpha_y x: taken by the model
+        centripetal = np.cross(rates, np.cross(rates, self._p))
+        return forces - tangential - centripetal

@@ -111,3 +111,17 @@ def as_rotation(rotation: ArrayLike) -> NDArray[np.float64]:
         raise ParameterError('mounting rotation must be orthonormal with determinant +1, got '
                              f'{matrix.tolist()}')
     return matrix
+
+
+def gravity_tilt_deg(specific_force: ArrayLike) -> float:
+    """
+    Angle between a (mean) vehicle-frame specific force and the vehicle's up axis, deg.
+
+    At rest specific force points up (REP 145), so 0 is level and 180 upside down; NaN for a
+    zero or non-finite vector (no direction to tell).
+    """
+    vector = np.asarray(specific_force, dtype=float).reshape(3)
+    norm = float(np.linalg.norm(vector))
+    if not math.isfinite(norm) or norm == 0.0:
+        return math.nan
+    return math.degrees(math.acos(max(-1.0, min(1.0, vector[2] / norm))))

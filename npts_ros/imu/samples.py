@@ -10,7 +10,6 @@ exact even at epoch times.
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Iterable
 from typing import Any
 
@@ -19,7 +18,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from npts_ros.errors import InputError
 
-_NS_PER_S = 1_000_000_000
+#: Nanoseconds per second: stamps are integer ns (builtin_interfaces/msg/Time, rosbag2).
+NS_PER_S = 1_000_000_000
 _AXES = ('x', 'y', 'z')
 
 
@@ -46,7 +46,7 @@ class ImuSample:
     @property
     def stamp_s(self) -> float:
         """Header stamp in seconds (float; use ``stamp_ns`` for exact differences)."""
-        return self.stamp_ns / _NS_PER_S
+        return self.stamp_ns / NS_PER_S
 
 
 def imu_sample_from_msg(msg: Any) -> ImuSample:
@@ -55,7 +55,7 @@ def imu_sample_from_msg(msg: Any) -> ImuSample:
 
     Duck-typed: any object with the Imu field names works (rclpy messages, rosbags dataclasses
     of ROS 2 and ROS 1 bags), so live and replayed data take one path. Values are copied, not
-    checked: see :func:`sample_problem`.
+    checked: see :func:`npts_ros.imu.guards.sample_problems`.
 
     :raises InputError: ``msg`` lacks an Imu field.
     """
@@ -64,7 +64,7 @@ def imu_sample_from_msg(msg: Any) -> ImuSample:
         acc = msg.linear_acceleration
         gyro = msg.angular_velocity
         return ImuSample(
-            stamp_ns=int(stamp.sec) * _NS_PER_S + int(stamp.nanosec),
+            stamp_ns=int(stamp.sec) * NS_PER_S + int(stamp.nanosec),
             specific_force=_frozen_vector((acc.x, acc.y, acc.z)),
             angular_velocity=_frozen_vector((gyro.x, gyro.y, gyro.z)),
             frame_id=str(msg.header.frame_id),
@@ -73,27 +73,6 @@ def imu_sample_from_msg(msg: Any) -> ImuSample:
     except AttributeError as err:
         raise InputError(f'message of type {type(msg).__name__} is not a sensor_msgs/msg/Imu: '
                          f'{err}') from err
-
-
-def sample_problem(sample: ImuSample) -> str | None:
-    """
-    Say why ``sample`` cannot drive the model, or return None if it can.
-
-    Checked: every ``linear_acceleration`` and ``angular_velocity`` component finite; header
-    stamp neither zero (the driver did not stamp it) nor negative. Not problems: a missing
-    orientation (covariance -1, REP 145; never used) and the frame_id (compare it with the
-    configured one where the mounting is set).
-    """
-    for field, vector in (('linear_acceleration', sample.specific_force),
-                          ('angular_velocity', sample.angular_velocity)):
-        for axis, value in zip(_AXES, vector):
-            if not math.isfinite(value):
-                return f'{field}.{axis} is {value} (expected a finite number)'
-    if sample.stamp_ns == 0:
-        return 'header.stamp is zero (expected the sample time; the driver did not set it)'
-    if sample.stamp_ns < 0:
-        return f'header.stamp is negative ({sample.stamp_s} s)'
-    return None
 
 
 @dataclasses.dataclass(frozen=True, slots=True)
@@ -128,7 +107,7 @@ class ImuArrays:
     @property
     def stamp_s(self) -> NDArray[np.float64]:
         """Header stamps in seconds (float; use ``stamp_ns`` for exact differences)."""
-        return self.stamp_ns / _NS_PER_S
+        return self.stamp_ns / NS_PER_S
 
     @classmethod
     def from_samples(cls, samples: Iterable[ImuSample]) -> ImuArrays:

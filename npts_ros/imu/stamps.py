@@ -1,459 +1,1006 @@
 """
-Sample period from header stamps, and the classification of every stamp.
+Sample period and stamp faults from header stamps: the long-run rate of each run of samples.
+
+Real drivers stamp samples through a clock of their own: quantised (a 1 ms clock stamps a
+400 Hz IMU 2 or 3 ms apart), jittered, in batches (bursts of equal or nearly equal stamps),
+rounded through float seconds, with dropped samples, gaps, clock steps and rate changes. The
+differences of such stamps, and any median of them, are biased by the pattern (a 1 ms clock
+turns 400 Hz into 500 Hz); the sample count is not. :class:`SampleClock` therefore fits a
+straight line, stamp against sample index, to each **run** (the samples between restarts) and
+takes its least-squares slope as the period:
+
+1. **Line.** The index advances by ``1 + missed`` at each sample. The slope is unbiased by any
+   zero-mean stamp pattern and its standard error falls as ``n^-1.5``: a few hundred samples
+   give the rate to 0.05 % or better, ppm for stamps rounded through float seconds.
+2. **Band.** Each new stamp's residual ``e`` from the line's prediction is compared with the
+   band ``H = 4 s sqrt(1 + 1/n + (j - mean index)^2 / Sxx) + T / 1024``: four times the
+   prediction error of the residual r.m.s. ``s`` (which holds the quantisation, jitter and
+   bursts the stream shows) plus 1/1024 of the period ``T``. ``|e| <= H`` is an ordinary
+   sample; this is the only case :meth:`SampleClock.update_many` handles vectorised.
+3. **Drops.** ``e > H``: the smallest ``m`` with ``e - m T <= H`` counts ``m`` missed
+   samples and advances the index, if ``e - m T`` then lies in the band (otherwise the stamp
+   is an outlier between lattice points, ``m = 0``). Drops hidden by a coarse pattern are
+   found later, once the index lags by more than the band, so they never bias the rate. A
+   drop followed by a stamp early by about the same amount was a late sample (a stall, its
+   queue released at once): the judgement is withdrawn and the queued samples are not fitted.
+4. **Gaps** (``e > gap_factor T + H``), **backward steps** (a stamp below the previous one)
+   and **rate changes** restart the run at that sample. A rate change is a persistent
+   departure from the line: a CUSUM of out-of-band residuals (+2 for a residual outside the
+   band on one side, -1 otherwise, alarm at 8) on either side, 5 consecutive samples with
+   drops, or 16 drops within the last 32 samples; the drops judged in those samples are
+   withdrawn. A gap (or rate change) is confirmed when the new run is warm: a period within
+   1 % of the old one makes it a gap (a clock step), otherwise a rate change.
+5. **Warm.** The period is given once the run has ``warmup_samples`` samples and a relative
+   standard error of at most 0.5 %, or ``16 * warmup_samples`` samples whatever the error.
+   Stamps are classified (steps 3 and 4) once the run has 8 samples and an error of at most
+   10 %; before that, the run is checked once for a leading stray part (a stale first stamp
+   followed by a gap), which is dropped from the fit and counted as a gap.
+
+Stamps are integer nanoseconds. Each run is fitted in local coordinates (index and stamp
+relative to a recent sample, minus a whole-nanosecond reference line), with exact integer
+sums since that origin and centred sums before it (the origin moves at 8, 16, ... 65536
+samples, then every 65536), so epoch stamps lose no precision. :meth:`SampleClock.update`
+and :meth:`SampleClock.update_many` perform the same floating-point operations in the same
+order: any chunking of a stream gives identical reports. :func:`analyse_stamps` is the batch
+twin, :func:`stamp_quantum_ns` finds the stamp clock's quantum and
+:func:`choose_time_source` picks header stamps or receive times.
 """
 
 from __future__ import annotations
 
-import bisect
 import collections
 import dataclasses
 import math
-from typing import Literal
+import numbers
+import operator
+from collections.abc import Callable
+from typing import TypeVar
 
 import numpy as np
-import scipy.ndimage
-import scipy.signal
-from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import ArrayLike, NDArray
 
 from npts_ros.errors import InputError, ParameterError
 
-_NS_PER_S = 1_000_000_000
+#: The per-sample classifications, in the order of their integer codes.
+STAMP_KINDS = ('ok', 'gap', 'backwards', 'rate_change')
+
+_OK, _GAP, _BACKWARDS, _RATE_CHANGE = range(len(STAMP_KINDS))
+_NAN = math.nan
+_NS = 1e-9                      # s per ns
+
+_BAND_SIGMAS = 4.0              # band half-width in prediction standard errors
+_BAND_FLOOR = 1.0 / 1024.0      # ... plus this fraction of the period
+_CLASSIFY_SAMPLES = 8           # a run's stamps are classified from this many samples
+_CLASSIFY_REL = 0.1             # ... and this relative standard error on
+_WARM_REL = 0.005               # relative standard error at which the period is given
+_WARM_CAP = 16                  # ... or after this many times warmup_samples
+_SAME_RATE = 0.01               # a restart with the period within this is a gap
+_CUSUM_STEP, _CUSUM_ALARM = 2, 8
+_DROP_RUN = 5                   # consecutive samples with drops that make a rate change
+_DROP_WINDOW, _DROP_ALARM = 32, 16
+_BURST_FRACTION = 0.25          # differences below this fraction of the period are bursts
+_FIRST_FOLD, _FOLD_EVERY = 8, 65536
+_EARLY_LIMIT = 4096             # samples kept for the checks of a run's early part
+_MIN_PASS, _MAX_PASS = 16, 65536
+_QUANTUM_VALUES = 64            # distinct stamp differences counted for the quantum
+_QUANTUM_COMMON = 1000          # a difference value is common above 1 / this of all
+_QUANTUM_UNEXPLAINED = 100      # at most 1 / this of all differences may be uncommon
+_SOURCE_JITTER_RATIO, _SOURCE_JITTER_PERIODS = 3.0, 0.2
+
+_Value = TypeVar('_Value', float, NDArray[np.float64])
 
 
-# --- sample period from stamps --------------------------------------------------------------
-
-StampKind = Literal['first', 'ok', 'duplicate', 'backwards', 'gap']
-
-# Differences within a quarter of the window's median (|k - m| <= m // 4 in integer ns, which
-# is |k - m| <= m / 4 exactly) are averaged into the period.
-_BAND_DIVISOR = 4
-# Window slot not filled yet (sorts after every real difference).
-_EMPTY_NS = np.iinfo(np.int64).max
-_KIND_CODES = ('first', 'ok', 'duplicate', 'backwards', 'gap')
-_ROWS_PER_CHUNK = 4096
-
+# --- results --------------------------------------------------------------------------------
 
 @dataclasses.dataclass(frozen=True, slots=True)
 class StampCheck:
     """
-    What :meth:`PeriodEstimator.update` found for one stamp.
+    What :meth:`SampleClock.update` found for one stamp: one row of a :class:`StampReport`.
 
-    ``kind``: ``'first'`` (nothing to compare with), ``'ok'``, ``'duplicate'`` (dt == 0),
-    ``'backwards'`` (dt < 0), ``'gap'`` (dt > gap_factor * period). ``dt_s`` is the difference
-    to the previous stamp (NaN for the first); ``missed`` the samples apparently missing before
-    this one, ``max(0, round(dt / period) - 1)`` with the period before this stamp;
-    ``period_s`` and ``jitter_s`` the estimates after it (NaN until known);
-    ``rate_changed`` True when the period has moved by more than the tolerance.
+    :param kind: one of :data:`STAMP_KINDS`.
+    :param period_s: long-run period after this sample (s), NaN while not warm.
+    :param rel_stderr: relative standard error of ``period_s`` (1), NaN while not warm.
+    :param dt_s: difference to the previous stamp (s), NaN for the first after construction or
+        :meth:`SampleClock.reset`.
+    :param missed: samples judged dropped just before this one.
     """
 
-    kind: StampKind
+    kind: str
+    period_s: float
+    rel_stderr: float
     dt_s: float
     missed: int
-    period_s: float
-    jitter_s: float
-    rate_changed: bool
 
 
-class PeriodEstimator:
-    """
-    Sample period from header stamps: a drifting median of the last stamp differences.
-
-    The last ``window`` positive differences are kept (duplicates and backward steps are not
-    periods; gaps are, so that a lasting drop in rate is adopted once it fills half the
-    window). Their lower median ``m`` is robust to jitter and to single outliers; the
-    period is the mean of the differences within 25 % of ``m``, which is as robust but far
-    more precise under stamp jitter (consecutive differences of jittered stamps telescope:
-    the mean of N of them errs by ``sqrt(2) sigma / N``, the median by about
-    ``1.8 sigma / sqrt(N)``). ``jitter_s`` is the standard deviation of those differences.
-    After a backward step the estimator follows the new stamps (a bag loop); call
-    :meth:`reset` to forget everything.
-
-    The statistics are computed from the integer nanosecond differences (exact sums, so the
-    result does not depend on the order of summation): :meth:`update` keeps the window
-    sorted and costs a few microseconds a stamp; :meth:`update_many` is its vectorised twin
-    for blocks (the same numbers and the same state afterwards).
-
-    :param window: number of positive differences kept (at least 3).
-    :param gap_factor: a difference above ``gap_factor * period`` is a gap (> 1).
-    :param rate_change_tolerance: relative change of the period, from the value at the last
-        report (or when the window first filled), that counts as a rate change (0 to 1).
-    """
-
-    def __init__(self, *, window: int = 64, gap_factor: float = 5.0,
-                 rate_change_tolerance: float = 0.1) -> None:
-        """Check the options; no stamp seen yet."""
-        _check_stamp_options(window, gap_factor, rate_change_tolerance)
-        self._window = int(window)
-        self._gap_factor = float(gap_factor)
-        self._tolerance = float(rate_change_tolerance)
-        self.reset()
-
-    def reset(self) -> None:
-        """Forget all stamps; the next one is ``'first'``."""
-        self._last_ns: int | None = None
-        self._dts: collections.deque[int] = collections.deque(maxlen=self._window)  # ns
-        self._sorted: list[int] = []        # the same differences, ascending
-        self._squares: list[int] = []       # their squares, in the same order
-        self._total_ns = 0
-        self._period = math.nan
-        self._jitter = math.nan
-        self._reference = math.nan
-
-    @property
-    def period_s(self) -> float:
-        """Estimated sample period (s); NaN before two distinct stamps."""
-        return self._period
-
-    @property
-    def rate_hz(self) -> float:
-        """Nominal sample rate, ``1 / period_s`` (Hz)."""
-        return 1.0 / self._period
-
-    @property
-    def jitter_s(self) -> float:
-        """Standard deviation of the in-band stamp differences in the window (s)."""
-        return self._jitter
-
-    @property
-    def achieved_rate_hz(self) -> float:
-        """Samples per second actually received over the window, gaps included (Hz)."""
-        return len(self._dts) / (self._total_ns * 1e-9) if self._dts else math.nan
-
-    @property
-    def last_stamp_ns(self) -> int | None:
-        """The newest stamp seen (ns), None after :meth:`reset`."""
-        return self._last_ns
-
-    def update(self, stamp_ns: int) -> StampCheck:
-        """Classify a new header stamp (integer ns) and update the period estimate."""
-        stamp_ns = int(stamp_ns)
-        if self._last_ns is None:
-            self._last_ns = stamp_ns
-            return self._check('first', math.nan, 0, False)
-        diff = stamp_ns - self._last_ns
-        if diff == 0:
-            return self._check('duplicate', 0.0, 0, False)
-        self._last_ns = stamp_ns
-        dt = diff * 1e-9
-        if diff < 0:
-            return self._check('backwards', dt, 0, False)
-        before = self._period
-        kind: StampKind = 'gap' if dt > self._gap_factor * before else 'ok'
-        missed = max(0, int(round(dt / before)) - 1) if math.isfinite(before) else 0
-        self._insert(diff)
-        self._period, self._jitter = _sorted_window_estimates(self._sorted, self._squares)
-        changed = False
-        if len(self._dts) == self._window:
-            if math.isnan(self._reference):
-                self._reference = self._period
-            elif abs(self._period / self._reference - 1.0) > self._tolerance:
-                self._reference = self._period
-                changed = True
-        return self._check(kind, dt, missed, changed)
-
-    def update_many(self, stamp_ns: ArrayLike) -> StampReport:
-        """
-        Classify a block of stamps (integer ns), as :meth:`update` on each one in turn would.
-
-        The report holds the :class:`StampCheck` fields per stamp, and the estimator is left
-        in the state those updates would leave it in.
-        """
-        stamps = _as_stamps(stamp_ns)
-        n = len(stamps)
-        window = self._window
-        diffs = np.empty(n, dtype=np.int64)
-        if n:
-            diffs[1:] = np.diff(stamps)
-            diffs[0] = 0 if self._last_ns is None else stamps[0] - self._last_ns
-        dt = diffs * 1e-9
-        positive = diffs > 0
-        if n and self._last_ns is None:
-            dt[0] = math.nan
-        new = diffs[positive]
-        held = len(self._dts)
-        tail = np.array(list(self._dts)[held - min(held, window - 1):], dtype=np.int64)
-        period_after, jitter_after = _block_window_estimates(tail, new, window)
-        seen = np.cumsum(positive) - 1               # latest positive difference so far
-        known = seen >= 0
-        period = np.where(known, period_after[np.maximum(seen, 0)] if len(new) else 0.0,
-                          self._period)
-        jitter = np.where(known, jitter_after[np.maximum(seen, 0)] if len(new) else 0.0,
-                          self._jitter)
-        before = np.concatenate([[self._period], period[:-1]])[:n]
-        code = np.ones(n, dtype=np.int8)
-        code[diffs == 0] = 2
-        code[diffs < 0] = 3
-        with np.errstate(invalid='ignore'):
-            code[positive & (dt > self._gap_factor * before)] = 4
-            missed = np.where(positive & np.isfinite(before),
-                              np.maximum(np.rint(dt / before) - 1.0, 0.0), 0.0).astype(np.int64)
-        if n and self._last_ns is None:
-            code[0] = 0
-        # Rate changes: the reference is set when the window first fills.
-        start = 0 if math.isfinite(self._reference) else window - 1 - held
-        changes, self._reference = _rate_changes(period_after, start, self._reference,
-                                                 self._tolerance)
-        changed = np.zeros(n, dtype=bool)
-        changed[np.flatnonzero(positive)[changes]] = True
-        if n:
-            self._last_ns = int(stamps[-1])
-            self._period, self._jitter = float(period[-1]), float(jitter[-1])
-        if len(new):
-            self._dts.extend(new[-window:].tolist())
-            self._sorted = sorted(self._dts)
-            self._squares = [d * d for d in self._sorted]
-            self._total_ns = sum(self._dts)
-        return StampReport(kind=np.array(_KIND_CODES)[code], dt_s=dt, missed=missed,
-                           period_s=period, jitter_s=jitter, rate_changed=changed)
-
-    def _insert(self, diff_ns: int) -> None:
-        """Add a positive difference to the window, dropping the oldest if it is full."""
-        if len(self._dts) == self._window:
-            oldest = self._dts[0]
-            at = bisect.bisect_left(self._sorted, oldest)
-            del self._sorted[at], self._squares[at]
-            self._total_ns -= oldest
-        self._dts.append(diff_ns)
-        at = bisect.bisect_left(self._sorted, diff_ns)
-        self._sorted.insert(at, diff_ns)
-        self._squares.insert(at, diff_ns * diff_ns)
-        self._total_ns += diff_ns
-
-    def _check(self, kind: StampKind, dt: float, missed: int, changed: bool) -> StampCheck:
-        return StampCheck(kind=kind, dt_s=dt, missed=missed, period_s=self._period,
-                          jitter_s=self._jitter, rate_changed=changed)
-
-
-@dataclasses.dataclass(frozen=True, slots=True)
+@dataclasses.dataclass(frozen=True)
 class StampReport:
     """
-    :func:`check_stamps` over n stamps: the fields of :class:`StampCheck` as (n,) arrays.
+    :meth:`SampleClock.update_many` over n stamps: the fields of :class:`StampCheck` as arrays.
 
-    ``kind`` holds the :data:`StampKind` strings; ``missed`` is int64, ``rate_changed`` bool.
+    :param kind: (n,) strings of :data:`STAMP_KINDS`.
+    :param period_s: (n,) long-run period after each sample (s), NaN while not warm.
+    :param rel_stderr: (n,) relative standard error of ``period_s`` (1), NaN while not warm.
+    :param dt_s: (n,) stamp differences (s), NaN for the first after construction or reset.
+    :param missed: (n,) int64 samples judged dropped just before each one. A judgement that
+        later turns out wrong (a late sample, the first samples of a rate change) stays here;
+        :attr:`StampSummary.missed` counts only the drops that stood.
     """
 
     kind: NDArray[np.str_]
+    period_s: NDArray[np.float64]
+    rel_stderr: NDArray[np.float64]
     dt_s: NDArray[np.float64]
     missed: NDArray[np.int64]
-    period_s: NDArray[np.float64]
-    jitter_s: NDArray[np.float64]
-    rate_changed: NDArray[np.bool_]
 
-    def counts(self) -> dict[str, int]:
-        """Number of stamps of each kind (every kind present as a key)."""
-        return {kind: int(np.sum(self.kind == kind)) for kind in _KIND_CODES}
+    def __len__(self) -> int:
+        """Number of samples."""
+        return len(self.kind)
+
+
+@dataclasses.dataclass(frozen=True)
+class StampSummary:
+    """
+    What the stamps showed since the clock was made, for ``/diagnostics`` and metrics files.
+
+    :param samples: stamps seen.
+    :param rate_hz: long-run rate of the current run, or of the last warm one (Hz); NaN if
+        no run got warm.
+    :param period_s: ``1 / rate_hz`` (s).
+    :param jitter_s: r.m.s. of the stamp residuals about each run's line, pooled over runs
+        (quantisation, jitter and bursts included), s.
+    :param quantum_s: the stamp clock's quantum (s), see :func:`stamp_quantum_ns`; None when
+        not detectable or below 1 % of the period.
+    :param bursts: runs of at least 2 samples less than ``0.25 * period`` apart.
+    :param burst_fraction: fraction of the classified stamp differences below
+        ``0.25 * period`` (NaN before any).
+    :param missed: dropped samples found inside runs (withdrawn judgements not counted).
+    :param gaps: restarts confirmed as gaps or clock steps (same rate after).
+    :param gap_time_s: total time the stamps jumped ahead of their line at those gaps (s).
+    :param rate_changes: restarts at which the rate changed by more than 1 %.
+    :param backwards: stamps below the previous one.
+    """
+
+    samples: int
+    rate_hz: float
+    period_s: float
+    jitter_s: float
+    quantum_s: float | None
+    bursts: int
+    burst_fraction: float
+    missed: int
+    gaps: int
+    gap_time_s: float
+    rate_changes: int
+    backwards: int
+
+    def as_dict(self) -> dict[str, object]:
+        """The fields as a JSON-friendly dict (NaN becomes None)."""
+        return {key: None if isinstance(value, float) and math.isnan(value) else value
+                for key, value in dataclasses.asdict(self).items()}
+
+
+# --- the clock ------------------------------------------------------------------------------
+
+class SampleClock:
+    """
+    Long-run sample period of header stamps, and what each stamp is (module docstring).
+
+    Feed every stamp in arrival order, one at a time with :meth:`update` (a few microseconds)
+    or in blocks with :meth:`update_many` (vectorised); both give the same numbers for any
+    chunking. :meth:`summary` reports everything since construction.
+
+    :param gap_factor: a stamp later than the line predicts by more than ``gap_factor``
+        periods plus the band is a gap (> 1).
+    :param warmup_samples: samples a run needs before its period is given (3 to 10^6).
+    """
+
+    def __init__(self, *, gap_factor: float = 5.0, warmup_samples: int = 32) -> None:
+        """Check the options; no stamp seen yet."""
+        _check_options(gap_factor, warmup_samples)
+        self._gap_factor = float(gap_factor)
+        self._warmup = int(warmup_samples)
+        self._warm_cap = _WARM_CAP * self._warmup
+        self._samples = 0
+        self._missed = 0
+        self._backwards = 0
+        self._gaps = 0
+        self._gap_time_ns = 0.0
+        self._rate_changes = 0
+        self._judged = 0                  # stamp differences compared with a period
+        self._short = 0                   # ... of them below the burst fraction
+        self._bursts = 0
+        self._pooled_ssr = 0.0            # ns^2, over closed runs
+        self._pooled_dof = 0
+        self._last_period_ns = _NAN       # of the last warm run
+        self._differences = _DifferenceCounts()
+        self._pending: tuple[int, float, float] | None = None   # kind, old period, lateness
+        self._last: int | None = None
+        self._begin_run(0)
 
     @property
-    def achieved_rate_hz(self) -> float:
-        """Positive differences per second of their sum, over all stamps (Hz)."""
-        positive = self.dt_s[self.dt_s > 0.0]
-        return len(positive) / float(np.sum(positive)) if len(positive) else math.nan
+    def period_s(self) -> float:
+        """Long-run period of the current run (s); NaN while not warm."""
+        return self._f_period * _NS if self._warm else _NAN
+
+    @property
+    def rel_stderr(self) -> float:
+        """Relative standard error of :attr:`period_s` (1); NaN while not warm."""
+        return self._f_rel if self._warm else _NAN
+
+    @property
+    def warm(self) -> bool:
+        """True once the current run's period is known well enough to be given."""
+        return self._warm
+
+    @property
+    def last_stamp_ns(self) -> int | None:
+        """The newest stamp (ns); None before any and after :meth:`reset`."""
+        return self._last
+
+    def reset(self) -> None:
+        """Forget the current run (a model restart); the counters of :meth:`summary` stay."""
+        if self._last is not None:
+            self._close_run()
+            self._settle_pending()
+        self._last = None
+        self._begin_run(0)
+
+    def update(self, stamp_ns: int) -> StampCheck:
+        """
+        Classify one header stamp (integer ns) and update the period.
+
+        :raises InputError: the stamp is not an integer.
+        """
+        try:
+            stamp = operator.index(stamp_ns)
+        except TypeError as err:
+            raise InputError(f'stamp_ns must be an integer (nanoseconds), got '
+                             f'{type(stamp_ns).__name__}') from err
+        code, period_s, rel, dt_s, missed = self._step(stamp)
+        return StampCheck(kind=STAMP_KINDS[code], period_s=period_s, rel_stderr=rel,
+                          dt_s=dt_s, missed=missed)
+
+    def update_many(self, stamp_ns: ArrayLike) -> StampReport:
+        """
+        Classify a block of header stamps (integer ns), as :meth:`update` on each in turn.
+
+        Stretches of ordinary samples are done vectorised, anything else one by one.
+        """
+        stamps = _as_stamps(stamp_ns)
+        n = len(stamps)
+        code = np.zeros(n, dtype=np.int8)
+        rows = _Rows(code=code, period_s=np.full(n, _NAN), rel_stderr=np.full(n, _NAN),
+                     dt_s=np.full(n, _NAN), missed=np.zeros(n, dtype=np.int64))
+        k = 0
+        reach = _MIN_PASS
+        while k < n:
+            if self._warm and n - k >= _MIN_PASS:
+                span = min(n - k, reach, self._next_fold - self._fit_count)
+                used = self._pass(stamps[k:k + span], k, rows)
+                stopped = used < span
+                k += used
+                reach = max(_MIN_PASS, 2 * used) if stopped else min(_MAX_PASS, 4 * reach)
+                if not stopped:
+                    continue
+            if k < n:
+                (code[k], rows.period_s[k], rows.rel_stderr[k], rows.dt_s[k],
+                 rows.missed[k]) = self._step(int(stamps[k]))
+                k += 1
+        return StampReport(kind=np.array(STAMP_KINDS)[code], period_s=rows.period_s,
+                           rel_stderr=rows.rel_stderr, dt_s=rows.dt_s, missed=rows.missed)
+
+    def summary(self) -> StampSummary:
+        """What the stamps showed since construction (:meth:`reset` keeps the counters)."""
+        gaps, gap_time_ns, changes = self._gaps, self._gap_time_ns, self._rate_changes
+        if self._pending is not None:             # not confirmed yet: taken as it was seen
+            kind, _, lateness = self._pending
+            gaps += kind == _GAP
+            gap_time_ns += lateness if kind == _GAP else 0.0
+            changes += kind == _RATE_CHANGE
+        period_ns = self._f_period if self._warm else self._last_period_ns
+        ssr, dof = self._pooled_ssr, self._pooled_dof
+        if self._last is not None and self._snap_dof > 0:
+            ssr, dof = ssr + self._snap_ssr, dof + self._snap_dof
+        quantum = self._differences.quantum_ns()
+        if quantum is not None and quantum < 0.01 * period_ns:
+            quantum = None
+        return StampSummary(
+            samples=self._samples,
+            rate_hz=1e9 / period_ns if period_ns > 0.0 else _NAN,
+            period_s=period_ns * _NS if period_ns > 0.0 else _NAN,
+            jitter_s=math.sqrt(ssr / dof) * _NS if dof else _NAN,
+            quantum_s=None if quantum is None else quantum * _NS,
+            bursts=self._bursts,
+            burst_fraction=self._short / self._judged if self._judged else _NAN,
+            missed=self._missed, gaps=gaps, gap_time_s=gap_time_ns * _NS,
+            rate_changes=changes, backwards=self._backwards)
+
+    # --- one sample -------------------------------------------------------------------------
+
+    def _step(self, stamp: int) -> tuple[int, float, float, float, int]:
+        """One stamp: (kind code, period_s, rel_stderr, dt_s, missed)."""
+        self._samples += 1
+        last = self._last
+        self._last = stamp
+        if last is None:
+            self._begin_run(stamp)
+            return _OK, _NAN, _NAN, _NAN, 0
+        diff = stamp - last
+        dt_s = diff * _NS
+        if diff < 0:
+            self._backwards += 1
+            self._restart(stamp, _BACKWARDS, 0.0)
+            return _BACKWARDS, _NAN, _NAN, dt_s, 0
+        self._differences.add(diff)
+        self._run_count += 1
+        local = self._index + 1 - self._ck_index
+        offset = stamp - self._ck_stamp - self._q * local
+        if not self._usable:
+            return (_OK, *self._boot_sample(stamp, local, offset), dt_s, 0)
+        period = self._f_period
+        dj = local - self._f_mi
+        e = offset - (self._f_my + self._f_slope * dj)
+        band = _band(self._f_var, self._f_n, dj, self._f_cxx, period,
+                     max(self._extent_prev, self._extent), math.sqrt, min)
+        link = float(diff * 4) < period
+        self._judged += 1
+        self._short += link
+        self._bursts += link and not self._prev_link
+        self._prev_link = link
+        if -band <= e <= band:                   # the ordinary sample
+            if abs(e) > self._extent:
+                self._extent = abs(e)
+            if self._cusum_hi:
+                self._cusum_hi -= 1
+            if self._cusum_lo:
+                self._cusum_lo -= 1
+            self._drop_run = self._m_prev = 0
+            self._catchup = False
+            return (_OK, *self._fit_sample(stamp, local, offset, True), dt_s, 0)
+        return self._judge(stamp, local, offset, e, band, dt_s)
+
+    def _judge(self, stamp: int, local: int, offset: int, e: float, band: float,
+               dt_s: float) -> tuple[int, float, float, float, int]:
+        """A stamp outside the band: gap, drops, late, outlier or rate change."""
+        period = self._f_period
+        if e > self._gap_factor * period + band:
+            if not self._warm:          # or the end of a first burst: look at more samples
+                self._usable = False
+                return (_OK, *self._boot_sample(stamp, local, offset), dt_s, 0)
+            self._restart(stamp, _GAP, e)
+            return _GAP, _NAN, _NAN, dt_s, 0
+        m_prev, self._m_prev = self._m_prev, 0
+        missed, high, low, fitted = 0, False, False, True
+        if self._catchup and band < e <= self._catchup_bound + band:
+            self._catchup_bound, fitted = e, False          # still releasing a queue
+        else:
+            self._catchup = False
+            if e < -band and m_prev and e + m_prev * period >= -band:
+                self._withdraw_last(m_prev)                  # that "drop" was a late sample
+                local -= m_prev
+                offset += self._q * m_prev
+                e += m_prev * period
+                if e > band:
+                    self._catchup, self._catchup_bound, fitted = True, e, False
+                else:
+                    self._extent = max(self._extent, abs(e))
+            elif e < -band:
+                low = True
+            else:
+                missed = math.ceil((e - band) / period)
+                if e - missed * period < -band:
+                    missed, high = 0, True
+                else:
+                    local += missed
+                    offset -= self._q * missed
+                    self._extent = max(self._extent, abs(e - missed * period))
+                    self._record_drop(missed)
+        self._cusum_hi = self._cusum_hi + _CUSUM_STEP if high else max(0, self._cusum_hi - 1)
+        self._cusum_lo = self._cusum_lo + _CUSUM_STEP if low else max(0, self._cusum_lo - 1)
+        self._drop_run = self._drop_run + 1 if missed else 0
+        self._prune_window()
+        if (self._cusum_hi >= _CUSUM_ALARM or self._cusum_lo >= _CUSUM_ALARM
+                or self._drop_run >= _DROP_RUN or self._window_sum >= _DROP_ALARM):
+            self._missed -= self._window_sum                 # the rate changed instead
+            self._restart(stamp, _RATE_CHANGE, e)
+            return _RATE_CHANGE, _NAN, _NAN, dt_s, 0
+        if fitted:
+            return (_OK, *self._fit_sample(stamp, local, offset, not (high or low)), dt_s,
+                    missed)
+        self._index = self._ck_index + local
+        return _OK, self.period_s, self.rel_stderr, dt_s, missed
+
+    def _record_drop(self, missed: int) -> None:
+        """Count ``missed`` samples dropped before the current one."""
+        self._missed += missed
+        self._m_prev = missed
+        self._window.append((self._run_count, missed))
+        self._window_sum += missed
+
+    def _prune_window(self) -> None:
+        """Forget the drops judged more than the window's length of samples ago."""
+        window = self._window
+        while window and window[0][0] <= self._run_count - _DROP_WINDOW:
+            self._window_sum -= window.popleft()[1]
+
+    def _withdraw_last(self, missed: int) -> None:
+        """The previous sample's ``missed`` drops were a late sample after all."""
+        self._missed -= missed
+        self._index -= missed
+        self._window_sum -= self._window.pop()[1]
+        self._drop_run = 0
+
+    def _boot_sample(self, stamp: int, local: int, offset: int) -> tuple[float, float]:
+        """A sample while the run is too short to classify stamps: fitted as it comes."""
+        self._add(local, offset)
+        self._keep_early(stamp)
+        self._check_usable()
+        return self._after_add(True)
+
+    def _keep_early(self, stamp: int) -> None:
+        """Keep a fitted stamp and its index until the run is warm; note the largest step."""
+        early = self._early
+        if early is None:
+            return
+        if early and stamp - early[-1] > self._early_max:
+            self._early_max, self._early_at = stamp - early[-1], len(early)
+        early.append(stamp)
+        self._early_index.append(self._index)
+        if len(early) > _EARLY_LIMIT:
+            self._early = None
+
+    def _check_usable(self) -> None:
+        """
+        Start classifying once the line is good, after two checks of the early samples.
+
+        A stray leading part (a stale first stamp, a gap in the first samples) is dropped;
+        on fine stamps (every difference within a quarter period of a whole number of
+        periods), drops in the early samples are counted and the indices corrected.
+        """
+        while self._fit_count >= _CLASSIFY_SAMPLES and self._f_rel <= _CLASSIFY_REL:
+            early, index, at = self._early, self._early_index, self._early_at
+            if early is None:
+                break
+            if self._early_max > self._gap_factor * self._f_period:
+                if len(early) - at < _CLASSIFY_SAMPLES:
+                    return                               # too few samples after it to tell
+                lateness = _lateness_after(early, index, at, self._gap_factor)
+                if lateness is not None:
+                    self._settle_pending()
+                    self._pending = (_GAP, _NAN, lateness)
+                    self._refit_early(early[at:], [i - index[at] for i in index[at:]])
+                    continue
+            steps = _whole_periods(early, self._f_period)
+            if steps is None or steps[-1] == index[-1] - index[0]:
+                break
+            self._missed += steps[-1] - (index[-1] - index[0])
+            self._refit_early(early, steps)
+        else:                                            # the line is not good yet
+            return
+        self._usable = True
+        self._cusum_hi = self._cusum_lo = self._drop_run = self._m_prev = 0
+        self._catchup = False
+        self._extent_prev, self._extent = math.inf, -1.0
+
+    def _refit_early(self, stamps: list[int], index: list[int]) -> None:
+        """Fit the run afresh to these of its early stamps, at these indices from 0."""
+        run_count = self._run_count
+        self._begin_run(stamps[0])
+        for stamp, at in zip(stamps[1:], index[1:]):
+            local = at - self._ck_index
+            self._add(local, stamp - self._ck_stamp - self._q * local)
+            self._keep_early(stamp)
+            self._after_add(True)
+        self._run_count = run_count
+
+    # --- the fit ----------------------------------------------------------------------------
+
+    def _fit_sample(self, stamp: int, local: int, offset: int,
+                    in_band: bool) -> tuple[float, float]:
+        """Add a classified sample to the line: (period_s, rel_stderr) after it."""
+        self._add(local, offset)
+        self._keep_early(stamp)
+        return self._after_add(in_band)
+
+    def _add(self, local: int, offset: int) -> None:
+        """Add the sample at local index ``local`` with local stamp ``offset`` (ns)."""
+        self._index = self._ck_index + local
+        self._last_offset = offset
+        self._nb += 1
+        self._bi += local
+        self._by += offset
+        self._bii += local * local
+        y = float(offset)
+        self._biy += float(local) * y
+        self._byy += y * y
+        self._fit_count += 1
+        self._refit()
+
+    def _after_add(self, in_band: bool) -> tuple[float, float]:
+        """Warm-up, snapshot and fold after a sample was added: (period_s, rel_stderr)."""
+        if self._usable and not self._warm and _warm_condition(
+                self._f_n, self._f_rel, self._f_period, self._warmup, self._warm_cap):
+            self._warm = True
+            self._early = None
+            self._confirm_pending(self._f_period)
+        if in_band:
+            self._snap_period, self._snap_warm = self._f_period, self._warm
+            self._snap_ssr, self._snap_dof = self._f_ssr, self._fit_count - 2
+        result = ((self._f_period * _NS, self._f_rel) if self._warm else (_NAN, _NAN))
+        if self._fit_count == self._next_fold:
+            self._fold()
+        return result
+
+    def _refit(self) -> None:
+        """The line through the run's samples, from the sums."""
+        if self._fit_count < 3:
+            self._f_n = float(self._fit_count)
+            self._f_mi = self._f_my = self._f_cxx = self._f_cxy = self._f_cyy = _NAN
+            self._f_slope = self._f_var = self._f_period = self._f_rel = _NAN
+            self._f_ssr = 0.0
+            return
+        if self._nb:
+            n, mi, my, cxx, cxy, cyy = _combine(
+                float(self._na), self._mia, self._mya, self._cxxa, self._cxya, self._cyya,
+                float(self._nb), float(self._bi), float(self._by), float(self._bii),
+                self._biy, self._byy)
+        else:
+            n, mi, my = float(self._na), self._mia, self._mya
+            cxx, cxy, cyy = self._cxxa, self._cxya, self._cyya
+        slope, ssr, var, period, se = _line(n, cxx, cxy, cyy, float(self._q), math.sqrt)
+        self._f_n, self._f_mi, self._f_my, self._f_cxx = n, mi, my, cxx
+        self._f_cxy, self._f_cyy, self._f_slope, self._f_var = cxy, cyy, slope, var
+        self._f_period, self._f_ssr = period, ssr
+        self._f_rel = se / period if period > 0.0 else math.inf
+
+    def _fold(self) -> None:
+        """Move the local origin to the newest sample: centred sums, new reference line."""
+        q = round(self._f_period) if self._f_period > 0.0 else self._q
+        shift = self._index - self._ck_index              # of the newest sample, the origin
+        moved = self._last_offset + self._q * shift        # its stamp minus the old origin's
+        dq = float(self._q - q)
+        mi, cxx, cxy = self._f_mi, self._f_cxx, self._f_cxy
+        self._na = self._fit_count
+        self._mia = mi - shift
+        self._mya = self._f_my + dq * mi + float(q * shift - moved)
+        self._cxxa = cxx
+        self._cxya = cxy + dq * cxx
+        self._cyya = self._f_cyy + 2.0 * dq * cxy + dq * dq * cxx
+        self._nb = self._bi = self._by = self._bii = 0
+        self._biy = self._byy = 0.0
+        self._ck_index, self._ck_stamp, self._q = self._index, self._ck_stamp + moved, q
+        if self._extent >= 0.0:
+            self._extent_prev, self._extent = self._extent, -1.0
+        self._next_fold = (2 * self._next_fold if self._next_fold < _FOLD_EVERY
+                           else self._next_fold + _FOLD_EVERY)
+        self._refit()
+
+    # --- runs -------------------------------------------------------------------------------
+
+    def _begin_run(self, stamp: int) -> None:
+        """Start a run at ``stamp``: its first sample, index 0."""
+        self._na = 0
+        self._mia = self._mya = self._cxxa = self._cxya = self._cyya = 0.0
+        self._nb, self._bi, self._by, self._bii = 1, 0, 0, 0
+        self._biy = self._byy = 0.0
+        self._ck_index, self._ck_stamp, self._q = 0, stamp, 0
+        self._index = self._last_offset = 0
+        self._fit_count = self._run_count = 1
+        self._next_fold = _FIRST_FOLD
+        self._usable = self._warm = False
+        self._cusum_hi = self._cusum_lo = self._drop_run = self._m_prev = 0
+        self._window: collections.deque[tuple[int, int]] = collections.deque()
+        self._window_sum = 0
+        self._catchup, self._catchup_bound = False, 0.0
+        self._extent_prev, self._extent = math.inf, -1.0     # none seen: band from spread
+        self._prev_link = False
+        self._early: list[int] | None = [stamp]        # fitted stamps until warm
+        self._early_index = [0]
+        self._early_max, self._early_at = -1, 0
+        self._snap_period, self._snap_warm, self._snap_ssr, self._snap_dof = _NAN, False, 0.0, 0
+        self._refit()
+
+    def _restart(self, stamp: int, kind: int, lateness: float) -> None:
+        """Close the run and start a new one at ``stamp`` (a gap, backward step, rate change)."""
+        old_period = self._snap_period if self._usable else _NAN
+        self._close_run()
+        self._settle_pending()
+        if kind != _BACKWARDS:
+            self._pending = (kind, old_period, lateness)
+        self._begin_run(stamp)
+
+    def _close_run(self) -> None:
+        """Pool the closing run's residuals; keep its period if it was warm."""
+        if self._snap_dof > 0:
+            self._pooled_ssr += self._snap_ssr
+            self._pooled_dof += self._snap_dof
+        if self._snap_warm:
+            self._last_period_ns = self._snap_period
+
+    def _settle_pending(self) -> None:
+        """A restart whose new run never got warm counts as what it looked like."""
+        if self._pending is not None:
+            kind, _, lateness = self._pending
+            self._pending = None
+            if kind == _GAP:
+                self._gaps += 1
+                self._gap_time_ns += lateness
+            else:
+                self._rate_changes += 1
+
+    def _confirm_pending(self, period: float) -> None:
+        """The run after a restart is warm: same period (gap) or not (rate change)."""
+        if self._pending is None:
+            return
+        _, old_period, lateness = self._pending
+        if math.isnan(old_period):                    # nothing to compare with
+            self._settle_pending()
+            return
+        if abs(period / old_period - 1.0) <= _SAME_RATE:
+            self._gaps += 1
+            self._gap_time_ns += lateness
+        else:
+            self._rate_changes += 1
+        self._pending = None
+
+    # --- ordinary samples, vectorised -------------------------------------------------------
+
+    def _pass(self, x: NDArray[np.int64], lo: int, rows: _Rows) -> int:
+        """
+        Take the leading ordinary samples of ``x`` (rows from ``lo``), vectorised: how many.
+
+        Only for a warm run. Every sample is first assumed ordinary (no drop, in the band): the sums and the line
+        after each one are cumulative, so the residual of each against the line before it
+        follows directly. The samples before the first that is not ordinary are taken, with
+        the floating-point operations of :meth:`_step`. ``x`` must end at the next fold.
+        """
+        span = len(x)
+        diff = np.empty(span, dtype=np.int64)
+        diff[0] = x[0] - self._last
+        np.subtract(x[1:], x[:-1], out=diff[1:])
+        first = self._index + 1 - self._ck_index
+        local = np.arange(first, first + span, dtype=np.int64)
+        offset = (x - self._ck_stamp) - self._q * local
+        jf, yf = local.astype(float), offset.astype(float)
+        bi = self._bi + np.cumsum(local)
+        by = self._by + np.cumsum(offset)
+        bii = self._bii + np.cumsum(local * local)
+        biy = _running_sum(self._biy, jf * yf)
+        byy = _running_sum(self._byy, yf * yf)
+        nb = (self._nb + np.arange(1, span + 1)).astype(float)
+        n, mi, my, cxx, cxy, cyy = _combine(
+            float(self._na), self._mia, self._mya, self._cxxa, self._cxya, self._cyya,
+            nb, bi.astype(float), by.astype(float), bii.astype(float), biy, byy)
+        with np.errstate(divide='ignore', invalid='ignore'):
+            slope, ssr, var, period, se = _line(n, cxx, cxy, cyy, float(self._q), np.sqrt)
+            rel = np.where(period > 0.0, se / period, np.inf)
+        n_b, mi_b, my_b = _before(self._f_n, n), _before(self._f_mi, mi), _before(self._f_my, my)
+        slope_b, period_b = _before(self._f_slope, slope), _before(self._f_period, period)
+        dj = jf - mi_b
+        e = yf - (my_b + slope_b * dj)
+        extent = np.maximum.accumulate(np.concatenate(([self._extent], np.abs(e))))
+        band = _band(_before(self._f_var, var), n_b, dj, _before(self._f_cxx, cxx), period_b,
+                     np.maximum(self._extent_prev, extent[:-1]), np.sqrt, np.minimum)
+        ordinary = (e >= -band) & (e <= band) & (diff >= 0)
+        used = span if ordinary.all() else int(np.argmin(ordinary))
+        if not used:
+            return 0
+        last = used - 1
+        out = slice(lo, lo + used)
+        rows.dt_s[out] = diff[:used] * _NS
+        rows.period_s[out] = period[:used] * _NS
+        rows.rel_stderr[out] = rel[:used]
+        link = (diff[:used] * 4).astype(float) < period_b[:used]
+        self._judged += used
+        self._short += int(np.count_nonzero(link))
+        self._bursts += (int(np.count_nonzero(link[1:] & ~link[:-1]))
+                         + (bool(link[0]) and not self._prev_link))
+        self._prev_link = bool(link[last])
+        self._differences.add_many(diff[:used])
+        self._samples += used
+        self._run_count += used
+        self._cusum_hi, self._cusum_lo = max(0, self._cusum_hi - used), max(0, self._cusum_lo - used)
+        self._drop_run = self._m_prev = 0
+        self._catchup = False
+        self._extent = float(extent[used])
+        self._last = int(x[last])
+        self._index += used
+        self._last_offset = int(offset[last])
+        self._nb += used
+        self._bi, self._by, self._bii = int(bi[last]), int(by[last]), int(bii[last])
+        self._biy, self._byy = float(biy[last]), float(byy[last])
+        self._fit_count += used
+        self._f_n, self._f_mi, self._f_my = float(n[last]), float(mi[last]), float(my[last])
+        self._f_cxx, self._f_cxy, self._f_cyy = float(cxx[last]), float(cxy[last]), float(cyy[last])
+        self._f_slope, self._f_var = float(slope[last]), float(var[last])
+        self._f_period, self._f_rel = float(period[last]), float(rel[last])
+        self._f_ssr = float(ssr[last])
+        self._snap_period, self._snap_warm = self._f_period, True
+        self._snap_ssr, self._snap_dof = self._f_ssr, self._fit_count - 2
+        if self._fit_count == self._next_fold:
+            self._fold()
+        return used
 
 
-def check_stamps(stamp_ns: ArrayLike, *, window: int = 64, gap_factor: float = 5.0,
-                 rate_change_tolerance: float = 0.1) -> StampReport:
+@dataclasses.dataclass(frozen=True, slots=True)
+class _Rows:
+    """Output arrays of :meth:`SampleClock.update_many`, filled in place."""
+
+    code: NDArray[np.int8]
+    period_s: NDArray[np.float64]
+    rel_stderr: NDArray[np.float64]
+    dt_s: NDArray[np.float64]
+    missed: NDArray[np.int64]
+
+
+def analyse_stamps(stamp_ns: ArrayLike, *, gap_factor: float = 5.0) -> StampSummary:
     """
-    Batch twin of :class:`PeriodEstimator`: the same checks over an array of stamps.
+    Batch twin of :class:`SampleClock`: the summary of a whole record of stamps (ns).
 
-    The results equal those of feeding the stamps one by one to a new estimator.
-
-    :param stamp_ns: (n,) integer header stamps (ns), in arrival order.
-    Other options as for :class:`PeriodEstimator`.
+    Equal to ``SampleClock(gap_factor=gap_factor)``, :meth:`~SampleClock.update_many`, then
+    :meth:`~SampleClock.summary`.
     """
-    estimator = PeriodEstimator(window=window, gap_factor=gap_factor,
-                                rate_change_tolerance=rate_change_tolerance)
-    return estimator.update_many(stamp_ns)
+    clock = SampleClock(gap_factor=gap_factor)
+    clock.update_many(stamp_ns)
+    return clock.summary()
+
+
+def stamp_quantum_ns(stamp_ns: ArrayLike) -> int | None:
+    """
+    The quantum (ns) of the clock that made the stamps, or None if none shows.
+
+    The greatest common divisor of the common non-negative stamp differences (each value at
+    least 0.1 % of them, together at least 99 %; the first 64 distinct values are counted). It
+    must be finer than the smallest common positive difference unless equal stamps are
+    common: a clean clock with drops (differences T and 2T) has no quantum, a 10 ms clock at
+    200 Hz (differences 0 and 10 ms) has one. Fine-grained stamps give None.
+    """
+    stamps = _as_stamps(stamp_ns)
+    differences = np.diff(stamps)
+    counts = _DifferenceCounts()
+    counts.add_many(differences[differences >= 0])
+    return counts.quantum_ns()
+
+
+def choose_time_source(header_ns: ArrayLike, receive_ns: ArrayLike) -> tuple[str, str]:
+    """
+    Pick ``'header'`` stamps or ``'receive'`` times of the same samples, with a reason.
+
+    Header stamps are the sample times and win unless they are unusable (mostly zero or
+    negative, all equal, going backwards at more than a quarter of the samples, no steady
+    rate) or markedly worse: residual jitter about the long-run line above 3 times that of the
+    receive times and above 20 % of a period.
+
+    :param header_ns: (n,) header stamps (ns), in arrival order.
+    :param receive_ns: (n,) receive (bag) times of the same messages (ns).
+    :returns: the source and a one-line reason, e.g.
+        ``'header stamps: 400.00 Hz, jitter 0.289 ms (1 ms clock quantum)'``.
+    """
+    header, receive = _as_stamps(header_ns), _as_stamps(receive_ns)
+    if len(header) != len(receive) or len(header) < 2:
+        raise InputError(f'need at least 2 header stamps and as many receive times, got '
+                         f'{len(header)} and {len(receive)}')
+    valid = header > 0
+    if not valid.any():
+        return 'receive', 'receive times: header stamps all zero'
+    if 2 * np.count_nonzero(valid) < len(header):
+        return 'receive', (f'receive times: header stamps zero or negative in '
+                           f'{len(header) - np.count_nonzero(valid)} of {len(header)}')
+    used = header[valid]
+    if np.all(used == used[0]):
+        return 'receive', 'receive times: header stamps all equal'
+    head = analyse_stamps(used)
+    if 4 * head.backwards > head.samples:
+        return 'receive', (f'receive times: header stamps go backwards at {head.backwards} '
+                           f'of {head.samples} samples')
+    if not head.rate_hz > 0.0:
+        return 'receive', 'receive times: header stamps show no steady rate'
+    rec = analyse_stamps(receive)
+    described = (f'{head.rate_hz:.2f} Hz, jitter {_duration(head.jitter_s)}'
+                 + ('' if head.quantum_s is None
+                    else f' ({_duration(head.quantum_s)} clock quantum)'))
+    if (head.jitter_s > _SOURCE_JITTER_RATIO * rec.jitter_s
+            and head.jitter_s > _SOURCE_JITTER_PERIODS * head.period_s):
+        return 'receive', (f'receive times: header stamps {described} vs receive jitter '
+                           f'{_duration(rec.jitter_s)}')
+    return 'header', f'header stamps: {described}'
+
+
+# --- helpers --------------------------------------------------------------------------------
+
+class _DifferenceCounts:
+    """How often each non-negative stamp difference occurred (the first 64 distinct values)."""
+
+    __slots__ = ('counts', 'other', 'total')
+
+    def __init__(self) -> None:
+        """No difference counted."""
+        self.counts: dict[int, int] = {}
+        self.other = 0
+        self.total = 0
+
+    def add(self, diff: int) -> None:
+        """Count one difference (ns)."""
+        self.total += 1
+        counts = self.counts
+        if diff in counts:
+            counts[diff] += 1
+        elif len(counts) < _QUANTUM_VALUES:
+            counts[diff] = 1
+        else:
+            self.other += 1
+
+    def add_many(self, diffs: NDArray[np.int64]) -> None:
+        """Count differences (ns) in order, as :meth:`add` on each would."""
+        if not len(diffs):
+            return
+        self.total += len(diffs)
+        values, first, freq = np.unique(diffs, return_index=True, return_counts=True)
+        counts = self.counts
+        known = np.isin(values, np.fromiter(counts, dtype=np.int64, count=len(counts)))
+        for value, count in zip(values[known].tolist(), freq[known].tolist()):
+            counts[value] += count
+        new = np.flatnonzero(~known)
+        new = new[np.argsort(first[new], kind='stable')]
+        room = _QUANTUM_VALUES - len(counts)
+        for value, count in zip(values[new[:room]].tolist(), freq[new[:room]].tolist()):
+            counts[value] = count
+        self.other += int(freq[new[room:]].sum())
+
+    def quantum_ns(self) -> int | None:
+        """The rule of :func:`stamp_quantum_ns` on the counts."""
+        common = [v for v, c in self.counts.items() if c * _QUANTUM_COMMON >= self.total]
+        explained = sum(self.counts[v] for v in common)
+        if len(common) < 2 or (self.total - explained) * _QUANTUM_UNEXPLAINED > self.total:
+            return None
+        quantum = math.gcd(*common)
+        if 0 not in common and quantum == min(common):
+            return None
+        return quantum or None
+
+
+def _combine(na: float, mia: float, mya: float, cxxa: float, cxya: float, cyya: float,
+             nb: _Value, bi: _Value, by: _Value, bii: _Value, biy: _Value, byy: _Value,
+             ) -> tuple[_Value, _Value, _Value, _Value, _Value, _Value]:
+    """
+    Count, means and centred sums of two parts of a run (Chan's parallel formulas).
+
+    Part A is given centred (count, mean index and stamp, ``Sxx``, ``Sxy``, ``Syy``), part B
+    as raw sums of local index, stamp, index^2, index * stamp and stamp^2 (floats or float
+    arrays: the same operations either way).
+    """
+    n = na + nb
+    mib = bi / nb
+    myb = by / nb
+    di = mib - mia
+    dy = myb - mya
+    w = na * nb / n
+    wb = nb / n
+    return (n, mia + di * wb, mya + dy * wb,
+            cxxa + (bii - bi * mib) + di * di * w,
+            cxya + (biy - bi * myb) + di * dy * w,
+            cyya + (byy - by * myb) + dy * dy * w)
+
+
+def _line(n: _Value, cxx: _Value, cxy: _Value, cyy: _Value, q: float,
+          sqrt: Callable[[_Value], _Value]) -> tuple[_Value, _Value, _Value, _Value, _Value]:
+    """Slope, residual sum of squares, variance, period (q + slope) and slope error (ns)."""
+    slope = cxy / cxx
+    ssr = cyy - slope * cxy
+    ssr = (ssr + abs(ssr)) * 0.5                     # max(ssr, 0) for floats and arrays
+    var = ssr / (n - 2.0)
+    return slope, ssr, var, q + slope, sqrt(var / cxx)
+
+
+def _band(var: _Value, n: _Value, dj: _Value, cxx: _Value, period: _Value, extent: _Value,
+          sqrt: Callable[[_Value], _Value],
+          minimum: Callable[[_Value, _Value], _Value]) -> _Value:
+    """
+    Half-width (ns) of the band a new residual is expected in, ``dj`` from the mean index.
+
+    Four prediction standard errors, or the residual ``extent`` seen plus half a period if
+    less (a bounded pattern: quantisation, bursts), plus the floor.
+    """
+    spread = _BAND_SIGMAS * sqrt(var * (1.0 + 1.0 / n + dj * dj / cxx))
+    return minimum(spread, extent + 0.5 * period) + period * _BAND_FLOOR
+
+
+def _warm_condition(n: _Value, rel: _Value, period: _Value, warmup: int, cap: int) -> _Value:
+    """Whether a run of ``n`` samples with this relative error gives its period."""
+    return (n >= warmup) & ((rel <= _WARM_REL) | ((n >= cap) & (period > 0.0)))
+
+
+def _running_sum(start: float, values: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``start`` plus the cumulative sums of ``values``, added one by one as a loop would."""
+    return np.cumsum(np.concatenate(([start], values)))[1:]
+
+
+def _before(value: float, after: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The values before each sample: ``value``, then ``after`` shifted by one."""
+    return np.concatenate(([value], after[:-1]))
+
+
+def _lateness_after(stamps: list[int], index: list[int], at: int,
+                    gap_factor: float) -> float | None:
+    """
+    How much later (ns) ``stamps[at:]`` lie than the sample before them, or None if in line.
+
+    The line through ``stamps[at:]`` (at ``index[at:]``) predicts the stamp before them; if
+    that is earlier than predicted by more than ``gap_factor`` periods plus the band, the
+    run has a gap at ``at``.
+    """
+    x = np.array(index[at:], dtype=float) - index[at]
+    y = (np.array(stamps[at:], dtype=np.int64) - stamps[at]).astype(float)
+    mi, my = float(x.mean()), float(y.mean())
+    cxx = float(np.sum((x - mi) ** 2))
+    slope, _, var, _, _ = _line(float(len(x)), cxx, float(np.sum((x - mi) * (y - my))),
+                                float(np.sum((y - my) ** 2)), 0.0, math.sqrt)
+    dj = (index[at - 1] - index[at]) - mi
+    residual = (stamps[at - 1] - stamps[at]) - (my + slope * dj)
+    band = _band(var, float(len(x)), dj, cxx, slope, math.inf, math.sqrt, min)
+    return -residual if residual < -(gap_factor * slope + band) else None
+
+
+def _whole_periods(stamps: list[int], period: float) -> list[int] | None:
+    """
+    Indices of ``stamps`` from 0 counted in whole periods, if every difference is one.
+
+    None unless each difference lies within a quarter period of a positive whole number of
+    periods (fine stamps: no bursts, quantum well below the period).
+    """
+    ratio = np.diff(np.array(stamps, dtype=np.int64)).astype(float) / period
+    steps = np.rint(ratio)
+    if np.any(steps < 1.0) or np.any(np.abs(ratio - steps) > 0.25):
+        return None
+    return [0, *np.cumsum(steps.astype(np.int64)).tolist()]
+
+
+def _duration(seconds: float) -> str:
+    """A duration with a unit that keeps it at 0.1 or more, three significant digits."""
+    for unit, scale in (('s', 1.0), ('ms', 1e-3), ('us', 1e-6)):
+        if seconds >= 0.1 * scale:
+            return f'{seconds / scale:.3g} {unit}'
+    return f'{seconds * 1e9:.3g} ns'
 
 
 def _as_stamps(stamp_ns: ArrayLike) -> NDArray[np.int64]:
     stamps = np.asarray(stamp_ns)
-    if stamps.ndim != 1 or not np.issubdtype(stamps.dtype, np.integer):
+    if stamps.ndim != 1 or not (np.issubdtype(stamps.dtype, np.integer) or stamps.size == 0):
         raise InputError(f'stamp_ns must be a 1-D integer array (nanoseconds), got shape '
                          f'{stamps.shape} dtype {stamps.dtype}')
     return stamps.astype(np.int64, copy=False)
 
 
-def _estimates_from_sums(median_ns: NDArray[np.float64], used: NDArray[np.float64],
-                         sum_ns: NDArray[np.float64], sum_sq_ns2: NDArray[np.float64],
-                         ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """
-    Period and jitter (s) from exact integer sums over the in-band differences.
-
-    ``sum_ns`` is the sum of ``k - m`` and ``sum_sq_ns2`` of ``(k - m)^2`` over the ``used``
-    in-band differences ``k`` around the lower median ``m`` (all ns, exact integers given as
-    floats): period ``m + sum / used``, jitter ``sqrt(sum_sq / used - (sum / used)^2)``.
-    :func:`_sorted_window_estimates` does the same floating-point operations, so the
-    streaming and the vectorised estimates are equal, not merely close.
-    """
-    mean = sum_ns / used
-    variance = sum_sq_ns2 / used - mean * mean
-    return (median_ns + mean) * 1e-9, np.sqrt(np.maximum(variance, 0.0)) * 1e-9
+def _check_options(gap_factor: float, warmup_samples: int) -> None:
+    if not (isinstance(gap_factor, numbers.Real) and math.isfinite(gap_factor)
+            and gap_factor > 1.0):
+        raise ParameterError(f'gap_factor must be a finite number > 1 (periods), got '
+                             f'{gap_factor!r}')
+    if (isinstance(warmup_samples, bool) or not isinstance(warmup_samples, numbers.Integral)
+            or not 3 <= warmup_samples <= 1_000_000):
+        raise ParameterError(f'warmup_samples must be an integer from 3 to 1000000, got '
+                             f'{warmup_samples!r}')
 
 
-def _sorted_window_estimates(values: list[int], squares: list[int]) -> tuple[float, float]:
-    """Period and jitter (s) of a sorted window of differences (ns) and their squares."""
-    m = values[(len(values) - 1) // 2]
-    limit = m // _BAND_DIVISOR
-    lo = bisect.bisect_left(values, m - limit)
-    hi = bisect.bisect_right(values, m + limit)
-    used = hi - lo
-    total = sum(values[lo:hi])
-    sum_sq = sum(squares[lo:hi]) - 2 * m * total + used * m * m
-    # The operations of _estimates_from_sums, on Python floats.
-    mean = float(total - used * m) / used
-    variance = float(sum_sq) / used - mean * mean
-    return (float(m) + mean) * 1e-9, math.sqrt(max(variance, 0.0)) * 1e-9
+if __name__ == '__main__':
+    import time
 
+    def _benchmark(n: int = 1_000_000) -> None:
+        """Print the cost per sample of update() and update_many() on a jittered 1 kHz."""
+        rng = np.random.default_rng(1)
+        stamps = (1_700_000_000 * 10**9 + np.arange(n) * 1_000_000
+                  + np.rint(rng.normal(0.0, 20_000.0, n))).astype(np.int64)
+        clock = SampleClock()
+        start = time.perf_counter()
+        clock.update_many(stamps)
+        many = time.perf_counter() - start
+        clock = SampleClock()
+        values = stamps.tolist()
+        start = time.perf_counter()
+        for value in values:
+            clock.update(value)
+        single = time.perf_counter() - start
+        print(f'{n} samples: update() {single / n * 1e6:.2f} us/sample, update_many '
+              f'{many / n * 1e6:.3f} us/sample ({many:.3f} s)')
 
-def _block_window_estimates(tail: NDArray[np.int64], new: NDArray[np.int64],
-                            window: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """
-    Period and jitter (s) after each of the ``new`` differences (ns), vectorised.
-
-    ``tail`` holds up to ``window - 1`` earlier differences (oldest first); the window after
-    ``new[j]`` is the last ``window`` of ``tail, new[:j + 1]``.
-    """
-    if len(new) == 0:
-        return np.empty(0), np.empty(0)
-    pad = np.full(window - 1 - len(tail), _EMPTY_NS, dtype=np.int64)
-    sequence = np.concatenate([pad, tail, new])
-    windows = sliding_window_view(sequence, window)
-    median = np.empty(len(new), dtype=np.int64)
-    partial = min(len(pad), len(new))   # rows with empty slots (the first ones only)
-    if partial:
-        rows = np.sort(windows[:partial], axis=1)
-        count = window - len(pad) + np.arange(partial)
-        median[:partial] = rows[np.arange(partial), (count - 1) // 2]
-    if partial < len(new):
-        # Sliding lower median over full windows: rank (window - 1) // 2, window ending here.
-        ranked = scipy.ndimage.rank_filter(sequence[partial:], rank=(window - 1) // 2,
-                                           size=window, origin=(window - 1) // 2)
-        median[partial:] = ranked[window - 1:]
-    period = np.empty(len(new))
-    jitter = np.empty(len(new))
-    for start in range(0, len(new), _ROWS_PER_CHUNK):             # bounded memory
-        rows = slice(start, start + _ROWS_PER_CHUNK)
-        period[rows], jitter[rows] = _window_sums_estimates(windows[rows], median[rows])
-    return period, jitter
-
-
-def _window_sums_estimates(windows: NDArray[np.int64], median: NDArray[np.int64],
-                           ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Period and jitter (s) of windows of differences (ns) with their lower medians."""
-    window = windows.shape[1]
-    limit = median // _BAND_DIVISOR
-    if int(limit.max()) ** 2 * window >= 2 ** 62:     # int64 sums could overflow: exact ints
-        rows = [sorted(v for v in row if v != _EMPTY_NS) for row in windows.tolist()]
-        pairs = [_sorted_window_estimates(row, [v * v for v in row]) for row in rows]
-        return np.array([p for p, _ in pairs]), np.array([j for _, j in pairs])
-    deviation = windows - median[:, np.newaxis]
-    band = np.abs(deviation) <= limit[:, np.newaxis]
-    deviation = np.where(band, deviation, 0)
-    used = np.count_nonzero(band, axis=1)
-    sum_ns = deviation.sum(axis=1)
-    sum_sq = np.einsum('ij,ij->i', deviation, deviation)
-    return _estimates_from_sums(median.astype(float), used.astype(float),
-                                sum_ns.astype(float), sum_sq.astype(float))
-
-
-def _rate_changes(period_after: NDArray[np.float64], start: int, reference: float,
-                  tolerance: float) -> tuple[NDArray[np.int64], float]:
-    """
-    Indices (into ``period_after``) where the period left the tolerance, and the reference.
-
-    With a NaN ``reference`` the reference becomes ``period_after[start]`` (the window has
-    just filled there) and the search starts after it; otherwise it starts at 0.
-    """
-    changes = []
-    if math.isnan(reference):
-        if not 0 <= start < len(period_after):
-            return np.array(changes, dtype=np.int64), reference
-        reference = float(period_after[start])
-    else:
-        start = -1
-    while True:
-        rest = np.abs(period_after[start + 1:] / reference - 1.0) > tolerance
-        if not rest.any():
-            break
-        start += 1 + int(np.argmax(rest))
-        changes.append(start)
-        reference = float(period_after[start])
-    return np.array(changes, dtype=np.int64), reference
-
-
-def _check_stamp_options(window: int, gap_factor: float, tolerance: float) -> None:
-    if int(window) != window or window < 3:
-        raise ParameterError(f'period window must be an integer >= 3, got {window}')
-    if not (math.isfinite(gap_factor) and gap_factor > 1.0):
-        raise ParameterError(f'gap_factor must be > 1, got {gap_factor}')
-    if not 0.0 < tolerance < 1.0:
-        raise ParameterError(f'rate_change_tolerance must be in (0, 1), got {tolerance}')
-
-
-@dataclasses.dataclass(frozen=True)
-class SampleRateStats:
-    """
-    Achieved sample rate and timing regularity of a stamp sequence.
-
-    ``fs_hz`` is ``1 / period_s`` with ``period_s`` the median stamp difference (robust to
-    gaps and outliers, the nominal rate actually delivered); ``mean_fs_hz`` is
-    ``(n - 1) / (t[-1] - t[0])``, lower than ``fs_hz`` when samples are missing.
-    ``jitter_s`` is the standard deviation of the stamp differences that are not gaps
-    (for independent stamp errors of standard deviation sigma it is ``sqrt(2) sigma``),
-    ``jitter_max_s`` their largest deviation from the median. A difference above
-    ``gap_factor * period_s`` is a gap; ``missing_samples`` estimates the samples lost in
-    gaps, ``round(dt / period) - 1`` each. ``non_increasing`` counts differences <= 0.
-    """
-
-    samples: int
-    period_s: float
-    fs_hz: float
-    mean_fs_hz: float
-    jitter_s: float
-    jitter_max_s: float
-    gaps: int
-    missing_samples: int
-    non_increasing: int
-
-    def as_dict(self) -> dict[str, float | int]:
-        """Plain dict of the fields."""
-        return dataclasses.asdict(self)
-
-
-def sample_rate_stats(stamps_s: ArrayLike, *, gap_factor: float = 1.5) -> SampleRateStats:
-    """
-    Achieved sample rate and jitter from sample stamps.
-
-    :param stamps_s: stamps in seconds, in arrival order, at least 3.
-    :param gap_factor: a stamp difference above ``gap_factor`` median periods is a gap.
-    :returns: the statistics (see :class:`SampleRateStats`).
-    :raises InputError: for fewer than 3 stamps, non-finite stamps, or a median period
-        that is not positive.
-    :raises ParameterError: if ``gap_factor`` is not > 1.
-    """
-    t = np.asarray(stamps_s, dtype=float)
-    if t.ndim != 1 or t.size < 3:
-        raise InputError(f'stamps_s must be 1-D with >= 3 stamps, got shape {t.shape}')
-    if not np.all(np.isfinite(t)):
-        raise InputError('stamps_s contains NaN or infinite stamps')
-    if not math.isfinite(gap_factor) or gap_factor <= 1.0:
-        raise ParameterError(f'gap_factor must be > 1, got {gap_factor!r}')
-    dt = np.diff(t)
-    period = float(np.median(dt))
-    if period <= 0.0:
-        raise InputError(f'median stamp difference must be > 0 s, got {period} s')
-    gap = dt > gap_factor * period
-    regular = dt[~gap & (dt > 0.0)]
-    span = float(t[-1] - t[0])
-    return SampleRateStats(
-        samples=int(t.size),
-        period_s=period,
-        fs_hz=1.0 / period,
-        mean_fs_hz=(t.size - 1) / span if span > 0.0 else float('nan'),
-        jitter_s=float(np.std(regular)) if regular.size else float('nan'),
-        jitter_max_s=float(np.max(np.abs(regular - period))) if regular.size else float('nan'),
-        gaps=int(np.count_nonzero(gap)),
-        missing_samples=int(np.sum(np.maximum(np.round(dt[gap] / period) - 1.0, 0.0))),
-        non_increasing=int(np.count_nonzero(dt <= 0.0)),
-    )
+    _benchmark()

@@ -35,7 +35,9 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
-if TYPE_CHECKING:   # params validates with mass_matrix, so model must not import it at run time
+from npts_ros.errors import ParameterError
+
+if TYPE_CHECKING:
     from npts_ros.physics.params import NptsParameters
 
 Axes = Literal['rep103', 'sae']
@@ -107,12 +109,22 @@ class LinearSystem:
                                                                    self.B.shape)) + self.D
 
 
-def state_space(p: NptsParameters, *, axes: Axes = 'rep103') -> LinearSystem:
+def state_space(p: NptsParameters, *, axes: Axes = 'rep103',
+                imu_x_m: float = 0.0) -> LinearSystem:
     """
     Build the continuous state-space model of the linearised Eq. 31, driven by the floor IMU.
 
+    An IMU ``imu_x_m`` ahead of the reference point (the floor under the NPTS centre of mass)
+    measures ``z''_imu = z'' - x theta''`` (rigid floor, small angles; the same form in SAE
+    and REP 103 axes). With ``z'' = z''_imu + x theta''`` in ``w1'' = q1'' - z''`` the fourth
+    state becomes ``s1 = w1' + x theta' = q1' - z'_imu`` (NPTS heave rate relative to the
+    IMU point): then ``s1' = q1'' - z''_imu`` and ``w1' = s1 - x theta'`` (in the damping
+    forces and the position row), so the offset enters through ``theta'`` alone, exactly,
+    without differentiating the gyro. ``imu_x_m = 0`` is the model above.
+
     :param p: physical parameters.
     :param axes: ``'rep103'`` (x forward, z up; ROS) or ``'sae'`` (x forward, z down; paper).
+    :param imu_x_m: floor IMU position ahead of the reference point, m (x forward in both axes).
     """
     mass = mass_matrix(p)
     mass_inv = np.linalg.inv(mass)
@@ -124,13 +136,14 @@ def state_space(p: NptsParameters, *, axes: Axes = 'rep103') -> LinearSystem:
     acc_from_state = np.hstack([-mass_inv @ stiffness, -mass_inv @ damping])
     acc_from_input = np.column_stack([
         np.zeros(3),                                   # z'' acts through w1'' = q1'' - z''
-        mass_inv @ damping[:, 1],                      # -C (-theta') on the pitch column
+        mass_inv @ (damping[:, 1] + imu_x_m * damping[:, 0]),   # -C w', w' holds -theta'
         mass_inv @ np.array([0.0, p.Iy / p.r, 0.0]),   # surge moment, linearised Eq. 29
     ])
     a_matrix = np.zeros((6, 6))
     a_matrix[0:3, 3:6] = np.eye(3)
     a_matrix[3:6, :] = acc_from_state
     b_matrix = np.zeros((6, 3))
+    b_matrix[0, 1] = -imu_x_m                          # w1' = s1 - x theta'
     b_matrix[1, 1] = -1.0                              # w2' = q2' - theta'
     b_matrix[3:6, :] = acc_from_input
     b_matrix[3, 0] = -1.0                              # w1'' = q1'' - z''
@@ -145,7 +158,7 @@ def state_space(p: NptsParameters, *, axes: Axes = 'rep103') -> LinearSystem:
     if axes == 'sae':
         return LinearSystem(a_matrix, b_matrix, c_matrix, d_matrix, axes='sae')
     if axes != 'rep103':
-        raise ValueError(f"axes must be 'rep103' or 'sae', got {axes!r}")
+        raise ParameterError(f"axes must be 'rep103' or 'sae', got {axes!r}")
     s_in, s_x, s_out = _REP103_FROM_SAE_INPUT, _REP103_FROM_SAE_STATE, _REP103_FROM_SAE_OUTPUT
     return LinearSystem(
         A=s_x @ a_matrix @ s_x.T,
@@ -219,8 +232,9 @@ def modal_analysis(p: NptsParameters) -> ModalAnalysis:
     eigenvalues, eigenvectors = np.linalg.eig(system.A)
     upper = eigenvalues.imag > 0.0
     if np.count_nonzero(upper) != 3:
-        raise ValueError('expected three under-damped modes; the parameters give '
-                         f'eigenvalues {np.round(eigenvalues, 3).tolist()}')
+        raise ParameterError(
+            f'the parameters give {int(np.count_nonzero(upper))} under-damped modes, the '
+            f'modal analysis needs three (eigenvalues {np.round(eigenvalues, 3).tolist()})')
     eigenvalues, eigenvectors = eigenvalues[upper], eigenvectors[:3, upper]
     order = np.argsort(np.abs(eigenvalues))
     eigenvalues, eigenvectors = eigenvalues[order], eigenvectors[:, order]

@@ -1,17 +1,9 @@
 """Physical parameters of the NPTS pitch-plane model (paper Tables I and III).
 
-One parameter set, one loader, used by the node, the replay, the synthesiser and the fit tool.
+One validated parameter set, used by the node, the replay, the synthesiser and the fit tool.
 Parameters are named by the paper's symbols everywhere (params file, ROS parameters
-``model.<symbol>``, ``metrics.json``, fit output), in SI units.
-
-The params file is a ROS 2 parameters file, so the same file serves ``--ros-args
---params-file`` and the offline tools::
-
-    estimator:
-      ros__parameters:
-        model:
-          K1: 420000.0
-          ...
+``model.<symbol>``, ``metrics.json``, fit output), in SI units. Reading and writing them in
+the params file is :mod:`npts_ros.config`'s job.
 """
 
 from __future__ import annotations
@@ -19,11 +11,9 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping
-from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from npts_ros.errors import ParameterError
 
@@ -142,68 +132,3 @@ def parameters_from_mapping(values: Mapping[str, Any], *, base: NptsParameters |
         return (base or PAPER_PARAMETERS).replace(**changes)
     except ParameterError as err:
         raise ParameterError(f'{source}: {err}') from None
-
-
-def read_ros_parameters(path: str | Path, *, node_name: str = 'estimator') -> dict[str, Any]:
-    """
-    Read the ``ros__parameters`` of ``node_name`` (or ``/**``) from a ROS 2 params file.
-
-    Nested mappings are flattened to dotted names, as ``--params-file`` does
-    (``model: {K1: 1.0}`` becomes ``model.K1``).
-
-    :raises ParameterError: missing or unreadable file, no section for the node.
-    """
-    path = Path(path)
-    try:
-        document = yaml.safe_load(path.read_text())
-    except OSError as err:
-        raise ParameterError(f'{path}: cannot read params file: {err.strerror}') from None
-    except yaml.YAMLError as err:
-        raise ParameterError(f'{path}: not valid YAML: {str(err).splitlines()[0]}') from None
-    if not isinstance(document, dict):
-        raise ParameterError(f'{path}: expected a mapping of node names, got {document!r}')
-    flat: dict[str, Any] = {}
-    found = False
-    for key in ('/**', node_name, '/' + node_name):
-        section = document.get(key)
-        if isinstance(section, dict) and isinstance(section.get('ros__parameters'), dict):
-            found = True
-            flat.update(_flatten(section['ros__parameters']))
-    if not found:
-        raise ParameterError(
-            f'{path}: no "{node_name}: ros__parameters:" section (has: {", ".join(document)})')
-    return flat
-
-
-def load_parameters(path: str | Path, *, node_name: str = 'estimator') -> NptsParameters:
-    """
-    Load the model parameters (``model.*``) from a ROS 2 params file.
-
-    Symbols the file omits keep the paper's values; other (non-model) node parameters are
-    left for the node. Unknown ``model.*`` keys are rejected.
-    """
-    flat = read_ros_parameters(path, node_name=node_name)
-    model = {key: value for key, value in flat.items() if key.startswith('model.')}
-    return parameters_from_mapping(model, source=str(path))
-
-
-def dump_parameters(params: NptsParameters, path: str | Path, *, node_name: str = 'estimator',
-                    header: str = '') -> None:
-    """Write ``params`` as a ROS 2 params file that :func:`load_parameters` reads back."""
-    lines = [f'# {line}' for line in header.splitlines()]
-    lines += [f'{node_name}:', '  ros__parameters:', '    model:']
-    for name, value in params.as_dict().items():
-        unit, meaning = PARAMETER_INFO[name]
-        lines.append(f'      {name}: {value!r}  # {unit}, {meaning}')
-    Path(path).write_text('\n'.join(lines) + '\n')
-
-
-def _flatten(mapping: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
-    flat: dict[str, Any] = {}
-    for key, value in mapping.items():
-        name = f'{prefix}{key}'
-        if isinstance(value, Mapping):
-            flat.update(_flatten(value, name + '.'))
-        else:
-            flat[name] = value
-    return flat

@@ -33,7 +33,7 @@ import scipy.linalg
 import scipy.signal
 from numpy.typing import ArrayLike, NDArray
 
-from npts_ros.errors import InputError
+from npts_ros.errors import InputError, ParameterError
 from npts_ros.physics.model import LinearSystem
 
 Hold = Literal['foh', 'zoh']
@@ -134,7 +134,7 @@ def discretise(system: LinearSystem, dt_s: float, *, hold: Hold = 'foh') -> Disc
             (system.A, system.B, system.C, system.D), dt_s, method='zoh')
         gamma_prev, gamma_next = gamma_zoh, np.zeros_like(gamma_zoh)
     else:
-        raise ValueError(f"hold must be 'foh' or 'zoh', got {hold!r}")
+        raise ParameterError(f"hold must be 'foh' or 'zoh', got {hold!r}")
     step = _fused_step(phi, gamma_prev, gamma_next, system.C, system.D)
     eigenvalues, eigenvectors = np.linalg.eig(phi)
     if np.linalg.cond(eigenvectors) > _MAX_CONDITION:   # nearly defective: no modal form
@@ -172,7 +172,7 @@ def discretise_modal(modes: SystemModes, dt_s: float, *, hold: Hold = 'foh') -> 
     if not (np.isfinite(dt_s) and dt_s > 0.0):
         raise InputError(f'sample period must be a positive number of seconds, got {dt_s}')
     if hold not in ('foh', 'zoh'):
-        raise ValueError(f"hold must be 'foh' or 'zoh', got {hold!r}")
+        raise ParameterError(f"hold must be 'foh' or 'zoh', got {hold!r}")
     z = modes.eigenvalues * dt_s
     growth = np.exp(z)
     phi_1, phi_2 = _phi_functions(z)
@@ -253,9 +253,9 @@ class ModelStepper:
                  initial: InitialState = 'steady', cache_size: int = 8,
                  discretisation: Discretisation = 'expm') -> None:
         if initial not in ('steady', 'rest'):
-            raise ValueError(f"initial must be 'steady' or 'rest', got {initial!r}")
+            raise ParameterError(f"initial must be 'steady' or 'rest', got {initial!r}")
         if discretisation not in ('expm', 'modal'):
-            raise ValueError(f"discretisation must be 'expm' or 'modal', got {discretisation!r}")
+            raise ParameterError(f"discretisation must be 'expm' or 'modal', got {discretisation!r}")
         self._discretisation: Discretisation = discretisation
         self._hold: Hold = hold
         self._initial: InitialState = initial

@@ -42,7 +42,8 @@ from npts_ros.errors import InputError, ParameterError
 from npts_ros.fit import (TARGET_INFO, TARGETS, FitResult, check_free, fit_parameters,
                           measured_spectra)
 from npts_ros.imu import estimate_mounting, floor_inputs, mounting_rotation
-from npts_ros.physics.params import PAPER_PARAMETERS, STIFFNESS_DAMPING, dump_parameters, load_parameters
+from npts_ros.config import dump_parameters, load_parameters
+from npts_ros.physics.params import PAPER_PARAMETERS, STIFFNESS_DAMPING
 from npts_ros.report import PsdCurve, plot_psd, write_json
 from npts_ros.tools.replay import TILT_WARNING_DEG, parse_mounting
 

@@ -8,7 +8,8 @@ import json
 import numpy as np
 
 from npts_ros.physics.model import ModalAnalysis, modal_analysis
-from npts_ros.physics.params import PAPER_PARAMETERS, load_parameters
+from npts_ros.config import load_parameters
+from npts_ros.physics.params import PAPER_PARAMETERS
 
 #: The paper's eigenvalue results (Sec. V): natural and damped natural frequencies, Hz.
 PAPER_NATURAL_HZ = (7.93, 9.26, 12.41)

@@ -55,7 +55,8 @@ from npts_ros.estimator import Estimator, EstimatorConfig, Predictions
 from npts_ros.imu import GRAVITY_CUTOFF_HZ, estimate_mounting, mounting_rotation, remove_gravity
 from npts_ros.vibration import EXPOSURE_INDEX_NOTE, wbv_metrics, weighting_filter
 from npts_ros.physics.model import modal_analysis
-from npts_ros.physics.params import PAPER_PARAMETERS, PARAMETER_INFO, NptsParameters, load_parameters
+from npts_ros.config import load_parameters
+from npts_ros.physics.params import PAPER_PARAMETERS, PARAMETER_INFO, NptsParameters
 from npts_ros.vibration.weighting import weighting_coverage
 from npts_ros.report import (
     COMPARISON_BAND_HZ,

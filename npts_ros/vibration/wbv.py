@@ -356,3 +356,28 @@ def push_meters(meters: Sequence[WbvMeter], samples: ArrayLike) -> NDArray[np.fl
     for j, meter in enumerate(meters):
         meter._add_filtered(columns[j], aw[j], zf[:, j, :].tolist())
     return aw.T
+
+
+def combine_metrics(parts: list[WbvMetrics]) -> WbvMetrics:
+    """
+    ISO 2631-1 figures of consecutive records from each record's figures.
+
+    Mean squares add weighted by duration (a_w, rms), fourth powers add (VDV, 6.3.2),
+    MTVV and peak are maxima; the crest factor follows from peak and a_w.
+    """
+    parts = [p for p in parts if p.samples]
+    if not parts:
+        nan = math.nan
+        return WbvMetrics('Wk', nan, nan, nan, nan, nan, nan, 0.0, 0)
+    if len(parts) == 1:
+        return parts[0]
+    duration = sum(p.duration_s for p in parts)
+    a_w = math.sqrt(sum(p.a_w**2 * p.duration_s for p in parts) / duration)
+    peak = max(p.peak for p in parts)
+    mtvvs = [p.mtvv for p in parts if math.isfinite(p.mtvv)]
+    return WbvMetrics(
+        weighting=parts[0].weighting, a_w=a_w, mtvv=max(mtvvs) if mtvvs else math.nan,
+        vdv=sum(p.vdv**4 for p in parts) ** 0.25,
+        crest_factor=peak / a_w if a_w > 0 else math.nan, peak=peak,
+        rms=math.sqrt(sum(p.rms**2 * p.duration_s for p in parts) / duration),
+        duration_s=duration, samples=sum(p.samples for p in parts))

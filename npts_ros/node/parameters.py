@@ -1,0 +1,57 @@
+"""
+The node's ROS parameters: the settings of :mod:`npts_ros.config`, declared with descriptors.
+
+Each :class:`~npts_ros.config.Setting` becomes one declared parameter with its description
+(unit in brackets), read-only flag, floating-point or integer range and allowed choices; the
+values are validated as a whole by :meth:`npts_ros.config.Settings.from_values`, the same
+function the offline tools use on the same params file.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from npts_ros.config import SETTINGS, Setting, Settings
+
+#: Names of the node's own parameters (QoS overrides and use_sim_time are rclpy's).
+SETTING_NAMES = frozenset(s.name for s in SETTINGS)
+
+
+def descriptor(setting: Setting) -> ParameterDescriptor:
+    """The ParameterDescriptor a setting is declared with."""
+    result = ParameterDescriptor(description=setting.description,
+                                 read_only=setting.read_only)
+    if setting.name.startswith('model.'):
+        result.dynamic_typing = True    # '8000' (an integer) in a params file is fine too
+    elif setting.range is not None and isinstance(setting.default, float):
+        result.floating_point_range = [FloatingPointRange(
+            from_value=float(setting.range[0]), to_value=float(setting.range[1]), step=0.0)]
+    elif setting.range is not None and isinstance(setting.default, int):
+        result.integer_range = [IntegerRange(
+            from_value=int(setting.range[0]), to_value=int(setting.range[1]), step=1)]
+    if setting.choices:
+        result.additional_constraints = f'one of: {", ".join(setting.choices)}'
+    return result
+
+
+def declare_settings(node: Node) -> None:
+    """Declare every setting as a parameter of ``node`` (values from --params-file, -p)."""
+    for setting in SETTINGS:
+        node.declare_parameter(setting.name, setting.default, descriptor(setting))
+
+
+def parameter_values(node: Node, changes: Sequence[Parameter] = ()) -> dict[str, Any]:
+    """``{name: value}`` of every setting, with ``changes`` (not yet applied) on top."""
+    values = {s.name: node.get_parameter(s.name).value for s in SETTINGS}
+    values.update({p.name: p.value for p in changes if p.name in values})
+    return values
+
+
+def settings_of(node: Node, changes: Sequence[Parameter] = ()) -> Settings:
+    """The node's settings, validated as a whole (:class:`~npts_ros.config.Settings`)."""
+    return Settings.from_values(parameter_values(node, changes), source=node.get_name())
