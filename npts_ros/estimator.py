@@ -443,6 +443,7 @@ class Estimator:
     def _admit(self, batch: _Batch, gated: GatedSamples) -> None:
         """Run the clock over the block; walk its ordinary stretches and its events."""
         report = self._clock.update_many(gated.stamp_ns)
+        gated = dataclasses.replace(gated, periods=1 + report.missed)
         events = np.flatnonzero(report.kind != 'ok').tolist()
         start = 0
         for event in events + [len(gated)]:
@@ -632,7 +633,7 @@ class Estimator:
             return _empty_predictions()
         assert self._floor_stream is not None and self._psd is not None
         floor = self._floor_stream.update(rows.specific_force, rows.angular_velocity)
-        outputs = self._stepper.run(floor, self._period_in_use)
+        outputs = self._stepper.run(floor, self._period_in_use, periods=rows.periods)
         stamps = rows.stamp_ns
         if not np.isfinite(outputs).all():
             good = int(np.argmin(np.isfinite(outputs).all(axis=1)))
@@ -742,13 +743,17 @@ class _Batch:
 
 def _rows(gated: GatedSamples, start: int, stop: int) -> GatedSamples:
     return GatedSamples(gated.stamp_ns[start:stop], gated.specific_force[start:stop],
-                        gated.angular_velocity[start:stop])
+                        gated.angular_velocity[start:stop],
+                        None if gated.periods is None else gated.periods[start:stop])
 
 
 def _concatenate(parts: list[GatedSamples]) -> GatedSamples:
+    periods = [p.periods if p.periods is not None else np.ones(len(p), np.int64)
+               for p in parts]
     return GatedSamples(np.concatenate([p.stamp_ns for p in parts]),
                         np.concatenate([p.specific_force for p in parts]),
-                        np.concatenate([p.angular_velocity for p in parts]))
+                        np.concatenate([p.angular_velocity for p in parts]),
+                        np.concatenate(periods))
 
 
 def _note(events: list[str], event: str | None) -> None:

@@ -40,12 +40,15 @@ DECIDE_SAMPLES = 64
 class GatedSamples:
     """
     Rows that may drive the model: ``stamp_ns`` (k,) sample times in the chosen source,
-    ``specific_force`` and ``angular_velocity`` (k, 3), sensor frame, SI.
+    ``specific_force`` and ``angular_velocity`` (k, 3), sensor frame, SI; ``periods`` (k,)
+    sample periods since the previous row (1, or ``m + 1`` after ``m`` dropped samples; set
+    by the sample clock, None before it).
     """
 
     stamp_ns: NDArray[np.int64]
     specific_force: NDArray[np.float64]
     angular_velocity: NDArray[np.float64]
+    periods: NDArray[np.int64] | None = None
 
     def __len__(self) -> int:
         """Number of rows."""

@@ -70,6 +70,7 @@ _NS = 1e-9                      # s per ns
 
 _BAND_SIGMAS = 4.0              # band half-width in prediction standard errors
 _BAND_FLOOR = 1.0 / 1024.0      # ... plus this fraction of the period
+_EXTENT_MARGIN = 0.25           # periods beyond the residual extent seen that are ordinary
 _CLASSIFY_SAMPLES = 8           # a run's stamps are classified from this many samples
 _CLASSIFY_REL = 0.1             # ... and this relative standard error on
 _WARM_REL = 0.005               # relative standard error at which the period is given
@@ -80,7 +81,10 @@ _DROP_RUN = 5                   # consecutive samples with drops that make a rat
 _DROP_WINDOW, _DROP_ALARM = 32, 16
 _BURST_FRACTION = 0.25          # differences below this fraction of the period are bursts
 _FIRST_FOLD, _FOLD_EVERY = 8, 65536
-_EARLY_LIMIT = 4096             # samples kept for the checks of a run's early part
+_EARLY_LIMIT = 1024             # samples kept for the checks of a run's early part
+_REINDEX_ROUNDS = 8             # drops (steps) looked for in a run's early part
+_REINDEX_ROWS = 256             # candidate shifts evaluated at once
+_REINDEX_GAIN = 0.1             # periods the envelope must narrow by for a shift
 _MIN_PASS, _MAX_PASS = 16, 65536
 _QUANTUM_VALUES = 64            # distinct stamp differences counted for the quantum
 _QUANTUM_COMMON = 1000          # a difference value is common above 1 / this of all
@@ -453,15 +457,11 @@ class SampleClock:
         """
         Start classifying once the line is good, after two checks of the early samples.
 
-        A stray leading part (a stale first stamp, a gap in the first samples) is dropped;
-        on fine stamps (every difference within a quarter period of a whole number of
-        periods), drops in the early samples are counted and the indices corrected.
+        A stray leading part (a stale first stamp, a gap in the first samples) is dropped.
         """
         while self._fit_count >= _CLASSIFY_SAMPLES and self._f_rel <= _CLASSIFY_REL:
             early, index, at = self._early, self._early_index, self._early_at
-            if early is None:
-                break
-            if self._early_max > self._gap_factor * self._f_period:
+            if early is not None and self._early_max > self._gap_factor * self._f_period:
                 if len(early) - at < _CLASSIFY_SAMPLES:
                     return                               # too few samples after it to tell
                 lateness = _lateness_after(early, index, at, self._gap_factor)
@@ -470,17 +470,26 @@ class SampleClock:
                     self._pending = (_GAP, _NAN, lateness)
                     self._refit_early(early[at:], [i - index[at] for i in index[at:]])
                     continue
-            steps = _whole_periods(early, self._f_period)
-            if steps is None or steps[-1] == index[-1] - index[0]:
-                break
-            self._missed += steps[-1] - (index[-1] - index[0])
-            self._refit_early(early, steps)
-        else:                                            # the line is not good yet
+            self._classify(_reindexed(early, index)[1] if early is not None else math.inf)
             return
+
+    def _reindex_early(self) -> float:
+        """Refit the early samples at the indices their drops imply: their extent (ns)."""
+        early = self._early
+        if early is None:
+            return math.inf
+        index, extent = _reindexed(early, self._early_index)
+        if index is not None:
+            self._missed += index[-1] - self._early_index[-1]
+            self._refit_early(early, index)
+        return extent
+
+    def _classify(self, extent: float) -> None:
+        """Classify stamps from now on; ``extent`` (ns) bounds the residuals seen so far."""
         self._usable = True
         self._cusum_hi = self._cusum_lo = self._drop_run = self._m_prev = 0
         self._catchup = False
-        self._extent_prev, self._extent = math.inf, -1.0
+        self._extent_prev, self._extent = extent, -1.0
 
     def _refit_early(self, stamps: list[int], index: list[int]) -> None:
         """Fit the run afresh to these of its early stamps, at these indices from 0."""
@@ -518,11 +527,12 @@ class SampleClock:
 
     def _after_add(self, in_band: bool) -> tuple[float, float]:
         """Warm-up, snapshot and fold after a sample was added: (period_s, rel_stderr)."""
-        if self._usable and not self._warm and _warm_condition(
-                self._f_n, self._f_rel, self._f_period, self._warmup, self._warm_cap):
-            self._warm = True
-            self._early = None
-            self._confirm_pending(self._f_period)
+        if self._usable and not self._warm and self._warm_now():
+            self._classify(self._reindex_early())       # hindsight on the early samples
+            if self._warm_now():
+                self._warm = True
+                self._early = None
+                self._confirm_pending(self._f_period)
         if in_band:
             self._snap_period, self._snap_warm = self._f_period, self._warm
             self._snap_ssr, self._snap_dof = self._f_ssr, self._fit_count - 2
@@ -530,6 +540,11 @@ class SampleClock:
         if self._fit_count == self._next_fold:
             self._fold()
         return result
+
+    def _warm_now(self) -> bool:
+        """Whether the current line is good enough to give its period."""
+        return bool(_warm_condition(self._f_n, self._f_rel, self._f_period, self._warmup,
+                                    self._warm_cap))
 
     def _refit(self) -> None:
         """The line through the run's samples, from the sums."""
@@ -902,7 +917,7 @@ def _band(var: _Value, n: _Value, dj: _Value, cxx: _Value, period: _Value, exten
     less (a bounded pattern: quantisation, bursts), plus the floor.
     """
     spread = _BAND_SIGMAS * sqrt(var * (1.0 + 1.0 / n + dj * dj / cxx))
-    return minimum(spread, extent + 0.5 * period) + period * _BAND_FLOOR
+    return minimum(spread, extent + _EXTENT_MARGIN * period) + period * _BAND_FLOOR
 
 
 def _warm_condition(n: _Value, rel: _Value, period: _Value, warmup: int, cap: int) -> _Value:
@@ -931,28 +946,77 @@ def _lateness_after(stamps: list[int], index: list[int], at: int,
     """
     x = np.array(index[at:], dtype=float) - index[at]
     y = (np.array(stamps[at:], dtype=np.int64) - stamps[at]).astype(float)
-    mi, my = float(x.mean()), float(y.mean())
-    cxx = float(np.sum((x - mi) ** 2))
-    slope, _, var, _, _ = _line(float(len(x)), cxx, float(np.sum((x - mi) * (y - my))),
-                                float(np.sum((y - my) ** 2)), 0.0, math.sqrt)
+    mi, my, cxx, slope, residual = _least_squares(x, y)
+    var = float(residual @ residual) / (len(x) - 2.0)
     dj = (index[at - 1] - index[at]) - mi
-    residual = (stamps[at - 1] - stamps[at]) - (my + slope * dj)
+    before = (stamps[at - 1] - stamps[at]) - (my + slope * dj)
     band = _band(var, float(len(x)), dj, cxx, slope, math.inf, math.sqrt, min)
-    return -residual if residual < -(gap_factor * slope + band) else None
+    return -before if before < -(gap_factor * slope + band) else None
 
 
-def _whole_periods(stamps: list[int], period: float) -> list[int] | None:
+def _reindexed(stamps: list[int], index: list[int]) -> tuple[list[int] | None, float]:
     """
-    Indices of ``stamps`` from 0 counted in whole periods, if every difference is one.
+    Indices of a run's early samples corrected for the drops their residuals show.
 
-    None unless each difference lies within a quarter period of a positive whole number of
-    periods (fine stamps: no bursts, quantum well below the period).
+    A drop the classification missed (the early line was rough) shifts all later residuals
+    by a period. Greedy: of all shifts of a tail of the samples by one index (forward: a
+    drop; back, where an index was skipped: a drop judged wrongly), the one whose refit
+    narrows the residual envelope (max - min) most is taken if it narrows it by a quarter
+    period. Returns the new indices (None if unchanged) and the largest residual (ns).
     """
-    ratio = np.diff(np.array(stamps, dtype=np.int64)).astype(float) / period
-    steps = np.rint(ratio)
-    if np.any(steps < 1.0) or np.any(np.abs(ratio - steps) > 0.25):
-        return None
-    return [0, *np.cumsum(steps.astype(np.int64)).tolist()]
+    y = (np.array(stamps, dtype=np.int64) - stamps[0]).astype(float)
+    x = np.array(index, dtype=float)
+    n = len(x)
+    slope, residual = _least_squares(x, y)[3:]
+    changed = False
+    for _ in range(_REINDEX_ROUNDS):
+        width = float(residual.max() - residual.min())
+        best, at, shift = width - _REINDEX_GAIN * slope, 0, 0.0
+        for step in (1.0, -1.0):
+            starts, widths = _tail_shift_widths(x, y, step)
+            if step < 0.0:                                   # only where an index was skipped
+                widths = np.where(x[starts] - x[starts - 1] > 1.0, widths, np.inf)
+            k = int(np.argmin(widths))
+            if widths[k] < best:
+                best, at, shift = float(widths[k]), int(starts[k]), step
+        if not shift:
+            break
+        x = x.copy()
+        x[at:] += shift
+        slope, residual = _least_squares(x, y)[3:]
+        changed = True
+    return (x.astype(np.int64).tolist() if changed else None), float(np.abs(residual).max())
+
+
+def _tail_shift_widths(x: NDArray[np.float64], y: NDArray[np.float64], step: float,
+                       ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """Residual envelope widths of the refits with ``x[k:] += step``, for k = 1 .. n-1."""
+    n = len(x)
+    starts = np.arange(1, n)
+    tail = (n - starts).astype(float)
+    sx, sy = np.cumsum(x[::-1])[::-1][1:], np.cumsum(y[::-1])[::-1][1:]   # sums over x[k:]
+    total_x, total_y = float(x.sum()), float(y.sum())
+    mean_x = (total_x + step * tail) / n
+    sxx = float(x @ x) + 2.0 * step * sx + step * step * tail - n * mean_x * mean_x
+    sxy = float(x @ y) + step * sy - n * mean_x * (total_y / n)
+    slope = sxy / sxx
+    widths = np.empty(n - 1)
+    for lo in range(0, n - 1, _REINDEX_ROWS):                # bounded memory
+        rows = slice(lo, lo + _REINDEX_ROWS)
+        shifted = x + step * (np.arange(n) >= starts[rows, np.newaxis])
+        fitted = y - slope[rows, np.newaxis] * shifted
+        widths[rows] = fitted.max(axis=1) - fitted.min(axis=1)
+    return starts, widths
+
+
+def _least_squares(x: NDArray[np.float64], y: NDArray[np.float64],
+                   ) -> tuple[float, float, float, float, NDArray[np.float64]]:
+    """Mean x, mean y, centred sum of x^2, slope and residuals of a straight-line fit."""
+    mi, my = float(x.mean()), float(y.mean())
+    xc = x - mi
+    cxx = float(xc @ xc)
+    slope = float(xc @ (y - my)) / cxx
+    return mi, my, cxx, slope, y - my - slope * xc
 
 
 def _duration(seconds: float) -> str:

@@ -318,7 +318,8 @@ class ModelStepper:
         self._last_input = u
         return out[n:]
 
-    def run(self, u: ArrayLike, dt_s: float) -> NDArray[np.float64]:
+    def run(self, u: ArrayLike, dt_s: float, *,
+            periods: ArrayLike | None = None) -> NDArray[np.float64]:
         """
         Run a whole array of inputs ``u`` (n, 3) at the constant period ``dt_s`` (s).
 
@@ -326,7 +327,17 @@ class ModelStepper:
         exactly as ``n`` calls of :meth:`step` would. The recursion is evaluated mode by mode
         with ``scipy.signal.lfilter`` (the eigen-decomposition of ``Phi``), which is fast and
         agrees with the step-by-step product to float rounding.
+
+        :param periods: (n,) whole periods from the previous sample to each sample (1
+            normally; ``m + 1`` after ``m`` dropped samples): such a sample is reached in one
+            step of ``periods * dt_s``, the first-order hold bridging the hole, so the
+            model's time stays the samples' time. None: all 1.
         """
+        if periods is not None:
+            long = np.flatnonzero(np.asarray(periods) > 1)
+            if len(long):
+                return self._run_with_holes(np.asarray(u, dtype=float), dt_s,
+                                            np.asarray(periods), long)
         u = np.asarray(u, dtype=float)
         if u.ndim != 2 or u.shape[1] != self._system.B.shape[1]:
             raise InputError(f'inputs must have shape (n, {self._system.B.shape[1]}), '
@@ -357,6 +368,19 @@ class ModelStepper:
             self._state = states[-1].copy()
         self._last_input = u[-1].copy()
         return outputs
+
+    def _run_with_holes(self, u: NDArray[np.float64], dt_s: float, periods: NDArray[np.int64],
+                        long: NDArray[np.intp]) -> NDArray[np.float64]:
+        """:meth:`run` split at the samples after holes, each reached in one longer step."""
+        parts, start = [], 0
+        for j in long.tolist():
+            if j > start:
+                parts.append(self.run(u[start:j], dt_s))
+            parts.append(self.step(u[j], float(periods[j]) * dt_s)[np.newaxis])
+            start = j + 1
+        if start < len(u):
+            parts.append(self.run(u[start:], dt_s))
+        return np.vstack(parts)
 
     def _start(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
         if self._state is None:
