@@ -24,12 +24,14 @@ RL_BAG = (Path(__file__).resolve().parents[2] / 'shared' / 'external-bags'
 
 def fake_imu(*, sec=1_700_000_000, nanosec=123_456_789, frame_id='imu_link',
              acc=(0.1, -0.2, 9.8), gyro=(0.01, 0.02, -0.03), orientation_cov0=-1.0):
-    """A duck-typed sensor_msgs/Imu with only the fields the conversion reads."""
+    """A duck-typed sensor_msgs/Imu with only the fields the conversions read."""
     ns = types.SimpleNamespace
     return ns(header=ns(stamp=ns(sec=sec, nanosec=nanosec), frame_id=frame_id),
               linear_acceleration=ns(x=acc[0], y=acc[1], z=acc[2]),
               angular_velocity=ns(x=gyro[0], y=gyro[1], z=gyro[2]),
-              orientation_covariance=[orientation_cov0] + [0.0] * 8)
+              orientation=ns(x=0.0, y=0.0, z=0.0, w=1.0),
+              orientation_covariance=[orientation_cov0] + [0.0] * 8,
+              angular_velocity_covariance=[0.0] * 9, linear_acceleration_covariance=[0.0] * 9)
 
 
 def sample(*, stamp_ns=1, acc=(0.0, 0.0, G), gyro=(0.0, 0.0, 0.0)):
@@ -100,24 +102,42 @@ def test_arrays_from_messages():
     msgs = [fake_imu(nanosec=k * 1_000_000, acc=(k, 0.0, G), gyro=(0.0, k, 0.0))
             for k in range(5)]
     arrays = imu_arrays_from_msgs(msgs)
-    assert len(arrays) == 5 and arrays.stamp_ns.dtype == np.int64
-    np.testing.assert_array_equal(np.diff(arrays.stamp_ns), 1_000_000)
-    np.testing.assert_array_equal(arrays.specific_force[:, 0], np.arange(5))
+    assert len(arrays) == 5 and arrays.header_stamp_ns.dtype == np.int64
+    np.testing.assert_array_equal(np.diff(arrays.header_stamp_ns), 1_000_000)
+    np.testing.assert_array_equal(arrays.linear_acceleration[:, 0], np.arange(5))
     np.testing.assert_array_equal(arrays.angular_velocity[:, 1], np.arange(5))
     empty = imu_arrays_from_msgs([])
-    assert empty.specific_force.shape == (0, 3) and len(empty) == 0
+    assert empty.linear_acceleration.shape == (0, 3) and len(empty) == 0
 
 
 def test_arrays_refuse_bad_shapes_and_float_stamps():
     with pytest.raises(InputError, match='integer'):
-        ImuArrays(stamp_ns=np.array([0.1, 0.2]), specific_force=np.zeros((2, 3)),
-                  angular_velocity=np.zeros((2, 3)))
+        ImuArrays.create(np.array([0.1, 0.2]), np.zeros((2, 3)), np.zeros((2, 3)))
     with pytest.raises(InputError, match='angular_velocity has 1 rows, expected 2'):
-        ImuArrays(stamp_ns=np.array([1, 2]), specific_force=np.zeros((2, 3)),
-                  angular_velocity=np.zeros((1, 3)))
+        ImuArrays.create(np.array([1, 2]), np.zeros((2, 3)), np.zeros((1, 3)))
     with pytest.raises(InputError, match=r'shape \(3,\) or \(n, 3\)'):
-        ImuArrays(stamp_ns=np.array([1, 2]), specific_force=np.zeros((2, 2)),
-                  angular_velocity=np.zeros((2, 3)))
+        ImuArrays.create(np.array([1, 2]), np.zeros((2, 2)), np.zeros((2, 3)))
+
+
+def test_arrays_create_times_frames_and_concatenation():
+    a = ImuArrays.create([3, 4], np.zeros((2, 3)), np.zeros((2, 3)), receive_time_ns=[13, 14],
+                         topic='/imu', frame_id='imu_link')
+    b = ImuArrays.create([5], [0.0, 0.0, G], [0.0, 0.0, 0.0], frame_id='other',
+                         orientation=[0.0, 0.0, 0.0, 1.0])
+    np.testing.assert_array_equal(a.time_ns('header'), [3, 4])
+    np.testing.assert_array_equal(a.time_ns('receive'), [13, 14])
+    np.testing.assert_array_equal(a.time_ns('bag'), [13, 14])       # a bag's receive time
+    np.testing.assert_array_equal(b.receive_time_ns, [5])            # none given: the stamp
+    with pytest.raises(InputError, match='time source'):
+        a.time_ns('gps')
+    assert not a.has_orientation.any() and b.has_orientation.all()   # REP 145: cov[0] = -1
+    both = ImuArrays.concatenate([a, b])
+    assert (both.topic, len(both), both.frame_ids) == ('/imu', 3, ('imu_link', 'other'))
+    assert [both.frame_id(i) for i in range(3)] == ['imu_link', 'imu_link', 'other']
+    assert both.frame_mismatches('imu_link') == 1 and both.frame_mismatches('') == 0
+    with pytest.raises(InputError, match='frame_index'):
+        ImuArrays(**{**{f: getattr(a, f) for f in a.__dataclass_fields__},
+                     'frame_index': np.array([0, 1])})
 
 
 def test_imu_module_imports_without_rclpy_or_rosbags():
@@ -227,10 +247,10 @@ def test_robot_localization_bag_mounting_and_rate():
             if len(msgs) == 1500:
                 break
     arrays = imu_arrays_from_msgs(msgs)
-    est = estimate_mounting(arrays.specific_force)
+    est = estimate_mounting(arrays.linear_acceleration)
     assert math.degrees(est.roll_rad) == pytest.approx(90.0, abs=2.0)   # gravity on +y
     assert math.degrees(est.pitch_rad) == pytest.approx(0.0, abs=2.0)
-    report = check_stamps(arrays.stamp_ns)
+    report = check_stamps(arrays.header_stamp_ns)
     assert 1.0 / report.period_s[-1] == pytest.approx(30.0, rel=0.01)   # README: 30 Hz
 
 
