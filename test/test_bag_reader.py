@@ -1,9 +1,9 @@
-"""Tests of npts_ros.bag.reader against bags written by other code.
+"""Tests of npts_ros.bag (reader, sources, summary) against bags written by other code.
 
 Truth comes from outside the reader: messages built and serialised by rosbags' typestore (CDR
-and ROS 1), bags written by rosbags' writers and by the mcap + mcap-ros2-support writer, and
-the counts published in ../shared/external-bags/README.md for bags recorded by ros2 bag and
-ROS 1 rosbag.
+and ROS 1, :mod:`imu_truth`), bags written by rosbags' writers and by the mcap +
+mcap-ros2-support writer, and the counts published with the external bags (their README) for
+bags recorded by ros2 bag and ROS 1 rosbag.
 """
 
 from __future__ import annotations
@@ -14,12 +14,21 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from imu_truth import (
+    T0_NS,
+    TS2,
+    assert_matches_truth,
+    assert_same_arrays,
+    bag_times,
+    imu_message,
+    make_truth,
+    serialized,
+)
 from rosbags.rosbag1 import Writer as Writer1
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 from npts_ros.bag import (
-    IMU_TYPE,
     BagDamagedError,
     BagEmptyError,
     BagError,
@@ -27,61 +36,16 @@ from npts_ros.bag import (
     BagNotFoundError,
     BagReader,
     BagTopicError,
-    ImuArrays,
     StampCheck,
-    decode_imu_cdr,
-    decode_imu_messages,
     read_imu,
 )
 from npts_ros.errors import InputError
+from npts_ros.imu.samples import ImuArrays
+from npts_ros.msgs.cdr import decode_imu_cdr
+from npts_ros.msgs.topics import IMU_TYPE
 
 EXTERNAL = Path(__file__).resolve().parents[2] / 'shared' / 'external-bags'
-TS2 = get_typestore(Stores.ROS2_JAZZY)
 TS1 = get_typestore(Stores.ROS1_NOETIC)
-T0_NS = 1_700_000_000_000_000_000
-
-
-def make_truth(count: int, seed: int = 0, *, t0_ns: int = T0_NS, period_ns: int = 1_000_000):
-    """Random IMU values (the truth) with increasing stamps."""
-    rng = np.random.default_rng(seed)
-    return {
-        'stamp_ns': (t0_ns + period_ns * np.arange(count, dtype=np.int64)
-                     + rng.integers(0, 999, count)),
-        'acc': rng.normal([0.0, 0.0, 9.81], 0.5, (count, 3)),
-        'gyro': rng.normal(0.0, 0.1, (count, 3)),
-        'quat': rng.normal(0.0, 1.0, (count, 4)),
-        'cov': rng.normal(0.0, 1.0, (count, 3)),
-    }
-
-
-def imu_message(store, truth, i: int, frame_id: str, *, ros1: bool = False):
-    """A rosbags Imu message object for sample i of the truth."""
-    t = store.types
-    sec, nanosec = divmod(int(truth['stamp_ns'][i]), 1_000_000_000)
-    stamp = t['builtin_interfaces/msg/Time'](sec, nanosec)
-    fields = (i, stamp, frame_id) if ros1 else (stamp, frame_id)  # ROS 1 headers have a seq
-    header = t['std_msgs/msg/Header'](*fields)
-
-    def cov(k):
-        return np.array([truth['cov'][i, k], *range(1, 9)], dtype=np.float64)
-
-    return t[IMU_TYPE](
-        header, t['geometry_msgs/msg/Quaternion'](*truth['quat'][i]), cov(0),
-        t['geometry_msgs/msg/Vector3'](*truth['gyro'][i]), cov(1),
-        t['geometry_msgs/msg/Vector3'](*truth['acc'][i]), cov(2),
-    )
-
-
-def serialized(truth, frame_id: str = 'imu_link', *, little_endian: bool = True) -> list[bytes]:
-    return [
-        bytes(TS2.serialize_cdr(imu_message(TS2, truth, i, frame_id), IMU_TYPE,
-                                little_endian=little_endian))
-        for i in range(len(truth['stamp_ns']))
-    ]
-
-
-def bag_times(truth) -> np.ndarray:
-    return truth['stamp_ns'] + 2_000_000  # received 2 ms after the stamp
 
 
 def write_rosbag2(path: Path, topics: dict, *, storage: str = 'mcap') -> Path:
@@ -101,28 +65,6 @@ def imu_bag(path: Path, truth, *, topic: str = '/floor/imu', storage: str = 'mca
     return write_rosbag2(path, {topic: (IMU_TYPE, items)}, storage=storage)
 
 
-def assert_matches_truth(imu: ImuArrays, truth, *, frame_id: str = 'imu_link', start: int = 0):
-    n = len(imu)
-    sel = slice(start, start + n)
-    np.testing.assert_array_equal(imu.header_stamp_ns, truth['stamp_ns'][sel])
-    np.testing.assert_array_equal(imu.bag_time_ns, bag_times(truth)[sel])
-    np.testing.assert_array_equal(imu.linear_acceleration, truth['acc'][sel])
-    np.testing.assert_array_equal(imu.angular_velocity, truth['gyro'][sel])
-    np.testing.assert_array_equal(imu.orientation, truth['quat'][sel])
-    np.testing.assert_array_equal(imu.orientation_covariance0, truth['cov'][sel, 0])
-    np.testing.assert_array_equal(imu.angular_velocity_covariance0, truth['cov'][sel, 1])
-    np.testing.assert_array_equal(imu.linear_acceleration_covariance0, truth['cov'][sel, 2])
-    assert [imu.frame_id(i) for i in range(n)] == [frame_id] * n
-
-
-def assert_same_arrays(a: ImuArrays, b: ImuArrays):
-    for name in ('header_stamp_ns', 'bag_time_ns', 'linear_acceleration', 'angular_velocity',
-                 'orientation', 'orientation_covariance0', 'angular_velocity_covariance0',
-                 'linear_acceleration_covariance0'):
-        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
-    assert [a.frame_id(i) for i in range(len(a))] == [b.frame_id(i) for i in range(len(b))]
-
-
 def assert_one_line_naming(exc: BaseException, path: Path):
     text = str(exc)
     assert '\n' not in text
@@ -130,31 +72,6 @@ def assert_one_line_naming(exc: BaseException, path: Path):
 
 
 # --- the fast CDR decoder against rosbags' deserialiser ------------------------------------
-
-
-@pytest.mark.parametrize('little_endian', [True, False])
-@pytest.mark.parametrize('frame_len', [0, 1, 2, 3, 4, 5, 7, 8])
-def test_fast_decoder_equals_typestore_for_every_padding(frame_len, little_endian):
-    truth = make_truth(20, seed=frame_len)
-    frame_id = 'abcdefgh'[:frame_len]
-    raws = serialized(truth, frame_id, little_endian=little_endian)
-    assert raws[0][1] == int(little_endian)  # the encapsulation says which byte order
-    fast = decode_imu_cdr(raws, bag_times(truth), topic='/x')
-    slow = decode_imu_messages(raws, bag_times(truth), topic='/x')
-    assert_same_arrays(fast, slow)
-    assert_matches_truth(fast, truth, frame_id=frame_id)
-
-
-def test_fast_decoder_mixed_frame_id_lengths_in_one_chunk():
-    truth = make_truth(40, seed=3)
-    names = ['', 'a', 'abcdefg', 'abcdefgh', 'base_link/imu']
-    frames = [names[i % 5] for i in range(40)]
-    raws = [bytes(TS2.serialize_cdr(imu_message(TS2, truth, i, frames[i]), IMU_TYPE))
-            for i in range(40)]
-    fast = decode_imu_cdr(raws, bag_times(truth))
-    assert_same_arrays(fast, decode_imu_messages(raws, bag_times(truth)))
-    assert fast.frame_ids == tuple(names)
-    assert [fast.frame_id(i) for i in range(40)] == frames
 
 
 def test_mixed_byte_orders_fall_back_to_the_typestore(tmp_path):
@@ -167,32 +84,6 @@ def test_mixed_byte_orders_fall_back_to_the_typestore(tmp_path):
     write_rosbag2(tmp_path / 'bag', {'/floor/imu': (IMU_TYPE, items)})
     with BagReader(tmp_path / 'bag') as reader:
         assert_matches_truth(reader.read_imu(), truth)
-
-
-@pytest.mark.parametrize('damage', ['xcdr2', 'short', 'bad_length', 'no_terminator'])
-def test_fast_decoder_refuses_what_it_cannot_read_and_typestore_names_the_message(damage):
-    truth = make_truth(5)
-    raws = serialized(truth, 'imu')
-    bad = bytearray(raws[3])
-    if damage == 'xcdr2':
-        bad[1] = 0x07
-    elif damage == 'short':
-        del bad[-8:]
-    elif damage == 'bad_length':
-        bad[12:16] = struct.pack('<I', 200)
-    else:
-        bad[19] = ord('x')  # 'imu' + terminator at bytes 16..19
-    raws[3] = bytes(bad)
-    with pytest.raises(InputError):
-        decode_imu_cdr(raws, bag_times(truth))
-    with pytest.raises(InputError, match='message 3 of /t'):
-        decode_imu_messages(raws, bag_times(truth), topic='/t')
-
-
-def test_decoder_rejects_mismatched_bag_times():
-    truth = make_truth(3)
-    with pytest.raises(InputError, match='bag_time_ns has 2 values'):
-        decode_imu_cdr(serialized(truth), bag_times(truth)[:2])
 
 
 # --- storages and writers --------------------------------------------------------------------
@@ -459,6 +350,8 @@ def test_truncated_mcap_yields_what_precedes_the_damage_then_raises(tmp_path):
             for chunk in reader.iter_imu(chunk_size=1000):
                 chunks.append(chunk)
         assert_one_line_naming(info.value, bag)
+        # The reason is the salvage's own words, no exception class name in front.
+        assert str(info.value).startswith(f'bag {bag} is damaged: file ends inside a record')
         got = ImuArrays.concatenate(chunks)
         # Everything before the damage came out: all messages of the chunks before the cut.
         assert len(got) == topic.message_count == info.value.messages_read['/floor/imu']

@@ -1,7 +1,7 @@
-"""Tests of npts_ros.bag.writer: bytes equal to rosbags' serialiser, bags readable by rosbags.
+"""Tests of npts_ros.bag.writer: bags readable by rosbags, copies byte for byte.
 
-Independent truth: rosbags' typestore serialises the same messages; rosbags' AnyReader and the
-mcap library read the written bags; rclpy's own QoS profiles define the offered QoS.
+Independent truth: rosbags' AnyReader and the mcap library read the written bags; rclpy's own
+QoS profiles define the offered QoS. (The message bytes are checked in test_cdr.py.)
 """
 
 from __future__ import annotations
@@ -11,100 +11,33 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from imu_truth import arrays
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import QosDurability, QosHistory, QosReliability
 from rosbags.rosbag1 import Writer as Writer1
 from rosbags.typesys import Stores, get_typestore
 
-from npts_ros.bag import IMU_TYPE, BagDamagedError, BagFormatError, BagReader, BagTopicError
+from npts_ros.bag import BagDamagedError, BagFormatError, BagReader, BagTopicError
 from npts_ros.bag.writer import (
+    RELIABLE_QOS,
+    SENSOR_DATA_QOS,
+    BagWriter,
+    diagnostic_array,
+    float64_multi_array,
+)
+from npts_ros.errors import InputError
+from npts_ros.msgs.cdr import accel_stamped_cdr, clock_cdr, imu_cdr
+from npts_ros.msgs.topics import (
     ACCEL_STAMPED_TYPE,
     CLOCK_TYPE,
     DIAGNOSTIC_ARRAY_TYPE,
     FLOAT64_MULTI_ARRAY_TYPE,
-    RELIABLE_QOS,
-    SENSOR_DATA_QOS,
-    BagWriter,
-    accel_stamped_cdr,
-    clock_cdr,
-    diagnostic_array,
-    float64_multi_array,
-    imu_cdr,
+    IMU_TYPE,
 )
-from npts_ros.errors import InputError
 
 EXTERNAL = Path(__file__).resolve().parents[2] / 'shared' / 'external-bags'
 TS = get_typestore(Stores.ROS2_JAZZY)
 TS1 = get_typestore(Stores.ROS1_NOETIC)
-T0_NS = 1_700_000_000_123_456_789
-
-
-def arrays(count: int, seed: int = 0):
-    rng = np.random.default_rng(seed)
-    stamps = T0_NS + 5_000_000 * np.arange(count, dtype=np.int64)
-    return stamps, rng.normal(0.0, 3.0, (count, 3)), rng.normal(0.0, 0.2, (count, 3))
-
-
-def time_msg(ns: int):
-    sec, nanosec = divmod(int(ns), 1_000_000_000)
-    return TS.types['builtin_interfaces/msg/Time'](sec, nanosec)
-
-
-def vector(values):
-    return TS.types['geometry_msgs/msg/Vector3'](*map(float, values))
-
-
-def rosbags_imu(ns, acc, gyro, frame_id, quat, covs):
-    t = TS.types
-    return t[IMU_TYPE](
-        t['std_msgs/msg/Header'](time_msg(ns), frame_id), t['geometry_msgs/msg/Quaternion'](*quat),
-        np.asarray(covs[0], float), vector(gyro), np.asarray(covs[1], float), vector(acc),
-        np.asarray(covs[2], float),
-    )
-
-
-@pytest.mark.parametrize('frame_len', [0, 1, 2, 3, 4, 5, 7, 8, 13])
-def test_imu_cdr_is_byte_identical_to_rosbags(frame_len):
-    stamps, acc, gyro = arrays(6, seed=frame_len)
-    frame_id = 'imu_link/abcdef'[:frame_len]
-    rng = np.random.default_rng(1)
-    quat, covs = rng.normal(size=(6, 4)), rng.normal(size=(6, 3, 9))
-    mine = imu_cdr(stamps, acc, gyro, frame_id=frame_id, orientation=quat,
-                   orientation_covariance=covs[:, 0], angular_velocity_covariance=covs[:, 1],
-                   linear_acceleration_covariance=covs[:, 2])
-    for i, raw in enumerate(mine):
-        msg = rosbags_imu(stamps[i], acc[i], gyro[i], frame_id, quat[i], covs[i])
-        assert raw == bytes(TS.serialize_cdr(msg, IMU_TYPE, little_endian=True))
-
-
-def test_imu_cdr_without_orientation_marks_it_unknown():
-    stamps, acc, gyro = arrays(2)
-    (raw, _) = imu_cdr(stamps, acc, gyro)
-    msg = TS.deserialize_cdr(raw, IMU_TYPE)
-    assert msg.orientation_covariance[0] == -1.0  # sensor_msgs/Imu: "no orientation estimate"
-    assert not np.any(msg.angular_velocity_covariance)
-    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (1_700_000_000, 123_456_789)
-
-
-def test_imu_cdr_rejects_bad_shapes():
-    stamps, acc, gyro = arrays(4)
-    with pytest.raises(InputError, match='angular_velocity has shape'):
-        imu_cdr(stamps, acc, gyro[:, :2])
-
-
-def test_accel_stamped_and_clock_are_byte_identical_to_rosbags():
-    stamps, lin, ang = arrays(5, seed=2)
-    stamps = np.concatenate([stamps, [0, -1]])  # -1 ns is sec -1, nanosec 999999999 in ROS
-    lin, ang = np.vstack([lin, lin[:2]]), np.vstack([ang, ang[:2]])
-    accel = TS.types['geometry_msgs/msg/Accel']
-    for i, raw in enumerate(accel_stamped_cdr(stamps, lin, ang, frame_id='npts')):
-        header = TS.types['std_msgs/msg/Header'](time_msg(stamps[i]), 'npts')
-        msg = TS.types[ACCEL_STAMPED_TYPE](header, accel(vector(lin[i]), vector(ang[i])))
-        assert raw == bytes(TS.serialize_cdr(msg, ACCEL_STAMPED_TYPE, little_endian=True))
-    for ns, raw in zip(stamps.tolist(), clock_cdr(stamps), strict=True):
-        msg = TS.types[CLOCK_TYPE](time_msg(ns))
-        assert raw == bytes(TS.serialize_cdr(msg, CLOCK_TYPE, little_endian=True))
-    assert TS.deserialize_cdr(clock_cdr([-1])[0], CLOCK_TYPE).clock.nanosec == 999_999_999
 
 
 def test_float64_multi_array_layout_follows_the_message_convention():

@@ -31,9 +31,10 @@ from rclpy.qos import (  # noqa: E402
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosReliability  # noqa: E402
 
 from npts_ros.bag import BagReader  # noqa: E402
-from npts_ros.bag.reader import TopicSummary  # noqa: E402
-from npts_ros.bag.writer import SENSOR_DATA_QOS, BagWriter, imu_cdr  # noqa: E402
+from npts_ros.bag.summary import TopicSummary  # noqa: E402
+from npts_ros.bag.writer import SENSOR_DATA_QOS, BagWriter  # noqa: E402
 from npts_ros.imu import STANDARD_GRAVITY_MPS2  # noqa: E402
+from npts_ros.msgs.cdr import imu_cdr  # noqa: E402
 from npts_ros.report import read_predicted_csv  # noqa: E402
 from npts_ros.tools.live import qos_for  # noqa: E402
 from npts_ros.tools.replay import replay_offline  # noqa: E402
@@ -200,7 +201,7 @@ def test_live_publishes_the_bag_with_its_qos_and_clock(tmp_path, listener):
     clock = [m.clock.sec * 1_000_000_000 + m.clock.nanosec for m in listener.received['/clock']]
     assert len(clock) >= 2
     assert clock == sorted(clock)
-    assert truth.bag_time_ns[0] <= clock[0] and clock[-1] <= truth.bag_time_ns[-1]
+    assert truth.receive_time_ns[0] <= clock[0] and clock[-1] <= truth.receive_time_ns[-1]
 
 
 def test_ctrl_c_stops_a_looping_replay_cleanly(tmp_path, listener):

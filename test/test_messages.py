@@ -50,49 +50,50 @@ def _sample_messages():
 
 # --- IMU in ---------------------------------------------------------------------------------
 
-def test_imu_batch_reads_what_rclpy_serialises():
+def test_imu_arrays_read_what_rclpy_serialises():
     msgs, stamps, accel, gyro, frames, covariance = _sample_messages()
     receive = np.arange(6, dtype=np.int64) + 42
-    batch = messages.imu_batch_from_raw([serialize_message(m) for m in msgs], receive)
+    raws = [serialize_message(m) for m in msgs]
+    batch = messages.imu_arrays_from_raw(raws, receive)
     np.testing.assert_array_equal(batch.header_stamp_ns, stamps)
-    np.testing.assert_array_equal(batch.receive_stamp_ns, receive)
-    np.testing.assert_array_equal(batch.specific_force, accel)
+    np.testing.assert_array_equal(batch.receive_time_ns, receive)
+    np.testing.assert_array_equal(batch.linear_acceleration, accel)
     np.testing.assert_array_equal(batch.angular_velocity, gyro)
     assert [batch.frame_ids[i] for i in batch.frame_index] == frames
     np.testing.assert_array_equal(batch.has_orientation, covariance != -1.0)
-    assert batch.undecodable == 0 and len(batch) == 6
+    assert len(raws) - len(batch) == 0 and len(batch) == 6
 
 
 def test_undecodable_messages_are_counted_and_the_rest_kept():
     msgs, stamps, accel, *_ = _sample_messages()
     raws = [serialize_message(m) for m in msgs]
     raws.insert(2, b'\x00\x01\x00\x00not an imu')
-    batch = messages.imu_batch_from_raw(raws, np.zeros(7, dtype=np.int64))
-    assert batch.undecodable == 1
+    batch = messages.imu_arrays_from_raw(raws, np.zeros(7, dtype=np.int64))
+    assert len(raws) - len(batch) == 1
     np.testing.assert_array_equal(batch.header_stamp_ns, stamps)
-    np.testing.assert_array_equal(batch.specific_force, accel)
-    with pytest.raises(InputError, match='receive stamps'):
-        messages.imu_batch_from_raw(raws, np.zeros(3, dtype=np.int64))
+    np.testing.assert_array_equal(batch.linear_acceleration, accel)
+    with pytest.raises(InputError, match='receive_time_ns has 3 values'):
+        messages.imu_arrays_from_raw(raws, np.zeros(3, dtype=np.int64))
 
 
 def test_stamp_sources_and_frame_mismatches():
     msgs, stamps, *_ = _sample_messages()
     receive = stamps + 5
     receive[3] = 1_700_000_000 * NS + 3_000_005
-    batch = messages.imu_batch_from_raw([serialize_message(m) for m in msgs], receive)
-    header, count = batch.stamps('header')
+    batch = messages.imu_arrays_from_raw([serialize_message(m) for m in msgs], receive)
+    header, count = messages.sample_stamps(batch, 'header')
     np.testing.assert_array_equal(header, stamps)
     assert count == 0
-    got, count = batch.stamps('receive')
+    got, count = messages.sample_stamps(batch, 'receive')
     np.testing.assert_array_equal(got, receive)
     assert count == 6
-    got, count = batch.stamps('auto')
+    got, count = messages.sample_stamps(batch, 'auto')
     expected = stamps.copy()
     expected[3] = receive[3]
     np.testing.assert_array_equal(got, expected)
     assert count == 1
     with pytest.raises(ParameterError, match='stamp_source'):
-        batch.stamps('gps')
+        messages.sample_stamps(batch, 'gps')
     assert batch.frame_mismatches('imu_link') == 3
     assert batch.frame_mismatches('') == 0
 
@@ -277,8 +278,8 @@ def test_thresholds_are_validated():
 
 def test_intake_counters_count_frames_orientation_and_blocks():
     msgs, stamps, *_ = _sample_messages()
-    batch = messages.imu_batch_from_raw([serialize_message(m) for m in msgs],
-                                        np.zeros(6, dtype=np.int64))
+    batch = messages.imu_arrays_from_raw([serialize_message(m) for m in msgs],
+                                         np.zeros(6, dtype=np.int64))
     counters = messages.IntakeCounters()
     counters.add(batch, messages=6, receive_stamped=1, expected_frame_id='imu_link')
     counters.add(batch, messages=6, receive_stamped=1, expected_frame_id='imu_link')

@@ -23,9 +23,10 @@ import scipy.signal
 
 from npts_ros import cli
 from npts_ros.bag import BagReader
-from npts_ros.bag.writer import RELIABLE_QOS, BagWriter, imu_cdr
+from npts_ros.bag.writer import RELIABLE_QOS, BagWriter
 from npts_ros.estimator import Estimator, EstimatorConfig
 from npts_ros.imu import STANDARD_GRAVITY_MPS2, mounting_rotation
+from npts_ros.msgs.cdr import imu_cdr
 from npts_ros.vibration import EXPOSURE_INDEX_NOTE, wbv_metrics
 from npts_ros.physics.model import STATE_NAMES, state_space
 from npts_ros.physics.params import PAPER_PARAMETERS
@@ -202,7 +203,7 @@ def test_output_bag_is_readable_by_bagreader_and_the_mcap_library(replayed, road
         copy, original = bag.read_imu('/floor/imu'), source.read_imu('/floor/imu')
         np.testing.assert_array_equal(copy.linear_acceleration, original.linear_acceleration)
         np.testing.assert_array_equal(copy.header_stamp_ns, original.header_stamp_ns)
-        np.testing.assert_array_equal(copy.bag_time_ns, original.bag_time_ns)
+        np.testing.assert_array_equal(copy.receive_time_ns, original.receive_time_ns)
     (mcap_file,) = (out / 'bag').glob('*.mcap')
     stamps, z, pitch, bag_times = [], [], [], []
     with mcap_file.open('rb') as stream:
@@ -213,7 +214,7 @@ def test_output_bag_is_readable_by_bagreader_and_the_mcap_library(replayed, road
             pitch.append(decoded.accel.angular.y)
             bag_times.append(message.log_time)
     np.testing.assert_array_equal(stamps, csv_stamps_ns(out / 'predicted.csv'))
-    np.testing.assert_array_equal(bag_times, original.bag_time_ns)   # each input's bag time
+    np.testing.assert_array_equal(bag_times, original.receive_time_ns)   # each input's bag time
     np.testing.assert_allclose(z, csv_['npts_z_acc'], rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(pitch, csv_['npts_pitch_acc'], rtol=1e-9, atol=1e-12)
 
@@ -276,7 +277,7 @@ def test_sqlite3_and_mcap_ros2_bags_give_the_same_predictions(tmp_path, road_dat
         from rosbags.typesys import Stores, get_typestore
         msgdef, _ = get_typestore(Stores.ROS2_JAZZY).generate_msgdef(IMU, ros_version=2)
         schema = writer.register_msgdef(IMU, msgdef)
-        for msg, time_ns in zip(raws, imu.bag_time_ns.tolist()):
+        for msg, time_ns in zip(raws, imu.receive_time_ns.tolist()):
             writer.write_message('/floor/imu', schema, {
                 'header': {'stamp': {'sec': msg.header.stamp.sec,
                                      'nanosec': msg.header.stamp.nanosec},

@@ -1,8 +1,11 @@
 """Bag input and output through rosbags: read IMU arrays and raw messages, write rosbag2 (mcap).
 
-The reader opens rosbag2 (mcap, sqlite3) and ROS 1 bags and decodes IMU topics in chunks (see
-:mod:`npts_ros.bag.reader`); the writer records the estimator's topics with their QoS (see
-:mod:`npts_ros.bag.writer`). Errors are :class:`~npts_ros.errors.BagError` subclasses with
+:mod:`npts_ros.bag.sources` opens rosbag2 (mcap, sqlite3) and ROS 1 bags, damaged ones
+included; :mod:`npts_ros.bag.summary` says what a bag holds; :mod:`npts_ros.bag.reader`
+decodes IMU topics in chunks into :class:`~npts_ros.imu.samples.ImuArrays`;
+:mod:`npts_ros.bag.writer` records the estimator's topics with their QoS. Messages are
+encoded and decoded by :mod:`npts_ros.msgs.cdr`, topic and type names are in
+:mod:`npts_ros.msgs.topics`. Errors are :class:`~npts_ros.errors.BagError` subclasses with
 one-line messages (:mod:`npts_ros.bag.errors`).
 """
 
@@ -15,35 +18,22 @@ from npts_ros.bag.errors import (
     BagTopicError,
 )
 from npts_ros.bag.reader import (
-    FLOOR_IMU_TOPIC,
-    IMU_TYPE,
-    MEASURED_IMU_TOPICS,
     BagReader,
-    BagSummary,
-    ImuArrays,
     RawMessage,
-    StampCheck,
-    TopicSummary,
-    decode_imu_cdr,
     decode_imu_messages,
     open_bag,
     read_imu,
 )
+from npts_ros.bag.summary import BagSummary, StampCheck, TopicSummary
 from npts_ros.bag.writer import (
     RELIABLE_QOS,
     SENSOR_DATA_QOS,
     BagWriter,
-    accel_stamped_cdr,
-    clock_cdr,
     diagnostic_array,
     float64_multi_array,
-    imu_cdr,
 )
 
 __all__ = [
-    'FLOOR_IMU_TOPIC',
-    'IMU_TYPE',
-    'MEASURED_IMU_TOPICS',
     'RELIABLE_QOS',
     'SENSOR_DATA_QOS',
     'BagDamagedError',
@@ -55,17 +45,12 @@ __all__ = [
     'BagSummary',
     'BagTopicError',
     'BagWriter',
-    'ImuArrays',
     'RawMessage',
     'StampCheck',
     'TopicSummary',
-    'accel_stamped_cdr',
-    'clock_cdr',
-    'decode_imu_cdr',
     'decode_imu_messages',
     'diagnostic_array',
     'float64_multi_array',
-    'imu_cdr',
     'open_bag',
     'read_imu',
 ]

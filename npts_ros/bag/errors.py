@@ -8,12 +8,9 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from npts_ros.errors import BagError
-
-if TYPE_CHECKING:
-    from npts_ros.bag.reader import ImuArrays
+from npts_ros.imu.samples import ImuArrays
 
 __all__ = [
     'BagDamagedError',
@@ -22,12 +19,22 @@ __all__ = [
     'BagFormatError',
     'BagNotFoundError',
     'BagTopicError',
+    'describe',
+    'one_line',
 ]
 
 
 def one_line(text: str) -> str:
     """Collapse whitespace and newlines, so an error message stays on one line."""
     return ' '.join(str(text).split())
+
+
+def describe(exc: BaseException) -> str:
+    """One line for an exception from a library; rosbags' own errors speak for themselves."""
+    text = one_line(str(exc))
+    if type(exc).__module__.startswith('rosbags') and text:
+        return text
+    return f'{type(exc).__name__}: {text}' if text else type(exc).__name__
 
 
 class BagNotFoundError(BagError):

@@ -8,10 +8,10 @@ manager that closes the bag properly on every exit, an exception or Ctrl-C
 (KeyboardInterrupt) included, so an interrupted run leaves a readable bag with its index and
 ``metadata.yaml``.
 
-Message builders for the fixed-layout types serialise whole arrays with numpy into the same
-bytes rosbags' CDR serialiser produces (little-endian plain CDR): sensor_msgs/msg/Imu,
-geometry_msgs/msg/AccelStamped and rosgraph_msgs/msg/Clock. Others (Float64MultiArray,
-DiagnosticArray) are built as rosbags message objects and serialised by rosbags.
+The fixed-layout types (sensor_msgs/msg/Imu, geometry_msgs/msg/AccelStamped,
+rosgraph_msgs/msg/Clock) are serialised in whole arrays by :mod:`npts_ros.msgs.cdr`; the
+others (Float64MultiArray, DiagnosticArray) are built here as rosbags message objects and
+serialised by rosbags.
 """
 
 from __future__ import annotations
@@ -41,32 +41,28 @@ from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
 from npts_ros.bag.errors import BagDamagedError, BagFormatError, BagTopicError, one_line
-from npts_ros.bag.reader import IMU_TYPE, BagReader, ImuArrays
+from npts_ros.bag.reader import BagReader
 from npts_ros.errors import InputError
+from npts_ros.imu.samples import NS_PER_S, ImuArrays
+from npts_ros.msgs.cdr import imu_arrays_cdr
+from npts_ros.msgs.topics import (
+    DIAGNOSTIC_ARRAY_TYPE,
+    FLOAT64_MULTI_ARRAY_TYPE,
+    IMU_TYPE,
+    absolute_name,
+)
 
 __all__ = [
-    'ACCEL_STAMPED_TYPE',
-    'CLOCK_TYPE',
-    'DIAGNOSTIC_ARRAY_TYPE',
-    'FLOAT64_MULTI_ARRAY_TYPE',
+    'INFINITE_DURATION',
     'RELIABLE_QOS',
     'SENSOR_DATA_QOS',
     'BagWriter',
-    'accel_stamped_cdr',
-    'clock_cdr',
     'diagnostic_array',
     'float64_multi_array',
-    'imu_cdr',
 ]
 
-ACCEL_STAMPED_TYPE = 'geometry_msgs/msg/AccelStamped'
-FLOAT64_MULTI_ARRAY_TYPE = 'std_msgs/msg/Float64MultiArray'
-DIAGNOSTIC_ARRAY_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
-CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
-
-_NS_PER_S = 1_000_000_000
-# RMW_DURATION_INFINITE, as ros2 bag record writes it for "no deadline/lifespan/lease".
-_INFINITE = QosTime(9223372036, 854775807)
+#: RMW_DURATION_INFINITE, as ros2 bag record writes it for "no deadline/lifespan/lease".
+INFINITE_DURATION = QosTime(9223372036, 854775807)
 
 
 def _qos(reliability: QosReliability, depth: int) -> tuple[Qos, ...]:
@@ -76,10 +72,10 @@ def _qos(reliability: QosReliability, depth: int) -> tuple[Qos, ...]:
             depth=depth,
             reliability=reliability,
             durability=QosDurability.VOLATILE,
-            deadline=_INFINITE,
-            lifespan=_INFINITE,
+            deadline=INFINITE_DURATION,
+            lifespan=INFINITE_DURATION,
             liveliness=QosLiveliness.AUTOMATIC,
-            liveliness_lease_duration=_INFINITE,
+            liveliness_lease_duration=INFINITE_DURATION,
             avoid_ros_namespace_conventions=False,
         ),
     )
@@ -94,142 +90,6 @@ Storage = Literal['mcap', 'sqlite3']
 _PLUGINS: Mapping[str, StoragePlugin] = {
     'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3,
 }
-
-
-def _absolute(topic: str) -> str:
-    """Topic name with one leading slash."""
-    return '/' + topic.lstrip('/')
-
-
-def _stamps(stamp_ns: npt.ArrayLike) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
-    """builtin_interfaces/Time fields (sec, nanosec in [0, 1e9)) from int64 ns."""
-    ns = np.asarray(stamp_ns, dtype=np.int64).reshape(-1)
-    return np.floor_divide(ns, _NS_PER_S), np.remainder(ns, _NS_PER_S)
-
-
-def _rows(values: npt.ArrayLike, count: int, width: int, name: str) -> npt.NDArray[np.float64]:
-    """Broadcast ``values`` to float64 (count, width), with a clear error if it cannot be."""
-    array = np.asarray(values, dtype=np.float64)
-    try:
-        return np.broadcast_to(array.reshape(-1, width) if array.ndim else array, (count, width))
-    except ValueError:
-        msg = f'{name} has shape {array.shape}, expected ({count}, {width}) or ({width},)'
-        raise InputError(msg) from None
-
-
-def _stamped_floats_cdr(
-    stamp_ns: npt.ArrayLike, frame_id: str, floats: npt.NDArray[np.float64],
-) -> list[bytes]:
-    """Little-endian CDR of messages made of a std_msgs/Header then float64 fields.
-
-    Layout: encapsulation ``00 01 00 00``; int32 sec; uint32 nanosec; uint32 string length
-    (with terminator); the frame_id bytes and a 0; zero padding to a multiple of 8 from the
-    end of the encapsulation header; the float64 values.
-    """
-    sec, nanosec = _stamps(stamp_ns)
-    count, width = floats.shape
-    if len(sec) != count:
-        msg = f'{len(sec)} stamps for {count} messages'
-        raise InputError(msg)
-    name = frame_id.encode()
-    floats_at = 4 + (12 + len(name) + 1 + 7) // 8 * 8
-    size = floats_at + 8 * width
-    layout = np.dtype({
-        'names': ['encapsulation', 'sec', 'nanosec', 'len', 'frame_id', 'floats'],
-        'formats': ['u1', '<i4', '<u4', '<u4', f'S{len(name) + 1}', ('<f8', width)],
-        'offsets': [1, 4, 8, 12, 16, floats_at],
-        'itemsize': size,
-    })
-    records = np.zeros(count, layout)
-    records['encapsulation'] = 1
-    records['sec'] = sec
-    records['nanosec'] = nanosec
-    records['len'] = len(name) + 1
-    records['frame_id'] = name
-    records['floats'] = floats
-    data = records.tobytes()
-    return [data[i:i + size] for i in range(0, count * size, size)]
-
-
-def imu_cdr(
-    header_stamp_ns: npt.ArrayLike,
-    linear_acceleration: npt.ArrayLike,
-    angular_velocity: npt.ArrayLike,
-    *,
-    frame_id: str = '',
-    orientation: npt.ArrayLike | None = None,
-    orientation_covariance: npt.ArrayLike | None = None,
-    angular_velocity_covariance: npt.ArrayLike = (0.0,) * 9,
-    linear_acceleration_covariance: npt.ArrayLike = (0.0,) * 9,
-) -> list[bytes]:
-    """Serialise sensor_msgs/msg/Imu messages (CDR) from arrays, one per sample.
-
-    :param header_stamp_ns: ``header.stamp`` per sample, ns, shape (n,).
-    :param linear_acceleration: specific force, gravity included (REP 145), m/s^2, (n, 3).
-    :param angular_velocity: rad/s, (n, 3).
-    :param frame_id: ``header.frame_id`` of every sample.
-    :param orientation: quaternion x, y, z, w, (n, 4) or (4,); None = no orientation
-        (zeros, with ``orientation_covariance[0] = -1`` as sensor_msgs/Imu prescribes).
-    :param orientation_covariance: row-major 3x3, (n, 9) or (9,).
-    :param angular_velocity_covariance: row-major 3x3, (n, 9) or (9,); zeros = unknown.
-    :param linear_acceleration_covariance: row-major 3x3, (n, 9) or (9,); zeros = unknown.
-    """
-    accel = np.asarray(linear_acceleration, dtype=np.float64)
-    count = len(accel.reshape(-1, 3))
-    if orientation is None:
-        orientation = (0.0, 0.0, 0.0, 0.0)
-        if orientation_covariance is None:
-            orientation_covariance = (-1.0,) + (0.0,) * 8
-    floats = np.hstack([
-        _rows(orientation, count, 4, 'orientation'),
-        _rows(
-            (0.0,) * 9 if orientation_covariance is None else orientation_covariance,
-            count, 9, 'orientation_covariance',
-        ),
-        _rows(angular_velocity, count, 3, 'angular_velocity'),
-        _rows(angular_velocity_covariance, count, 9, 'angular_velocity_covariance'),
-        _rows(accel, count, 3, 'linear_acceleration'),
-        _rows(linear_acceleration_covariance, count, 9, 'linear_acceleration_covariance'),
-    ])
-    return _stamped_floats_cdr(header_stamp_ns, frame_id, floats)
-
-
-def accel_stamped_cdr(
-    header_stamp_ns: npt.ArrayLike,
-    linear: npt.ArrayLike,
-    angular: npt.ArrayLike,
-    *,
-    frame_id: str = '',
-) -> list[bytes]:
-    """Serialise geometry_msgs/msg/AccelStamped messages (CDR), one per sample.
-
-    :param header_stamp_ns: ``header.stamp`` per sample, ns, shape (n,).
-    :param linear: ``accel.linear``, m/s^2, (n, 3).
-    :param angular: ``accel.angular``, rad/s^2, (n, 3).
-    :param frame_id: ``header.frame_id`` of every sample.
-    """
-    count = len(np.asarray(header_stamp_ns).reshape(-1))
-    floats = np.hstack([
-        _rows(linear, count, 3, 'linear'), _rows(angular, count, 3, 'angular'),
-    ])
-    return _stamped_floats_cdr(header_stamp_ns, frame_id, floats)
-
-
-def clock_cdr(time_ns: npt.ArrayLike) -> list[bytes]:
-    """Serialise rosgraph_msgs/msg/Clock messages (CDR) for the given times, ns."""
-    sec, nanosec = _stamps(time_ns)
-    layout = np.dtype({
-        'names': ['encapsulation', 'sec', 'nanosec'],
-        'formats': ['u1', '<i4', '<u4'],
-        'offsets': [1, 4, 8],
-        'itemsize': 12,
-    })
-    records = np.zeros(len(sec), layout)
-    records['encapsulation'] = 1
-    records['sec'] = sec
-    records['nanosec'] = nanosec
-    data = records.tobytes()
-    return [data[i:i + 12] for i in range(0, len(data), 12)]
 
 
 def float64_multi_array(
@@ -267,7 +127,7 @@ def diagnostic_array(
 ) -> object:
     """A diagnostic_msgs/msg/DiagnosticArray with one status (level 0 OK, 1 WARN, 2 ERROR)."""
     types = typestore.types
-    sec, nanosec = divmod(int(stamp_ns), _NS_PER_S)
+    sec, nanosec = divmod(int(stamp_ns), NS_PER_S)
     header = types['std_msgs/msg/Header'](types['builtin_interfaces/msg/Time'](sec, nanosec), '')
     pairs = [types['diagnostic_msgs/msg/KeyValue'](k, str(v)) for k, v in (values or {}).items()]
     status = types['diagnostic_msgs/msg/DiagnosticStatus'](
@@ -283,8 +143,8 @@ class BagWriter:
     ::
 
         with BagWriter(out / 'bag') as bag:
-            bag.add_topic('floor/imu', IMU_TYPE)
-            bag.write_many('floor/imu', stamps_ns, imu_cdr(stamps_ns, acc, gyro))
+            bag.add_topic(FLOOR_IMU_TOPIC, IMU_TYPE)
+            bag.write_many(FLOOR_IMU_TOPIC, stamps_ns, imu_cdr(stamps_ns, acc, gyro))
 
     :param path: folder to create (must not exist).
     :param storage: ``'mcap'`` (default) or ``'sqlite3'``.
@@ -371,7 +231,7 @@ class BagWriter:
         :raises BagTopicError: the topic is already registered or the type is unknown.
         """
         writer = self._open_writer()
-        topic = _absolute(topic)
+        topic = absolute_name(topic)
         if topic in self._topics:
             msg = f'topic {topic!r} is already in bag {self.path}'
             raise BagTopicError(msg)
@@ -387,7 +247,7 @@ class BagWriter:
 
     def _connection(self, topic: str) -> Connection:
         try:
-            return self._topics[_absolute(topic)]
+            return self._topics[absolute_name(topic)]
         except KeyError:
             msg = f'topic {topic!r} was not added to bag {self.path} (call add_topic first)'
             raise BagTopicError(msg) from None
@@ -422,30 +282,13 @@ class BagWriter:
     def write_imu(
         self, topic: str, imu: ImuArrays, *, bag_time_ns: npt.ArrayLike | None = None,
     ) -> int:
-        """Write IMU arrays as sensor_msgs/msg/Imu (bag times default to ``imu.bag_time_ns``).
+        """Write IMU arrays as sensor_msgs/msg/Imu (bag times default to their receive times).
 
         Covariances other than element 0 are not in :class:`ImuArrays` and are written as 0;
         copy the raw input with :meth:`copy_from` when the exact messages matter.
         """
-        count = len(imu)
-        data: list[bytes] = [b''] * count
-        for index, frame_id in enumerate(imu.frame_ids):
-            where = np.flatnonzero(imu.frame_index == index)
-            covariance = np.zeros((len(where), 3, 9))
-            covariance[:, 0, 0] = imu.orientation_covariance0[where]
-            covariance[:, 1, 0] = imu.angular_velocity_covariance0[where]
-            covariance[:, 2, 0] = imu.linear_acceleration_covariance0[where]
-            raws = imu_cdr(
-                imu.header_stamp_ns[where], imu.linear_acceleration[where],
-                imu.angular_velocity[where], frame_id=frame_id,
-                orientation=imu.orientation[where], orientation_covariance=covariance[:, 0],
-                angular_velocity_covariance=covariance[:, 1],
-                linear_acceleration_covariance=covariance[:, 2],
-            )
-            for i, raw in zip(where.tolist(), raws, strict=True):
-                data[i] = raw
-        times = imu.bag_time_ns if bag_time_ns is None else bag_time_ns
-        return self.write_many(topic, times, data)
+        times = imu.receive_time_ns if bag_time_ns is None else bag_time_ns
+        return self.write_many(topic, times, imu_arrays_cdr(imu))
 
     def copy_from(
         self,
@@ -462,21 +305,21 @@ class BagWriter:
         :raises BagDamagedError: after copying every message read before the damage.
         """
         writer = self._open_writer()
-        skip = {_absolute(t) for t in exclude}
+        skip = {absolute_name(t) for t in exclude}
         names = {reader.topic(t).name for t in topics} if topics is not None else None
-        source = reader._source  # noqa: SLF001 - reader and writer are one subpackage
+        source = reader.source
         conns = [
             c for c in source.connections
-            if (names is None or c.topic in names) and _absolute(c.topic) not in skip
+            if (names is None or c.topic in names) and absolute_name(c.topic) not in skip
         ]
         with redirect_stdout(io.StringIO()):  # rosbags prints a note per migrated type
             connmap, convmap = create_connections_converters(conns, None, source, writer)
         copied: dict[str, int] = {}
         for wconn in connmap.values():
-            self._topics.setdefault(_absolute(wconn.topic), wconn)
+            self._topics.setdefault(absolute_name(wconn.topic), wconn)
             self._counts.setdefault(wconn.topic, 0)
         try:
-            for conn, time_ns, data in reader._messages(conns):  # noqa: SLF001
+            for conn, time_ns, data in reader.messages(conns):
                 wconn = connmap[(conn.id, conn.owner)]
                 writer.write(wconn, time_ns, convmap[conn.msgtype](data))
                 copied[wconn.topic] = copied.get(wconn.topic, 0) + 1

@@ -70,14 +70,12 @@ from npts_ros.node import messages
 from npts_ros.errors import NptsError, ParameterError
 from npts_ros.estimator import Estimator, EstimatorConfig
 from npts_ros.imu import mounting_rotation
+from npts_ros.msgs.topics import (DIAGNOSTICS_TOPIC, FLOOR_IMU_TOPIC as IMU_TOPIC,
+                                  NEONATE_ACCEL_TOPIC as NEONATE_TOPIC,
+                                  NPTS_ACCEL_TOPIC as NPTS_TOPIC, OUTPUT_FRAME_ID, PSD_TOPIC)
 from npts_ros.physics.params import NptsParameters, PARAMETER_INFO, parameters_from_mapping
 
 NODE_NAME = 'estimator'
-IMU_TOPIC = 'floor/imu'
-NPTS_TOPIC = 'npts/accel'
-NEONATE_TOPIC = 'neonate/accel'
-PSD_TOPIC = 'psd'
-DIAGNOSTICS_TOPIC = '/diagnostics'
 
 #: Sensor-data QoS (rclpy.qos.qos_profile_sensor_data) with a deep history for backlogs.
 IMU_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
@@ -199,7 +197,7 @@ def _specs() -> tuple[ParameterSpec, ...]:
         ParameterSpec('mounting.yaw_rad', 0.0,
                       'sensor frame orientation in the vehicle frame, yaw about vehicle z '
                       '[rad]', range=(-pi, pi)),
-        ParameterSpec('output.frame_id', 'base_link',
+        ParameterSpec('output.frame_id', OUTPUT_FRAME_ID,
                       'header.frame_id of npts/accel and neonate/accel (the vehicle frame, '
                       'REP 103 x forward, z up)', read_only=False),
         ParameterSpec('psd.rate_hz', 1.0,
@@ -475,8 +473,8 @@ class EstimatorNode(Node):
         node_now = self.get_clock().now().nanoseconds
         receive = np.asarray(received, dtype=np.int64)
         receive = np.where(receive > 0, receive, system_now) + (node_now - system_now)
-        batch = messages.imu_batch_from_raw(raws, receive)
-        stamps, receive_stamped = batch.stamps(settings.stamp_source)
+        batch = messages.imu_arrays_from_raw(raws, receive)
+        stamps, receive_stamped = messages.sample_stamps(batch, settings.stamp_source)
         self._counters.add(batch, messages=len(raws), receive_stamped=receive_stamped,
                            expected_frame_id=settings.expected_frame_id)
         if receive_stamped and settings.stamp_source == 'auto' and \
@@ -485,7 +483,7 @@ class EstimatorNode(Node):
             self.get_logger().warning('IMU header stamps are zero: using the reception time '
                                       '(input.stamp_source auto)')
         try:
-            predictions = self._estimator.process(stamps, batch.specific_force,
+            predictions = self._estimator.process(stamps, batch.linear_acceleration,
                                                   batch.angular_velocity)
         except NptsError as err:
             self._counters.processing_errors += 1

@@ -5,9 +5,10 @@ The node (:mod:`npts_ros.node.estimator_node`) is glue; what it converts lives h
 without a running graph:
 
 * raw ``sensor_msgs/msg/Imu`` messages (CDR bytes, as a raw subscription takes them) ->
-  :class:`ImuBatch`, decoded in one numpy pass by the bag reader's
-  :func:`~npts_ros.bag.reader.decode_imu_cdr` (the offline replay's decoder), falling back
-  to rclpy's deserialiser and :func:`~npts_ros.imu.imu_sample_from_msg` message by message;
+  :class:`~npts_ros.imu.samples.ImuArrays` (:func:`imu_arrays_from_raw`), decoded in one
+  numpy pass by :func:`~npts_ros.msgs.cdr.decode_imu_cdr` (the offline replay's decoder),
+  falling back to rclpy's deserialiser message by message; :func:`sample_stamps` picks the
+  sample times;
 * :class:`~npts_ros.estimator.Predictions` -> serialised ``geometry_msgs/msg/AccelStamped``
   for ``npts/accel`` and ``neonate/accel`` (:func:`accel_stamped_raw`);
 * the rolling PSD -> one self-describing ``std_msgs/msg/Float64MultiArray``
@@ -47,12 +48,11 @@ from numpy.typing import ArrayLike, NDArray
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from npts_ros.bag.reader import decode_imu_cdr
-from npts_ros.bag.writer import accel_stamped_cdr
 from npts_ros.errors import InputError, ParameterError
 from npts_ros.estimator import (METRIC_CHANNELS, PSD_CHANNELS, PSD_UNITS, Estimator, Health,
                                 output_index, Predictions)
-from npts_ros.imu import imu_sample_from_msg
+from npts_ros.imu.samples import NS_PER_S, ImuArrays, imu_arrays_from_msgs
+from npts_ros.msgs.cdr import accel_stamped_cdr, decode_imu_cdr, receive_times
 from npts_ros.vibration import EXPOSURE_INDEX_NOTE, HealthGuidance, VDV_CAUTION_ZONE, WbvMetrics
 
 StampSource = Literal['header', 'receive', 'auto']
@@ -69,7 +69,6 @@ PSD_HEADER_FIELDS = ('stamp_sec', 'stamp_nanosec', 'fs_hz', 'nperseg', 'noverlap
 OK, WARN, ERROR, STALE = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR,
                           DiagnosticStatus.STALE)
 
-_NS_PER_S = 1_000_000_000
 _ZONE_TEXT = {'below': 'below the caution zone', 'caution': 'in the caution zone',
               'above': 'above the caution zone', None: 'zone unknown'}
 # Only frequencies from here up count for the PSD peak (below ISO 2631-1's band).
@@ -78,100 +77,53 @@ _PSD_PEAK_FROM_HZ = 0.5
 
 # --- IMU messages in ----------------------------------------------------------------------
 
-@dataclasses.dataclass(frozen=True)
-class ImuBatch:
+def imu_arrays_from_raw(raws: Sequence[bytes], receive_time_ns: ArrayLike) -> ImuArrays:
     """
-    Imu messages taken together, as arrays (sensor frame, SI units, REP 145).
+    Decode serialised (CDR) ``sensor_msgs/msg/Imu`` messages into :class:`ImuArrays`.
 
-    ``header_stamp_ns`` (n,) ``header.stamp`` in ns (0 when the driver did not stamp);
-    ``receive_stamp_ns`` (n,) reception time on the node's clock, ns; ``specific_force`` and
-    ``angular_velocity`` (n, 3); ``frame_ids`` the distinct ``header.frame_id`` values and
-    ``frame_index`` (n,) the one of each message; ``has_orientation`` (n,) False where
-    ``orientation_covariance[0] == -1`` (REP 145: no orientation; never used by the model).
-    ``undecodable`` counts messages that could not be decoded at all (left out).
-    """
-
-    header_stamp_ns: NDArray[np.int64]
-    receive_stamp_ns: NDArray[np.int64]
-    specific_force: NDArray[np.float64]
-    angular_velocity: NDArray[np.float64]
-    frame_ids: tuple[str, ...]
-    frame_index: NDArray[np.intp]
-    has_orientation: NDArray[np.bool_]
-    undecodable: int = 0
-
-    def __len__(self) -> int:
-        """Number of decoded messages."""
-        return len(self.header_stamp_ns)
-
-    def stamps(self, source: StampSource) -> tuple[NDArray[np.int64], int]:
-        """
-        Sample times for the estimator, ns, and how many of them are receive times.
-
-        ``'header'``: header stamps as given (zero stamps stay zero; the estimator counts
-        them as bad). ``'receive'``: reception times. ``'auto'``: header stamps, with the
-        reception time wherever the header stamp is zero.
-        """
-        if source == 'header':
-            return self.header_stamp_ns, 0
-        if source == 'receive':
-            return self.receive_stamp_ns, len(self)
-        if source == 'auto':
-            zero = self.header_stamp_ns == 0
-            return np.where(zero, self.receive_stamp_ns, self.header_stamp_ns), int(zero.sum())
-        raise ParameterError(f'stamp_source must be one of {", ".join(STAMP_SOURCES)}, got '
-                             f'{source!r}')
-
-    def frame_mismatches(self, expected: str) -> int:
-        """Messages whose ``header.frame_id`` differs from ``expected`` ('' checks nothing)."""
-        if not expected or not len(self):
-            return 0
-        wrong = np.array([frame != expected for frame in self.frame_ids], dtype=bool)
-        return int(np.count_nonzero(wrong[self.frame_index])) if wrong.any() else 0
-
-
-def imu_batch_from_raw(raws: Sequence[bytes], receive_stamp_ns: ArrayLike) -> ImuBatch:
-    """
-    Decode serialised (CDR) ``sensor_msgs/msg/Imu`` messages into an :class:`ImuBatch`.
+    Messages that cannot be decoded at all are left out: ``len(raws) - len(result)`` of them.
 
     :param raws: messages as a raw subscription takes them.
-    :param receive_stamp_ns: (n,) reception time of each on the node's clock, ns.
+    :param receive_time_ns: (n,) reception time of each on the node's clock, ns.
     """
-    receive = np.asarray(receive_stamp_ns, dtype=np.int64).reshape(-1)
-    if len(receive) != len(raws):
-        raise InputError(f'{len(receive)} receive stamps for {len(raws)} messages')
+    receive = receive_times(receive_time_ns, len(raws))
     try:
-        arrays = decode_imu_cdr(raws, receive)
+        return decode_imu_cdr(raws, receive)
     except InputError:
-        return _imu_batch_one_by_one(raws, receive)
-    return ImuBatch(
-        header_stamp_ns=arrays.header_stamp_ns, receive_stamp_ns=receive,
-        specific_force=arrays.linear_acceleration, angular_velocity=arrays.angular_velocity,
-        frame_ids=arrays.frame_ids, frame_index=arrays.frame_index,
-        has_orientation=arrays.orientation_covariance0 != -1.0)
+        return _imu_arrays_one_by_one(raws, receive)
 
 
-def _imu_batch_one_by_one(raws: Sequence[bytes], receive: NDArray[np.int64]) -> ImuBatch:
+def _imu_arrays_one_by_one(raws: Sequence[bytes], receive: NDArray[np.int64]) -> ImuArrays:
     """Fallback for what the numpy decoder refuses: rclpy's deserialiser, one message each."""
     from rclpy.serialization import deserialize_message
 
-    samples, kept = [], []
+    msgs, kept = [], []
     for i, raw in enumerate(raws):
         try:
-            samples.append(imu_sample_from_msg(deserialize_message(raw, Imu)))
+            msgs.append(deserialize_message(raw, Imu))
         except Exception:  # noqa: BLE001 - any undecodable message is counted, not fatal
             continue
         kept.append(i)
-    frame_ids: dict[str, int] = {}
-    index = [frame_ids.setdefault(s.frame_id, len(frame_ids)) for s in samples]
-    return ImuBatch(
-        header_stamp_ns=np.array([s.stamp_ns for s in samples], dtype=np.int64),
-        receive_stamp_ns=receive[kept],
-        specific_force=np.array([s.specific_force for s in samples]).reshape(-1, 3),
-        angular_velocity=np.array([s.angular_velocity for s in samples]).reshape(-1, 3),
-        frame_ids=tuple(frame_ids), frame_index=np.array(index, dtype=np.intp),
-        has_orientation=np.array([s.has_orientation for s in samples], dtype=bool),
-        undecodable=len(raws) - len(samples))
+    return imu_arrays_from_msgs(msgs, receive[kept])
+
+
+def sample_stamps(imu: ImuArrays, source: StampSource) -> tuple[NDArray[np.int64], int]:
+    """
+    Sample times for the estimator, ns, and how many of them are receive times.
+
+    ``'header'``: header stamps as given (zero stamps stay zero; the estimator counts
+    them as bad). ``'receive'``: reception times. ``'auto'``: header stamps, with the
+    reception time wherever the header stamp is zero.
+    """
+    if source == 'header':
+        return imu.header_stamp_ns, 0
+    if source == 'receive':
+        return imu.receive_time_ns, len(imu)
+    if source == 'auto':
+        zero = imu.header_stamp_ns == 0
+        return np.where(zero, imu.receive_time_ns, imu.header_stamp_ns), int(zero.sum())
+    raise ParameterError(f'stamp_source must be one of {", ".join(STAMP_SOURCES)}, got '
+                         f'{source!r}')
 
 
 # --- predictions out ----------------------------------------------------------------------
@@ -253,7 +205,7 @@ def psd_snapshot(estimator: Estimator, *, window: str, detrend: str) -> PsdSnaps
 def psd_message(snapshot: PsdSnapshot) -> Float64MultiArray:
     """The PSD as one ``std_msgs/msg/Float64MultiArray`` (layout: module docstring)."""
     nfreq = len(snapshot.f_hz)
-    sec, nanosec = divmod(snapshot.stamp_ns, _NS_PER_S)
+    sec, nanosec = divmod(snapshot.stamp_ns, NS_PER_S)
     header = np.array([sec, nanosec, snapshot.fs_hz, snapshot.nperseg, snapshot.noverlap,
                        snapshot.segments, snapshot.n_segments, snapshot.duration_s], dtype=float)
     table = np.vstack([snapshot.f_hz] + [snapshot.psd[c] for c in PSD_CHANNELS])
@@ -297,7 +249,7 @@ def psd_from_message(msg: Any) -> PsdSnapshot:
     table = data[offset:].reshape(rows, bins)
     settings = dict(re.findall(r'(window|detrend)=([^;]*)', dims[1].label))
     return PsdSnapshot(
-        stamp_ns=int(header['stamp_sec']) * _NS_PER_S + int(header['stamp_nanosec']),
+        stamp_ns=int(header['stamp_sec']) * NS_PER_S + int(header['stamp_nanosec']),
         f_hz=table[0], psd={n: table[i] for i, n in enumerate(names) if i},
         units={n: u for i, (n, u) in enumerate(zip(names, units)) if i},
         fs_hz=header['fs_hz'], nperseg=int(header['nperseg']),
@@ -375,11 +327,11 @@ class IntakeCounters:
     events: list[str] = dataclasses.field(default_factory=list)
     event_count: int = 0
 
-    def add(self, batch: ImuBatch, *, messages: int, receive_stamped: int,
+    def add(self, batch: ImuArrays, *, messages: int, receive_stamped: int,
             expected_frame_id: str) -> None:
-        """Count one taken batch of ``messages`` raw messages."""
+        """Count one taken batch of ``messages`` raw messages, decoded into ``batch``."""
         self.messages += messages
-        self.undecodable += batch.undecodable
+        self.undecodable += messages - len(batch)
         self.receive_stamped += receive_stamped
         self.frame_mismatch += batch.frame_mismatches(expected_frame_id)
         self.no_orientation += int(np.count_nonzero(~batch.has_orientation))
@@ -564,7 +516,7 @@ def vibration_statuses(node_name: str, estimator: Estimator, *,
 def diagnostic_array(stamp_ns: int, statuses: Sequence[DiagnosticStatus]) -> DiagnosticArray:
     """A DiagnosticArray stamped with the node clock's time (ns)."""
     msg = DiagnosticArray()
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), _NS_PER_S)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), NS_PER_S)
     msg.status = list(statuses)
     return msg
 

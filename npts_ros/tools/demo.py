@@ -81,6 +81,8 @@ def _live(bag: Path, *, rate: float, env: dict[str, str]) -> int:
     import rclpy.executors
     from std_msgs.msg import Float64MultiArray
 
+    from npts_ros.msgs.topics import (DIAGNOSTICS_TOPIC, FLOOR_IMU_TOPIC, PSD_TOPIC,
+                                      absolute_name)
     from npts_ros.node.messages import psd_from_message, status_values
 
     python = [sys.executable, '-m', 'npts_ros']
@@ -96,11 +98,12 @@ def _live(bag: Path, *, rate: float, env: dict[str, str]) -> int:
         for status in msg.status:
             latest[status.name.split(': ', 1)[-1]] = (status.message, status_values(status))
 
-    listener.create_subscription(Float64MultiArray, 'psd',
+    listener.create_subscription(Float64MultiArray, PSD_TOPIC,
                                  lambda msg: latest.__setitem__('psd', msg), 10)
-    listener.create_subscription(DiagnosticArray, '/diagnostics', diagnostics, 10)
+    listener.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, diagnostics, 10)
     replay_cmd = python + ['replay', str(bag), '--live', '--rate', f'{rate:g}',
-                           '--topics', '/floor/imu', '--wait-for', 'floor/imu']
+                           '--topics', absolute_name(FLOOR_IMU_TOPIC),
+                           '--wait-for', FLOOR_IMU_TOPIC]
     print('== live: ' + ' '.join(['python -m npts_ros'] + replay_cmd[3:]))
     replay = subprocess.Popen(replay_cmd, env=env)
     # The listener reads only the low-rate topics (PSD, diagnostics): counting 3 k

@@ -37,11 +37,13 @@ from numpy.typing import NDArray
 
 from npts_ros import __version__
 from npts_ros.bag.errors import BagTopicError
-from npts_ros.bag.reader import FLOOR_IMU_TOPIC, open_bag
+from npts_ros.bag.reader import open_bag
+from npts_ros.bag.summary import StampCheck
 from npts_ros.errors import InputError, ParameterError
 from npts_ros.fit import (TARGET_INFO, TARGETS, FitResult, check_free, fit_parameters,
                           measured_spectra)
 from npts_ros.imu import estimate_mounting, floor_inputs, mounting_rotation
+from npts_ros.msgs.topics import FLOOR_IMU_TOPIC
 from npts_ros.physics.params import PAPER_PARAMETERS, STIFFNESS_DAMPING, dump_parameters, load_parameters
 from npts_ros.report import PsdCurve, plot_psd, write_json
 from npts_ros.tools.replay import TILT_WARNING_DEG, parse_mounting
@@ -217,7 +219,7 @@ def read_fit_data(bag_path: str | Path, *, targets: Sequence[str],
 
     times, sources = {}, {}
     for role, topic in roles.items():
-        source = (arrays[topic].stamp_check().time_source if time_source == 'auto'
+        source = (StampCheck.from_arrays(arrays[topic]).time_source if time_source == 'auto'
                   else time_source)
         times[role] = _check_times(arrays[topic].time_ns(source), topic)
         sources[topic] = source

@@ -60,8 +60,10 @@ from rosbags.interfaces import (  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 from rosbags.typesys.store import Typestore  # noqa: E402
 
-from npts_ros.bag.reader import BagReader, TopicSummary  # noqa: E402
-from npts_ros.bag.writer import CLOCK_TYPE, clock_cdr  # noqa: E402
+from npts_ros.bag.reader import BagReader  # noqa: E402
+from npts_ros.bag.summary import TopicSummary  # noqa: E402
+from npts_ros.msgs.cdr import clock_cdr  # noqa: E402
+from npts_ros.msgs.topics import CLOCK_TYPE  # noqa: E402
 from npts_ros.errors import BagError, ParameterError  # noqa: E402
 
 #: Name of the publishing node.

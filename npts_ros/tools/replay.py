@@ -48,11 +48,24 @@ import numpy as np
 from numpy.typing import NDArray
 
 from npts_ros.bag.errors import BagDamagedError
-from npts_ros.bag.reader import BagReader, ImuArrays, StampCheck
-from npts_ros.bag.writer import ACCEL_STAMPED_TYPE, BagWriter, accel_stamped_cdr
+from npts_ros.bag.reader import BagReader
+from npts_ros.bag.summary import StampCheck
+from npts_ros.bag.writer import BagWriter
 from npts_ros.errors import BagError, InputError, NptsError, ParameterError
 from npts_ros.estimator import Estimator, EstimatorConfig, Predictions
 from npts_ros.imu import GRAVITY_CUTOFF_HZ, estimate_mounting, mounting_rotation, remove_gravity
+from npts_ros.imu.samples import NS_PER_S, ImuArrays
+from npts_ros.msgs.cdr import accel_stamped_cdr
+from npts_ros.msgs.topics import (
+    ACCEL_STAMPED_TYPE,
+    FLOOR_OUT_TOPIC,
+    IMU_TYPE,
+    NEONATE_IMU_TOPIC,
+    NEONATE_OUT_TOPIC,
+    NPTS_IMU_TOPIC,
+    NPTS_OUT_TOPIC,
+    OUTPUT_FRAME_ID,
+)
 from npts_ros.vibration import EXPOSURE_INDEX_NOTE, wbv_metrics, weighting_filter
 from npts_ros.physics.model import modal_analysis
 from npts_ros.physics.params import PAPER_PARAMETERS, PARAMETER_INFO, NptsParameters, load_parameters
@@ -74,12 +87,6 @@ from npts_ros.report import (
     write_json,
 )
 
-#: Output topics (ARCHITECTURE.md), stored absolute as ros2 bag record stores them.
-FLOOR_OUT_TOPIC = '/floor/imu'
-NPTS_OUT_TOPIC = '/npts/accel'
-NEONATE_OUT_TOPIC = '/neonate/accel'
-#: frame_id of the predicted accelerations (vehicle frame, REP 103).
-OUTPUT_FRAME_ID = 'base_link'
 #: Plot files and what they show (the paper's Figs. 6, 7, 8).
 PLOTS = {
     'npts_vertical': 'psd_npts_vertical.png',
@@ -97,8 +104,7 @@ MAX_ANGULAR_VELOCITY_RAD_S = 1000.0
 #: Bags with at least this many IMU messages get a progress bar.
 PROGRESS_MIN_MESSAGES = 20_000
 
-_NS_PER_S = 1_000_000_000
-_MEASURED = {'npts/imu': 'npts', 'neonate/imu': 'neonate'}
+_MEASURED = {NPTS_IMU_TOPIC: 'npts', NEONATE_IMU_TOPIC: 'neonate'}
 _EVENTS_KEPT = 100
 _CHANNEL_PSD = ('floor_z_acc', 'npts_z_acc', 'npts_pitch_acc', 'neonate_z_acc')
 
@@ -534,7 +540,7 @@ class _Session:
             self._start(chunk)
         assert self.estimator is not None and self.csv is not None
         times = chunk.time_ns(self.time_source)  # type: ignore[arg-type]
-        self.bag_times.feed(times, chunk.bag_time_ns)
+        self.bag_times.feed(times, chunk.receive_time_ns)
         self._write_imu(FLOOR_OUT_TOPIC, chunk)
         self._emit(self.estimator.process(times, chunk.linear_acceleration,
                                           chunk.angular_velocity))
@@ -590,9 +596,9 @@ class _Session:
         self.out.mkdir(parents=True, exist_ok=True)
         self.csv = PredictedCsvWriter(self.out / 'predicted.csv')
         self.bag = BagWriter(self.out / 'bag')
-        self.bag.add_topic(FLOOR_OUT_TOPIC, 'sensor_msgs/msg/Imu')
+        self.bag.add_topic(FLOOR_OUT_TOPIC, IMU_TYPE)
         for item in self.measured.values():
-            self.bag.add_topic('/' + _key_topic(item.key), 'sensor_msgs/msg/Imu')
+            self.bag.add_topic('/' + _key_topic(item.key), IMU_TYPE)
         self.bag.add_topic(NPTS_OUT_TOPIC, ACCEL_STAMPED_TYPE)
         self.bag.add_topic(NEONATE_OUT_TOPIC, ACCEL_STAMPED_TYPE)
         for pending in self.pending_measured:
@@ -695,7 +701,7 @@ class _Session:
         summary = self.reader.summary
         pred = Predictions.concatenate(self.parts)
         fs = _stamp_rate_hz(pred.stamp_ns)
-        duration = (float(pred.stamp_ns[-1] - pred.stamp_ns[0]) / _NS_PER_S
+        duration = (float(pred.stamp_ns[-1] - pred.stamp_ns[0]) / NS_PER_S
                     if len(pred) > 1 else 0.0)
         modes = modal_analysis(self.params).natural_frequencies_hz
         doc: dict[str, object] = {
@@ -917,7 +923,7 @@ def _stamp_rate_hz(stamp_ns: NDArray[np.int64]) -> float:
     """Sample rate from the median positive stamp difference, Hz (NaN if none)."""
     steps = np.diff(stamp_ns)
     steps = steps[steps > 0]
-    return _NS_PER_S / float(np.median(steps)) if len(steps) else math.nan
+    return NS_PER_S / float(np.median(steps)) if len(steps) else math.nan
 
 
 def _gravity_tilt_deg(rotation: NDArray[np.float64], forces: NDArray[np.float64]) -> float:
@@ -936,8 +942,8 @@ def _time_rmse(pred_ns: NDArray[np.int64], predicted: NDArray[np.float64],
         return None
     order = np.argsort(meas_ns, kind='stable')
     t0 = int(pred_ns[0])
-    tp = (pred_ns - t0) / _NS_PER_S
-    tm = (meas_ns[order] - t0) / _NS_PER_S
+    tp = (pred_ns - t0) / NS_PER_S
+    tm = (meas_ns[order] - t0) / NS_PER_S
     inside = (tp >= tm[0]) & (tp <= tm[-1])
     if not np.any(inside):
         return None

@@ -7,9 +7,10 @@ from pathlib import Path
 
 import numpy as np
 
-from npts_ros.bag.reader import IMU_TYPE
-from npts_ros.bag.writer import BagWriter, imu_cdr
+from npts_ros.bag.writer import BagWriter
 from npts_ros.errors import ParameterError
+from npts_ros.msgs.cdr import imu_cdr
+from npts_ros.msgs.topics import IMU_TYPE
 from npts_ros.physics.params import PAPER_PARAMETERS, load_parameters
 from npts_ros.sim.road import ISO8608_GD_N0_M3, SpeedEvent
 from npts_ros.sim.synth import synthesize_recording

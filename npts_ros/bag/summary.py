@@ -1,0 +1,184 @@
+"""What a bag holds: :class:`BagSummary`, one :class:`TopicSummary` per topic.
+
+IMU topics also get a :class:`StampCheck` of their first messages: whether the header stamps
+can serve as sample times or the bag receive times must.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
+from rosbags.interfaces import Connection, ConnectionExtRosbag2, Qos
+
+from npts_ros.bag.sources import OpenedBag, Storage
+from npts_ros.imu.samples import NS_PER_S, ImuArrays
+from npts_ros.msgs.topics import IMU_TYPE
+
+__all__ = [
+    'BagSummary',
+    'StampCheck',
+    'TimeSource',
+    'TopicSummary',
+    'summarise',
+]
+
+#: Where sample times come from in a bag: header stamps or bag receive times.
+TimeSource = Literal['header', 'bag']
+
+
+@dataclass(frozen=True)
+class StampCheck:
+    """How usable the header stamps of an IMU topic are as sample times.
+
+    :param messages_checked: number of messages the figures come from.
+    :param header_stamps_zero: every checked header stamp is exactly 0 (the recorder never set
+        them): use the bag receive times instead.
+    :param header_minus_bag_s: median of header stamp minus bag receive time, s (NaN when the
+        stamps are zero). Large values mean another clock (e.g. simulation time); small
+        negative ones are the transport latency.
+    :param header_nonincreasing_steps: count of steps where the header stamp does not increase.
+    :param time_source: the recommended sample-time source: ``'header'`` unless the stamps are
+        all zero or more than 1 % of their steps do not increase.
+    :param rate_hz: sample rate from the median step of the recommended source, Hz (NaN if
+        fewer than two samples).
+    """
+
+    messages_checked: int
+    header_stamps_zero: bool
+    header_minus_bag_s: float
+    header_nonincreasing_steps: int
+    time_source: TimeSource
+    rate_hz: float
+
+    @classmethod
+    def from_stamps(
+        cls, header_stamp_ns: npt.NDArray[np.int64], bag_time_ns: npt.NDArray[np.int64],
+    ) -> StampCheck:
+        """Check header stamps against bag receive times (both int64 ns)."""
+        count = len(header_stamp_ns)
+        zero = bool(count) and not np.any(header_stamp_ns)
+        steps = np.diff(header_stamp_ns)
+        nonincreasing = int(np.count_nonzero(steps <= 0))
+        source: TimeSource = 'bag' if zero or nonincreasing > 0.01 * len(steps) else 'header'
+        times = header_stamp_ns if source == 'header' else bag_time_ns
+        median_step = float(np.median(np.diff(times))) if count > 1 else 0.0
+        offset = float('nan')
+        if count and not zero:
+            offset = float(np.median(header_stamp_ns - bag_time_ns)) / NS_PER_S
+        return cls(
+            messages_checked=count,
+            header_stamps_zero=zero,
+            header_minus_bag_s=offset,
+            header_nonincreasing_steps=nonincreasing,
+            time_source=source,
+            rate_hz=NS_PER_S / median_step if median_step > 0 else float('nan'),
+        )
+
+    @classmethod
+    def from_arrays(cls, imu: ImuArrays) -> StampCheck:
+        """Check the header stamps of IMU samples read from a bag against their bag times."""
+        return cls.from_stamps(imu.header_stamp_ns, imu.receive_time_ns)
+
+
+@dataclass(frozen=True)
+class TopicSummary:
+    """One topic of a bag.
+
+    :param name: topic name as stored (rosbag2 recorders store absolute names, ``/floor/imu``).
+    :param msgtype: ROS 2 message type name; several types on one topic are joined with ``|``.
+    :param message_count: messages on the topic (from the bag's index or metadata).
+    :param offered_qos: QoS profiles the publishers offered (rosbag2 only).
+    :param stamps: for IMU topics, the header-stamp check of the first messages.
+    """
+
+    name: str
+    msgtype: str
+    message_count: int
+    offered_qos: tuple[Qos, ...] = ()
+    stamps: StampCheck | None = None
+
+
+@dataclass(frozen=True)
+class BagSummary:
+    """What a bag holds.
+
+    :param path: the path given to the reader.
+    :param storage: ``'mcap'``, ``'sqlite3'`` or ``'rosbag1'``.
+    :param ros_distro: as recorded in rosbag2 metadata (None if unknown).
+    :param message_count: messages on all topics.
+    :param start_ns: bag receive time of the first message, ns (0 for an empty bag).
+    :param end_ns: bag receive time of the last message, ns (0 for an empty bag).
+    :param topics: the topics, sorted by name.
+    :param damage: set when the bag could only be read up to a damage (truncated MCAP).
+    :param notes: how the bag was read when it needed a fallback (one line each).
+    """
+
+    path: Path
+    storage: Storage
+    ros_distro: str | None
+    message_count: int
+    start_ns: int
+    end_ns: int
+    topics: tuple[TopicSummary, ...]
+    damage: str | None = None
+    notes: tuple[str, ...] = ()
+
+    @property
+    def duration_s(self) -> float:
+        """Time from the first to the last message, s (bag receive times)."""
+        return (self.end_ns - self.start_ns) / NS_PER_S
+
+    @property
+    def imu_topics(self) -> tuple[str, ...]:
+        """Names of the sensor_msgs/msg/Imu topics."""
+        return tuple(t.name for t in self.topics if t.msgtype == IMU_TYPE)
+
+    def topic(self, name: str) -> TopicSummary | None:
+        """Find a topic by name, with or without the leading slash."""
+        by_name = {t.name: t for t in self.topics}
+        for candidate in (name, '/' + name.lstrip('/'), name.lstrip('/')):
+            if candidate in by_name:
+                return by_name[candidate]
+        return None
+
+    def topic_list(self) -> str:
+        """The topics as ``name:type``, comma separated (for one-line messages)."""
+        return ', '.join(f'{t.name}:{t.msgtype}' for t in self.topics) or 'no topics'
+
+
+def summarise(
+    path: Path, opened: OpenedBag, probe: Callable[[str], StampCheck | None],
+) -> BagSummary:
+    """The summary of an opened bag; ``probe(topic)`` checks the stamps of an IMU topic."""
+    by_topic: dict[str, list[Connection]] = defaultdict(list)
+    for conn in opened.source.connections:
+        by_topic[conn.topic].append(conn)
+    topics = []
+    for name in sorted(by_topic):
+        conns = by_topic[name]
+        msgtype = '|'.join(sorted({c.msgtype for c in conns}))
+        count = sum(c.msgcount for c in conns)
+        qos = tuple(
+            q for c in conns if isinstance(c.ext, ConnectionExtRosbag2)
+            for q in c.ext.offered_qos_profiles
+        )
+        stamps = probe(name) if msgtype == IMU_TYPE and count else None
+        topics.append(TopicSummary(name, msgtype, count, qos, stamps))
+    count = sum(t.message_count for t in topics)
+    return BagSummary(
+        path=path,
+        storage=opened.storage,
+        ros_distro=opened.ros_distro,
+        message_count=count,
+        start_ns=opened.start_ns if count else 0,
+        end_ns=opened.end_ns if count else 0,
+        topics=tuple(topics),
+        damage=opened.damage,
+        notes=opened.notes,
+    )

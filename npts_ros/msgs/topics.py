@@ -1,0 +1,82 @@
+"""Topic names, message type names and frame ids of npts_ros, in one place.
+
+The node subscribes and publishes relative names (``floor/imu``: remappable, namespaced);
+bags store absolute names, as ``ros2 bag record`` writes them (``/floor/imu``):
+:func:`absolute_name` turns one into the other.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    'ACCEL_STAMPED_TYPE',
+    'CLOCK_TOPIC',
+    'CLOCK_TYPE',
+    'DIAGNOSTICS_TOPIC',
+    'DIAGNOSTIC_ARRAY_TYPE',
+    'FLOAT64_MULTI_ARRAY_TYPE',
+    'FLOOR_IMU_FRAME_ID',
+    'FLOOR_IMU_TOPIC',
+    'FLOOR_OUT_TOPIC',
+    'IMU_TYPE',
+    'MEASURED_IMU_TOPICS',
+    'NEONATE_ACCEL_TOPIC',
+    'NEONATE_IMU_FRAME_ID',
+    'NEONATE_IMU_TOPIC',
+    'NEONATE_OUT_TOPIC',
+    'NPTS_ACCEL_TOPIC',
+    'NPTS_IMU_FRAME_ID',
+    'NPTS_IMU_TOPIC',
+    'NPTS_OUT_TOPIC',
+    'OUTPUT_FRAME_ID',
+    'PSD_TOPIC',
+    'absolute_name',
+]
+
+# --- message types ---------------------------------------------------------------------------
+
+IMU_TYPE = 'sensor_msgs/msg/Imu'
+ACCEL_STAMPED_TYPE = 'geometry_msgs/msg/AccelStamped'
+FLOAT64_MULTI_ARRAY_TYPE = 'std_msgs/msg/Float64MultiArray'
+DIAGNOSTIC_ARRAY_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
+CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
+
+# --- topics (relative, as the node uses them) ------------------------------------------------
+
+#: The estimator's input: the floor IMU (preferred when a bag's IMU topic is chosen).
+FLOOR_IMU_TOPIC = 'floor/imu'
+#: Measured counterparts of the predictions: IMUs at the stretcher's centre of mass and at
+#: the manikin's chest.
+NPTS_IMU_TOPIC = 'npts/imu'
+NEONATE_IMU_TOPIC = 'neonate/imu'
+MEASURED_IMU_TOPICS = (NPTS_IMU_TOPIC, NEONATE_IMU_TOPIC)
+#: The predictions (geometry_msgs/msg/AccelStamped, one per accepted sample).
+NPTS_ACCEL_TOPIC = 'npts/accel'
+NEONATE_ACCEL_TOPIC = 'neonate/accel'
+#: The rolling PSD (std_msgs/msg/Float64MultiArray).
+PSD_TOPIC = 'psd'
+#: Absolute by convention (diagnostic_aggregator and rqt read /diagnostics).
+DIAGNOSTICS_TOPIC = '/diagnostics'
+#: Simulation time (rosgraph_msgs/msg/Clock), absolute as ROS requires.
+CLOCK_TOPIC = '/clock'
+
+
+def absolute_name(topic: str) -> str:
+    """The topic name with one leading slash, as bags store it."""
+    return '/' + topic.lstrip('/')
+
+
+# --- topics as bags store them (absolute) ----------------------------------------------------
+
+#: Topics of the replay's output bag.
+FLOOR_OUT_TOPIC = absolute_name(FLOOR_IMU_TOPIC)
+NPTS_OUT_TOPIC = absolute_name(NPTS_ACCEL_TOPIC)
+NEONATE_OUT_TOPIC = absolute_name(NEONATE_ACCEL_TOPIC)
+
+# --- frame ids -------------------------------------------------------------------------------
+
+#: frame_id of the predicted accelerations: the vehicle frame (REP 103: x forward, z up).
+OUTPUT_FRAME_ID = 'base_link'
+#: frame_ids of the simulated IMUs (``synth``).
+FLOOR_IMU_FRAME_ID = 'floor_imu'
+NPTS_IMU_FRAME_ID = 'npts_imu'
+NEONATE_IMU_FRAME_ID = 'neonate_imu'
