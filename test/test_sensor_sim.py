@@ -20,12 +20,12 @@ def still(n, fs=200.0):
 def test_sensor_at_rest_z_up_reads_plus_g_on_z():
     t, acc, gyro = still(20000)
     imu = simulate_imu(t, acc, gyro, seed=1)  # typical MEMS noise by default
-    sigma = np.sqrt(imu.accel_variance / t.size)
-    np.testing.assert_allclose(imu.specific_force.mean(axis=0), [0.0, 0.0, G],
+    sigma = np.sqrt(imu.linear_acceleration_covariance0[0] / t.size)
+    np.testing.assert_allclose(imu.linear_acceleration.mean(axis=0), [0.0, 0.0, G],
                                atol=5 * sigma)
     np.testing.assert_allclose(imu.angular_velocity.mean(axis=0), 0.0,
-                               atol=5 * np.sqrt(imu.gyro_variance / t.size))
-    np.testing.assert_array_equal(imu.stamp_s, t)
+                               atol=5 * np.sqrt(imu.angular_velocity_covariance0[0] / t.size))
+    np.testing.assert_array_equal(imu.header_stamp_s, t)
 
 
 def test_mounting_with_sensor_y_up_puts_gravity_on_plus_y():
@@ -34,7 +34,7 @@ def test_mounting_with_sensor_y_up_puts_gravity_on_plus_y():
     t, acc, gyro = still(10)
     gyro[:, 1] = 0.1  # vehicle pitch rate (about vehicle +y = sensor -z)
     imu = simulate_imu(t, acc, gyro, vehicle_from_sensor=mount, **QUIET)
-    np.testing.assert_allclose(imu.specific_force, np.tile([0.0, G, 0.0], (10, 1)),
+    np.testing.assert_allclose(imu.linear_acceleration, np.tile([0.0, G, 0.0], (10, 1)),
                                atol=1e-12)
     np.testing.assert_allclose(imu.angular_velocity, np.tile([0.0, 0.0, -0.1], (10, 1)),
                                atol=1e-12)
@@ -48,7 +48,7 @@ def test_arbitrary_mounting_matches_scipy_rotation():
     imu = simulate_imu(t, acc, gyro, vehicle_from_sensor=rotation.as_matrix(), **QUIET)
     # Sensor-frame vector = inverse mounting rotation applied to the vehicle-frame vector.
     expected_force = rotation.inv().apply(acc + [0.0, 0.0, G])
-    np.testing.assert_allclose(imu.specific_force, expected_force, atol=1e-12)
+    np.testing.assert_allclose(imu.linear_acceleration, expected_force, atol=1e-12)
     np.testing.assert_allclose(imu.angular_velocity, rotation.inv().apply(gyro), atol=1e-12)
 
 
@@ -62,7 +62,7 @@ def test_vehicle_tilt_tilts_gravity_rep_103_signs():
     t, acc, gyro = still(4)
     imu = simulate_imu(t, acc, gyro, roll_rad=np.full(4, roll), pitch_rad=np.full(4, pitch),
                        **QUIET)
-    np.testing.assert_allclose(imu.specific_force, np.tile(expected, (4, 1)), atol=1e-12)
+    np.testing.assert_allclose(imu.linear_acceleration, np.tile(expected, (4, 1)), atol=1e-12)
     np.testing.assert_allclose(gravity_in_vehicle_frame(roll, pitch), -expected, atol=1e-12)
 
 
@@ -72,7 +72,7 @@ def test_biases_add_in_the_sensor_frame():
     acc[:, 0] = 1.0  # 1 m/s^2 forward -> sensor -y when sensor x points left
     imu = simulate_imu(t, acc, gyro, vehicle_from_sensor=mount, accel_bias=[0.1, 0.2, 0.3],
                        gyro_bias=0.01, **QUIET)
-    np.testing.assert_allclose(imu.specific_force, np.tile([0.1, -0.8, G + 0.3], (5, 1)),
+    np.testing.assert_allclose(imu.linear_acceleration, np.tile([0.1, -0.8, G + 0.3], (5, 1)),
                                atol=1e-12)
     np.testing.assert_allclose(imu.angular_velocity, 0.01, atol=1e-15)
 
@@ -83,8 +83,9 @@ def test_noise_density_is_the_one_sided_welch_level(fs):
     t, acc, gyro = still(2 ** 17, fs)
     imu = simulate_imu(t, acc, gyro, accel_noise_density=accel_density,
                        gyro_noise_density=gyro_density, seed=3)
-    for data, density, variance in ((imu.specific_force, accel_density, imu.accel_variance),
-                                    (imu.angular_velocity, gyro_density, imu.gyro_variance)):
+    for data, density, variance in (
+            (imu.linear_acceleration, accel_density, imu.linear_acceleration_covariance0[0]),
+            (imu.angular_velocity, gyro_density, imu.angular_velocity_covariance0[0])):
         f, psd = signal.welch(data, fs=fs, nperseg=1024, axis=0)
         inner = (f > 0) & (f < 0.5 * fs)
         # ~255 averaged segments x ~500 bins: the mean level is known to < 1 %.
@@ -100,11 +101,11 @@ def test_stamp_jitter_has_the_requested_std():
     fs, jitter = 200.0, 2e-4
     t, acc, gyro = still(100000, fs)
     imu = simulate_imu(t, acc, gyro, stamp_jitter_s=jitter, seed=4, **QUIET)
-    error = imu.stamp_s - t
+    error = imu.header_stamp_s - t
     assert np.std(error) == pytest.approx(jitter, rel=0.02)
     assert abs(np.mean(error)) < 5 * jitter / np.sqrt(t.size)
-    assert np.all(np.diff(imu.stamp_s) > 0)
-    np.testing.assert_allclose(imu.specific_force[:, 2], G)  # values untouched
+    assert np.all(np.diff(imu.header_stamp_s) > 0)
+    np.testing.assert_allclose(imu.linear_acceleration[:, 2], G)  # values untouched
 
 
 def test_sample_jitter_samples_the_motion_at_the_true_instants():
@@ -113,27 +114,27 @@ def test_sample_jitter_samples_the_motion_at_the_true_instants():
     acc = np.zeros((t.size, 3))
     acc[:, 2] = 0.5 * np.sin(2 * np.pi * 10.0 * t)  # 10 Hz heave, 0.5 m/s^2
     imu = simulate_imu(t, acc, np.zeros_like(acc), sample_jitter_s=jitter, seed=5, **QUIET)
-    assert np.std(imu.stamp_s - t) == pytest.approx(jitter, rel=0.02)
+    assert np.std(imu.header_stamp_s - t) == pytest.approx(jitter, rel=0.02)
     # The stamps are the true instants here: the reading is the sine at the stamp.
-    expected = G + 0.5 * np.sin(2 * np.pi * 10.0 * imu.stamp_s)
-    np.testing.assert_allclose(imu.specific_force[:, 2], expected, atol=1e-6)
+    expected = G + 0.5 * np.sin(2 * np.pi * 10.0 * imu.header_stamp_s)
+    np.testing.assert_allclose(imu.linear_acceleration[:, 2], expected, atol=1e-6)
     # and not the sine at the nominal time (error ~ 0.5 * 2 pi 10 * jitter = 6e-3 m/s^2).
-    assert np.abs(imu.specific_force[:, 2] - G - acc[:, 2]).max() > 1e-3
+    assert np.abs(imu.linear_acceleration[:, 2] - G - acc[:, 2]).max() > 1e-3
 
 
 def test_seed_is_deterministic_and_streams_are_independent():
     t, acc, gyro = still(1000)
     first = simulate_imu(t, acc, gyro, stamp_jitter_s=1e-4, seed=9)
     again = simulate_imu(t, acc, gyro, stamp_jitter_s=1e-4, seed=9)
-    np.testing.assert_array_equal(first.specific_force, again.specific_force)
-    np.testing.assert_array_equal(first.stamp_s, again.stamp_s)
+    np.testing.assert_array_equal(first.linear_acceleration, again.linear_acceleration)
+    np.testing.assert_array_equal(first.header_stamp_s, again.header_stamp_s)
     # Switching the gyro noise off leaves the accelerometer draws unchanged.
     quiet_gyro = simulate_imu(t, acc, gyro, stamp_jitter_s=1e-4, gyro_noise_density=0.0,
                               seed=9)
-    np.testing.assert_array_equal(first.specific_force, quiet_gyro.specific_force)
+    np.testing.assert_array_equal(first.linear_acceleration, quiet_gyro.linear_acceleration)
     np.testing.assert_array_equal(quiet_gyro.angular_velocity, 0.0)
     other = simulate_imu(t, acc, gyro, seed=10)
-    assert not np.allclose(first.specific_force, other.specific_force)
+    assert not np.allclose(first.linear_acceleration, other.linear_acceleration)
 
 
 def test_bad_inputs_and_parameters_are_rejected():

@@ -16,9 +16,9 @@ def test_deterministic_for_a_seed():
     a = synthesize_recording(duration_s=5, fs=200, seed=7, with_measured=True)
     b = synthesize_recording(duration_s=5, fs=200, seed=7, with_measured=True)
     c = synthesize_recording(duration_s=5, fs=200, seed=8)
-    np.testing.assert_array_equal(a.floor.specific_force, b.floor.specific_force)
-    np.testing.assert_array_equal(a.neonate.specific_force, b.neonate.specific_force)
-    assert not np.allclose(a.floor.specific_force, c.floor.specific_force)
+    np.testing.assert_array_equal(a.floor.linear_acceleration, b.floor.linear_acceleration)
+    np.testing.assert_array_equal(a.neonate.linear_acceleration, b.neonate.linear_acceleration)
+    assert not np.allclose(a.floor.linear_acceleration, c.floor.linear_acceleration)
 
 
 def test_road_class_scales_the_floor_motion_by_two_per_class():
@@ -44,7 +44,7 @@ def test_measured_imus_read_the_model_truth():
                                with_measured=True)
     fs = 400
     for record, column in ((rec.npts, 0), (rec.neonate, 2)):
-        vertical = remove_gravity(record.specific_force, fs=fs)[:, 2]
+        vertical = remove_gravity(record.linear_acceleration, fs=fs)[:, 2]
         truth = rec.truth[:, column]
         settled = slice(4 * fs, None)                 # gravity tracker settling
         error = np.std(vertical[settled] - truth[settled]) / np.std(truth[settled])

@@ -9,7 +9,10 @@ into the samples a MEMS IMU would publish in a sensor_msgs/Imu:
   +9.81 m/s^2 on z (REP 145). g_v is gravity in the vehicle frame for the vehicle's roll
   and pitch (REP 103 angles, level by default);
 - angular velocity in the sensor frame, w = R^T w_v + b_g + n_g (rad/s);
-- header stamps (s): the instants the samples were taken plus a stamping error.
+- header stamps: the instants the samples were taken plus a stamping error, rounded to
+  integer ns (the times in here are float seconds; the result is
+  :class:`~npts_ros.imu.samples.ImuArrays`, whose receive times are the header stamps and
+  whose covariances[0] are the white-noise variances).
 
 R = ``vehicle_from_sensor`` (3, 3) is the mounting rotation: its columns are the sensor
 axes written in the vehicle frame (a vector v_s in sensor axes is R v_s in vehicle axes).
@@ -37,25 +40,21 @@ Example, from :mod:`npts_ros.sim.road` floor motion::
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import interpolate
 
 from npts_ros.errors import InputError, ParameterError
+from npts_ros.imu.gravity import STANDARD_GRAVITY_MPS2
+from npts_ros.imu.samples import NS_PER_S, ImuArrays
 
 __all__ = [
-    'STANDARD_GRAVITY_MPS2',
     'TYPICAL_ACCEL_NOISE_DENSITY',
     'TYPICAL_GYRO_NOISE_DENSITY',
-    'ImuRecord',
     'gravity_in_vehicle_frame',
     'simulate_imu',
 ]
 
-#: Standard acceleration of gravity g_n (m/s^2), ISO 80000-3 / CGPM 1901.
-STANDARD_GRAVITY_MPS2 = 9.80665
 #: Accelerometer noise density of a typical consumer MEMS IMU, (m/s^2)/sqrt(Hz):
 #: 175 micro-g/sqrt(Hz), the order of e.g. the Bosch BMI088 datasheet figure.
 TYPICAL_ACCEL_NOISE_DENSITY = 175e-6 * STANDARD_GRAVITY_MPS2
@@ -65,27 +64,6 @@ TYPICAL_GYRO_NOISE_DENSITY = float(np.deg2rad(0.014))
 
 # Largest timing jitter (std) allowed, as a fraction of the shortest sample period.
 _MAX_JITTER_FRACTION = 0.1
-
-
-@dataclass(frozen=True)
-class ImuRecord:
-    """Samples an IMU reports, in the sensor frame (sensor_msgs/Imu fields, SI).
-
-    :ivar stamp_s: header stamps (s), (n,).
-    :ivar specific_force: linear_acceleration field, specific force with the gravity
-        reaction (m/s^2, REP 145), (n, 3).
-    :ivar angular_velocity: angular_velocity field (rad/s), (n, 3).
-    :ivar accel_variance: per-axis variance of the accelerometer white noise,
-        ((m/s^2)^2), the diagonal of linear_acceleration_covariance.
-    :ivar gyro_variance: per-axis variance of the gyroscope white noise ((rad/s)^2), the
-        diagonal of angular_velocity_covariance.
-    """
-
-    stamp_s: NDArray[np.float64]
-    specific_force: NDArray[np.float64]
-    angular_velocity: NDArray[np.float64]
-    accel_variance: float
-    gyro_variance: float
 
 
 def _rotation(name: str, matrix: ArrayLike | None) -> NDArray[np.float64]:
@@ -170,7 +148,9 @@ def simulate_imu(
     sample_jitter_s: float = 0.0,
     stamp_jitter_s: float = 0.0,
     seed: int | np.random.Generator = 0,
-) -> ImuRecord:
+    topic: str = '',
+    frame_id: str = '',
+) -> ImuArrays:
     """Return what an IMU reports for the given true motion (module docstring).
 
     :param t_s: nominal sample times (s), (n,), strictly increasing (regular or not).
@@ -190,7 +170,12 @@ def simulate_imu(
     :param seed: seed or numpy Generator; four independent streams (sample jitter, stamp
         jitter, accelerometer noise, gyroscope noise) are always drawn, so changing one
         level leaves the other draws unchanged.
-    :return: the IMU samples, in the order of ``t_s``.
+    :param topic: topic name of the result.
+    :param frame_id: ``header.frame_id`` of the result.
+    :return: the IMU samples, in the order of ``t_s``: header stamps in integer ns, no
+        orientation, the per-axis white-noise variances of the accelerometer and the
+        gyroscope in ``linear_acceleration_covariance0`` and
+        ``angular_velocity_covariance0`` (the diagonal of the covariances).
     """
     t = np.asarray(t_s, dtype=float)
     if t.ndim != 1 or t.size < 2 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
@@ -231,10 +216,8 @@ def simulate_imu(
                       + np.sqrt(accel_variance) * accel_rng.standard_normal((n, 3)))
     angular = (gyro @ rotation + _vector3('gyro_bias', gyro_bias)
                + np.sqrt(gyro_variance) * gyro_rng.standard_normal((n, 3)))
-    return ImuRecord(
-        stamp_s=instants + stamp_jitter * stamp_rng.standard_normal(n),
-        specific_force=specific_force,
-        angular_velocity=angular,
-        accel_variance=accel_variance,
-        gyro_variance=gyro_variance,
-    )
+    stamp_s = instants + stamp_jitter * stamp_rng.standard_normal(n)
+    return ImuArrays.create(
+        np.round(stamp_s * NS_PER_S).astype(np.int64), specific_force, angular, topic=topic,
+        frame_id=frame_id, angular_velocity_covariance0=gyro_variance,
+        linear_acceleration_covariance0=accel_variance)

@@ -20,10 +20,19 @@ import dataclasses
 import numpy as np
 from numpy.typing import NDArray
 
+from npts_ros.imu.samples import ImuArrays
+from npts_ros.msgs.topics import (
+    FLOOR_IMU_FRAME_ID,
+    FLOOR_IMU_TOPIC,
+    NEONATE_IMU_FRAME_ID,
+    NEONATE_IMU_TOPIC,
+    NPTS_IMU_FRAME_ID,
+    NPTS_IMU_TOPIC,
+)
 from npts_ros.physics.model import LinearSystem, state_space
 from npts_ros.physics.params import NptsParameters
 from npts_ros.sim.road import FloorMotion, SpeedEvent, synthesize_floor_motion
-from npts_ros.sim.sensor import ImuRecord, simulate_imu
+from npts_ros.sim.sensor import simulate_imu
 from npts_ros.physics.stepper import ModelStepper
 
 _PITCH_RATE_STATE = 4      # q2' in npts_ros.physics.model.STATE_NAMES
@@ -35,16 +44,17 @@ class RoadRecording:
     """
     A synthetic recording: the IMUs' readings and the truth behind them.
 
-    ``floor`` (and ``npts``, ``neonate`` when simulated) are :class:`ImuRecord` readings
-    (sensor frame, specific force with gravity, header stamps in s); ``motion`` is the true
+    ``floor`` (and ``npts``, ``neonate`` when simulated) are the IMUs' readings as
+    :class:`~npts_ros.imu.samples.ImuArrays` with their topic and frame_id (sensor frame,
+    specific force with gravity, header stamps in ns); ``motion`` is the true
     floor motion; ``truth`` (n, 3) the model's outputs ``[npts_z_acc, npts_pitch_acc,
     neonate_z_acc]`` for the true floor motion (m/s^2, rad/s^2), None without measured IMUs.
     """
 
-    floor: ImuRecord
+    floor: ImuArrays
     motion: FloorMotion
-    npts: ImuRecord | None = None
-    neonate: ImuRecord | None = None
+    npts: ImuArrays | None = None
+    neonate: ImuArrays | None = None
     truth: NDArray[np.float64] | None = None
 
 
@@ -77,7 +87,7 @@ def synthesize_recording(*, duration_s: float, fs: float, road_class: str = 'C',
     floor = simulate_imu(t + start_time_s, motion.linear_acceleration(),
                          motion.angular_velocity(), vehicle_from_sensor=mounting,
                          pitch_rad=motion.floor_pitch_rad, stamp_jitter_s=stamp_jitter_s,
-                         seed=seed + 1)
+                         seed=seed + 1, topic=FLOOR_IMU_TOPIC, frame_id=FLOOR_IMU_FRAME_ID)
     if not with_measured:
         return RoadRecording(floor=floor, motion=motion)
 
@@ -96,9 +106,11 @@ def synthesize_recording(*, duration_s: float, fs: float, road_class: str = 'C',
     rates = np.column_stack([np.zeros_like(t), pitch_rate, np.zeros_like(t)])
     npts = simulate_imu(t + start_time_s, np.column_stack([motion.floor_x_acc, np.zeros_like(t),
                                                            npts_z]),
-                        rates, pitch_rad=pitch, stamp_jitter_s=stamp_jitter_s, seed=seed + 2)
+                        rates, pitch_rad=pitch, stamp_jitter_s=stamp_jitter_s, seed=seed + 2,
+                        topic=NPTS_IMU_TOPIC, frame_id=NPTS_IMU_FRAME_ID)
     neonate = simulate_imu(t + start_time_s,
                            np.column_stack([motion.floor_x_acc, np.zeros_like(t), neonate_z]),
-                           rates, pitch_rad=pitch, stamp_jitter_s=stamp_jitter_s, seed=seed + 3)
+                           rates, pitch_rad=pitch, stamp_jitter_s=stamp_jitter_s, seed=seed + 3,
+                           topic=NEONATE_IMU_TOPIC, frame_id=NEONATE_IMU_FRAME_ID)
     return RoadRecording(floor=floor, motion=motion, npts=npts, neonate=neonate,
                          truth=np.column_stack([npts_z, npts_pitch_acc, neonate_z]))

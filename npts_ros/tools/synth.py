@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import NDArray
 
 from npts_ros.bag.writer import BagWriter
 from npts_ros.errors import ParameterError
@@ -14,10 +15,6 @@ from npts_ros.msgs.topics import IMU_TYPE
 from npts_ros.physics.params import PAPER_PARAMETERS, load_parameters
 from npts_ros.sim.road import ISO8608_GD_N0_M3, SpeedEvent
 from npts_ros.sim.synth import synthesize_recording
-
-#: Topics and frame ids written.
-TOPICS = {'floor': ('floor/imu', 'floor_imu'), 'npts': ('npts/imu', 'npts_imu'),
-          'neonate': ('neonate/imu', 'neonate_imu')}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -63,17 +60,16 @@ def run(args: argparse.Namespace) -> int:
         params=params, events=events, stamp_jitter_s=args.stamp_jitter,
         start_time_s=args.start_time)
     with BagWriter(output, compress=not args.no_compress) as bag:
-        for name, record in (('floor', recording.floor), ('npts', recording.npts),
-                             ('neonate', recording.neonate)):
+        for record in (recording.floor, recording.npts, recording.neonate):
             if record is None:
                 continue
-            topic, frame_id = TOPICS[name]
-            stamps_ns = np.round(record.stamp_s * 1e9).astype(np.int64)
-            bag.add_topic(topic, IMU_TYPE)
-            bag.write_many(topic, stamps_ns, imu_cdr(
-                stamps_ns, record.specific_force, record.angular_velocity, frame_id=frame_id,
-                angular_velocity_covariance=np.diag([record.gyro_variance] * 3).ravel(),
-                linear_acceleration_covariance=np.diag([record.accel_variance] * 3).ravel()))
+            bag.add_topic(record.topic, IMU_TYPE)
+            bag.write_many(record.topic, record.receive_time_ns, imu_cdr(
+                record.header_stamp_ns, record.linear_acceleration, record.angular_velocity,
+                frame_id=record.frame_id(0),
+                angular_velocity_covariance=_isotropic(record.angular_velocity_covariance0[0]),
+                linear_acceleration_covariance=_isotropic(
+                    record.linear_acceleration_covariance0[0])))
     motion = recording.motion
     print(f'wrote {output}: {len(motion.t_s)} samples at {args.rate:g} Hz, '
           f'{args.duration:g} s, ISO 8608 class {args.road_class} at {args.speed_kmh:g} km/h'
@@ -82,3 +78,8 @@ def run(args: argparse.Namespace) -> int:
           f'pitch rate {np.std(motion.floor_pitch_rate):.4f} rad/s, '
           f'surge {np.std(motion.floor_x_acc):.3f} m/s^2')
     return 0
+
+
+def _isotropic(variance: float) -> NDArray[np.float64]:
+    """Row-major 3x3 covariance with ``variance`` on the diagonal."""
+    return np.diag([variance] * 3).ravel()
