@@ -12,7 +12,7 @@ import pytest
 
 import npts_ros
 
-ROS_ONLY = ('npts_ros.node', 'npts_ros.tools.live')
+ROS_ONLY = ('npts_ros.node', 'npts_ros.tools.live_player')
 ROS_PACKAGES = ('rclpy', 'sensor_msgs', 'geometry_msgs', 'std_msgs', 'diagnostic_msgs',
                 'rosgraph_msgs', 'builtin_interfaces')
 BAG_PACKAGES = ('rosbags', 'mcap', 'mcap_ros2')
@@ -35,8 +35,8 @@ def all_modules():
 
 def test_core_modules_import_with_rclpy_unavailable():
     modules = [name for name in all_modules() if not name.startswith(ROS_ONLY)]
-    assert {'npts_ros.physics.model', 'npts_ros.physics.stepper',
-            'npts_ros.msgs.cdr'} <= set(modules)
+    assert {'npts_ros.physics.model', 'npts_ros.physics.stepper', 'npts_ros.msgs.cdr',
+            'npts_ros.tools.live'} <= set(modules)
     result = import_blocked(modules, ROS_PACKAGES)
     assert result.returncode == 0, result.stderr
 

@@ -36,7 +36,7 @@ from npts_ros.bag.writer import SENSOR_DATA_QOS, BagWriter  # noqa: E402
 from npts_ros.imu import STANDARD_GRAVITY_MPS2  # noqa: E402
 from npts_ros.msgs.cdr import imu_cdr  # noqa: E402
 from npts_ros.report import read_predicted_csv  # noqa: E402
-from npts_ros.tools.live import qos_for  # noqa: E402
+from npts_ros.tools.live_player import qos_for  # noqa: E402
 from npts_ros.tools.replay import replay_offline  # noqa: E402
 
 pytestmark = pytest.mark.ros
