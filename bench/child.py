@@ -27,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from npts_ros.msgs.topics import FLOOR_IMU_TOPIC
+
 #: Input QoS of the estimator node (best effort, volatile, keep last 1000).
 INPUT_DEPTH = 1000
 #: Output QoS of the estimator node (reliable, volatile, keep last 1000).
@@ -154,7 +156,7 @@ def relay(executor_name: str, seconds: float) -> None:
     rclpy.init()
     node = Node('bench_relay')
     publisher = node.create_publisher(Imu, 'relay/imu', _qos(reliable=True, depth=OUTPUT_DEPTH))
-    node.create_subscription(Imu, 'floor/imu', publisher.publish,
+    node.create_subscription(Imu, FLOOR_IMU_TOPIC, publisher.publish,
                              _qos(reliable=False, depth=INPUT_DEPTH))
     executor = _executor(executor_name)
     executor.add_node(node)
@@ -218,7 +220,7 @@ def publisher(ramp_json: str, out: str) -> None:
     rclpy.init()
     node = Node('bench_publisher')
     # Reliable: compatible with a best-effort or a reliable subscription alike.
-    pub = node.create_publisher(Imu, 'floor/imu', _qos(reliable=True, depth=INPUT_DEPTH))
+    pub = node.create_publisher(Imu, FLOOR_IMU_TOPIC, _qos(reliable=True, depth=INPUT_DEPTH))
     template = Imu()
     template.header.frame_id = 'imu_link'
     template.orientation_covariance[0] = -1.0

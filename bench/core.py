@@ -18,11 +18,11 @@ import scipy.signal
 
 from bench.common import log, ratio
 from npts_ros.estimator import Estimator, EstimatorConfig
+from npts_ros.imu.gravity import STANDARD_GRAVITY_MPS2 as GRAVITY
 from npts_ros.physics.model import state_space
 from npts_ros.physics.params import PAPER_PARAMETERS
 from npts_ros.physics.stepper import ModelStepper
 
-GRAVITY = 9.80665
 FS = 1000.0
 
 

@@ -35,6 +35,7 @@ import numpy as np
 
 from bench.common import (ROOT, child_command, die_with_parent, log, percentiles_ms, ratio,
                           ros_env)
+from npts_ros.msgs.topics import NEONATE_ACCEL_TOPIC
 
 #: Publishing rates of the ramp, Hz.
 RATES_HZ = (200, 500, 1000, 2000, 3000, 4000, 5000, 6500, 8000, 10000)
@@ -107,7 +108,7 @@ def run_target(kind: str, executor: str, domain: int, *, rates: tuple[int, ...] 
     env = _node_env(domain) if kind == 'node' else ros_env(domain)
     if kind == 'node':
         target_cmd = _node_command(parameters)
-        out_topic, out_type = 'neonate/accel', 'accel'
+        out_topic, out_type = NEONATE_ACCEL_TOPIC, 'accel'
     else:
         target_cmd = child_command('relay', executor, lifetime_s)
         out_topic, out_type = 'relay/imu', 'imu'

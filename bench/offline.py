@@ -18,10 +18,11 @@ from pathlib import Path
 from typing import Any
 
 from bench.common import ROOT, child_command, log, measured_run, ratio
+from npts_ros.msgs.topics import FLOOR_IMU_TOPIC
 
 DURATION_S = 278.0
 RATE_HZ = 1000.0
-TOPIC = 'floor/imu'
+TOPIC = FLOOR_IMU_TOPIC
 
 
 def _replay_command(bag: Path, out: Path) -> list[str]:

@@ -88,6 +88,7 @@ import scipy.signal
 from numpy.typing import ArrayLike, NDArray
 
 from npts_ros.errors import InputError, ParameterError
+from npts_ros.msgs.topics import NEONATE_IMU_TOPIC, NPTS_IMU_TOPIC
 from npts_ros.physics.model import STATE_NAMES, LinearSystem, modal_analysis, state_space
 from npts_ros.physics.params import PAPER_PARAMETERS, PARAMETER_INFO, STIFFNESS_DAMPING, NptsParameters
 from npts_ros.vibration.psd import Detrend, Window, welch_psd
@@ -118,11 +119,11 @@ class TargetInfo:
 
 TARGET_INFO: Mapping[str, TargetInfo] = {
     'npts': TargetInfo('NPTS vertical acceleration', 'npts_z_acc', 'm/s^2',
-                       '(m/s^2)^2/Hz', 'npts/imu'),
+                       '(m/s^2)^2/Hz', NPTS_IMU_TOPIC),
     'pitch': TargetInfo('NPTS pitch acceleration', 'npts_pitch_rate', 'rad/s',
-                        '(rad/s^2)^2/Hz', 'npts/imu'),
+                        '(rad/s^2)^2/Hz', NPTS_IMU_TOPIC),
     'neonate': TargetInfo('neonate vertical acceleration', 'neonate_z_acc', 'm/s^2',
-                          '(m/s^2)^2/Hz', 'neonate/imu'),
+                          '(m/s^2)^2/Hz', NEONATE_IMU_TOPIC),
 }
 
 # A parameter is not identifiable when +10 % changes the residuals by less than this r.m.s.

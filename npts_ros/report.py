@@ -34,6 +34,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from npts_ros.errors import InputError, ParameterError
+from npts_ros.imu.samples import NS_PER_S
 from npts_ros.vibration.psd import welch_psd
 
 #: ``predicted.csv`` header (ARCHITECTURE.md), in this order.
@@ -50,7 +51,6 @@ COMPARISON_BAND_HZ = (0.5, 30.0)
 #: Lowest frequency considered for a PSD peak, Hz (below it: gravity tracking and drift).
 PEAK_MIN_HZ = 0.5
 
-_NS_PER_S = 1_000_000_000
 # Columns of Predictions.floor, outputs -> CSV order (floor: z, pitch rate, x).
 _FLOOR_TO_CSV = (0, 2, 1)
 _VALUE_FORMAT = '%.10g'
@@ -120,7 +120,7 @@ class PredictedCsvWriter:
             return 0
         if np.any(stamps < 0):
             raise InputError('predicted.csv needs stamps >= 0 ns')
-        sec, nsec = np.divmod(stamps, _NS_PER_S)
+        sec, nsec = np.divmod(stamps, NS_PER_S)
         table = np.column_stack([sec.astype(float), nsec.astype(float), values])
         fmt = '%d.%09d,' + ','.join([_VALUE_FORMAT] * values.shape[1])
         np.savetxt(self._file, table, fmt=fmt)
@@ -236,7 +236,7 @@ def contiguous_runs(stamp_ns: ArrayLike, *, fs: float,
     if not len(stamps):
         return []
     dt = np.diff(stamps)
-    breaks = np.flatnonzero((dt <= 0) | (dt > gap_factor * _NS_PER_S / fs)) + 1
+    breaks = np.flatnonzero((dt <= 0) | (dt > gap_factor * NS_PER_S / fs)) + 1
     edges = np.concatenate([[0], breaks, [len(stamps)]])
     return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
 
@@ -270,7 +270,7 @@ def record_psd(stamp_ns: ArrayLike, x: ArrayLike, *, fs: float, nperseg: int,
     for start, stop in contiguous_runs(stamps, fs=fs):
         length = stop - start
         period_ns = float(np.median(np.diff(stamps[start:stop]))) if length > 1 else math.nan
-        if length < nperseg or not abs(period_ns * fs / _NS_PER_S - 1.0) <= rate_tolerance:
+        if length < nperseg or not abs(period_ns * fs / NS_PER_S - 1.0) <= rate_tolerance:
             skipped += 1
             continue
         f_hz, psd = welch_psd(data[start:stop].T, fs, nperseg=nperseg, noverlap=noverlap)

@@ -18,8 +18,6 @@ from numpy.typing import ArrayLike, NDArray
 
 from npts_ros.errors import InputError, ParameterError
 
-_NS_PER_S = 1_000_000_000
-
 
 # --- sample period from stamps --------------------------------------------------------------
 

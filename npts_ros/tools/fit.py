@@ -43,15 +43,14 @@ from npts_ros.errors import InputError, ParameterError
 from npts_ros.fit import (TARGET_INFO, TARGETS, FitResult, check_free, fit_parameters,
                           measured_spectra)
 from npts_ros.imu import estimate_mounting, floor_inputs, mounting_rotation
-from npts_ros.msgs.topics import FLOOR_IMU_TOPIC
+from npts_ros.imu.samples import NS_PER_S
+from npts_ros.msgs.topics import FLOOR_IMU_TOPIC, NEONATE_IMU_TOPIC, NPTS_IMU_TOPIC
 from npts_ros.physics.params import PAPER_PARAMETERS, STIFFNESS_DAMPING, dump_parameters, load_parameters
 from npts_ros.report import PsdCurve, plot_psd, write_json
 from npts_ros.tools.replay import TILT_WARNING_DEG, parse_mounting
 
 #: A step between samples longer than this many periods is a gap the fit will not bridge.
 GAP_PERIODS = 5.0
-
-_NS_PER_S = 1_000_000_000
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -184,8 +183,8 @@ class FitData:
 
 
 def read_fit_data(bag_path: str | Path, *, targets: Sequence[str],
-                  floor_topic: str | None = None, npts_topic: str = 'npts/imu',
-                  neonate_topic: str = 'neonate/imu',
+                  floor_topic: str | None = None, npts_topic: str = NPTS_IMU_TOPIC,
+                  neonate_topic: str = NEONATE_IMU_TOPIC,
                   mounting: str | tuple[float, float, float] = (0.0, 0.0, 0.0),
                   time_source: str = 'auto') -> FitData:
     """
@@ -225,19 +224,19 @@ def read_fit_data(bag_path: str | Path, *, targets: Sequence[str],
         sources[topic] = source
     steps = np.diff(times['floor'])
     period_ns = float(np.median(steps))
-    fs = _NS_PER_S / period_ns
+    fs = NS_PER_S / period_ns
     first = max(int(t[0]) for t in times.values())
     last = min(int(t[-1]) for t in times.values())
     if last <= first:
         raise InputError(f'topics {", ".join(roles.values())} in bag {bag_path} do not '
                          'overlap in time')
-    grid = np.arange(0.0, (last - first) / _NS_PER_S + 0.5 / fs, 1.0 / fs)
-    grid = grid[grid <= (last - first) / _NS_PER_S]
+    grid = np.arange(0.0, (last - first) / NS_PER_S + 0.5 / fs, 1.0 / fs)
+    grid = grid[grid <= (last - first) / NS_PER_S]
 
     series, mounts, warnings = {}, {}, []
     for role, topic in roles.items():
         imu = arrays[topic]
-        t = (times[role] - first) / _NS_PER_S
+        t = (times[role] - first) / NS_PER_S
         force = _interp(grid, t, imu.linear_acceleration)
         rate = _interp(grid, t, imu.angular_velocity)
         if mounting == 'auto':
@@ -262,7 +261,7 @@ def read_fit_data(bag_path: str | Path, *, targets: Sequence[str],
         measured[target] = series[role][:, column]
     return FitData(floor_inputs=series['floor'], measured=measured, fs=fs,
                    topics={role: topic for role, topic in roles.items()},
-                   time_sources=sources, span_s=(first / _NS_PER_S, last / _NS_PER_S),
+                   time_sources=sources, span_s=(first / NS_PER_S, last / NS_PER_S),
                    mounting=mounts, warnings=tuple(warnings))
 
 
@@ -309,14 +308,14 @@ def _check_times(t_ns: NDArray[np.int64], topic: str) -> NDArray[np.int64]:
     if np.any(steps <= 0):
         i = int(np.argmax(steps <= 0))
         raise InputError(f'topic {topic}: sample times do not increase at sample {i + 1} '
-                         f'({t_ns[i + 1] / _NS_PER_S:.6f} s after {t_ns[i] / _NS_PER_S:.6f} s)')
+                         f'({t_ns[i + 1] / NS_PER_S:.6f} s after {t_ns[i] / NS_PER_S:.6f} s)')
     period = float(np.median(steps))
     gaps = np.flatnonzero(steps > GAP_PERIODS * period)
     if len(gaps):
         i = int(gaps[0])
         raise InputError(f'topic {topic}: {len(gaps)} gap(s) in the samples, the first '
-                         f'{steps[i] / _NS_PER_S:.3f} s long at {t_ns[i] / _NS_PER_S:.3f} s '
-                         f'(median period {period / _NS_PER_S * 1e3:.3f} ms); a spectral fit '
+                         f'{steps[i] / NS_PER_S:.3f} s long at {t_ns[i] / NS_PER_S:.3f} s '
+                         f'(median period {period / NS_PER_S * 1e3:.3f} ms); a spectral fit '
                          'needs contiguous data: cut the bag at the gap')
     return t_ns
 
