@@ -178,8 +178,8 @@ def test_intake_counters_count_frames_orientation_and_blocks():
     covariance = [0.0, -1.0, 0.0, -1.0, 0.0, 0.01]
     msgs = [_imu(1_700_000_000 * NS + i * 1_000_000, (0.0, 0.0, 9.81), (0.0, 0.0, 0.0), f, c)
             for i, (f, c) in enumerate(zip(frames, covariance))]
-    batch = messages.imu_batch_from_raw([serialize_message(m) for m in msgs],
-                                        np.zeros(6, dtype=np.int64))
+    batch = messages.imu_arrays_from_raw([serialize_message(m) for m in msgs],
+                                         np.zeros(6, dtype=np.int64))
     counters = diagnostics.IntakeCounters()
     counters.add(batch, messages=6, expected_frame_id='imu_link', max_batch=6)
     counters.add(batch, messages=6, expected_frame_id='imu_link')

@@ -57,6 +57,7 @@ from collections.abc import Callable
 from typing import TypeVar
 
 import numpy as np
+import scipy.optimize
 from numpy.typing import ArrayLike, NDArray
 
 from npts_ros.errors import InputError, ParameterError
@@ -82,9 +83,8 @@ _DROP_WINDOW, _DROP_ALARM = 32, 16
 _BURST_FRACTION = 0.25          # differences below this fraction of the period are bursts
 _FIRST_FOLD, _FOLD_EVERY = 8, 65536
 _EARLY_LIMIT = 1024             # samples kept for the checks of a run's early part
-_REINDEX_ROUNDS = 8             # drops (steps) looked for in a run's early part
-_REINDEX_ROWS = 256             # candidate shifts evaluated at once
-_REINDEX_GAIN = 0.1             # periods the envelope must narrow by for a shift
+_REINDEX_ROUNDS = 4             # refits when counting the drops of a run's early part
+_REINDEX_GAIN = 0.1             # periods the residual envelope must narrow by for them
 _MIN_PASS, _MAX_PASS = 16, 65536
 _QUANTUM_VALUES = 64            # distinct stamp differences counted for the quantum
 _QUANTUM_COMMON = 1000          # a difference value is common above 1 / this of all
@@ -470,7 +470,7 @@ class SampleClock:
                     self._pending = (_GAP, _NAN, lateness)
                     self._refit_early(early[at:], [i - index[at] for i in index[at:]])
                     continue
-            self._classify(_reindexed(early, index)[1] if early is not None else math.inf)
+            self._classify(math.inf)
             return
 
     def _reindex_early(self) -> float:
@@ -956,57 +956,36 @@ def _lateness_after(stamps: list[int], index: list[int], at: int,
 
 def _reindexed(stamps: list[int], index: list[int]) -> tuple[list[int] | None, float]:
     """
-    Indices of a run's early samples corrected for the drops their residuals show.
+    Indices of a run's early samples corrected for the drops their stamps show.
 
-    A drop the classification missed (the early line was rough) shifts all later residuals
-    by a period. Greedy: of all shifts of a tail of the samples by one index (forward: a
-    drop; back, where an index was skipped: a drop judged wrongly), the one whose refit
-    narrows the residual envelope (max - min) most is taken if it narrows it by a quarter
-    period. Returns the new indices (None if unchanged) and the largest residual (ns).
+    A drop raises the lag (stamp in periods minus samples received) by one for good; the
+    stamp pattern only makes it oscillate. The fewest drops that explain the lag are the
+    non-decreasing fit of it (isotonic regression) rounded to whole periods, refitted a few
+    times. They replace the indices if the residual envelope (max - min) narrows by
+    :data:`_REINDEX_GAIN` periods. Returns the new indices (None if unchanged) and the
+    largest residual of the final fit (ns).
     """
     y = (np.array(stamps, dtype=np.int64) - stamps[0]).astype(float)
+    count = np.arange(len(y), dtype=float)
     x = np.array(index, dtype=float)
-    n = len(x)
     slope, residual = _least_squares(x, y)[3:]
-    changed = False
+    trial = x
     for _ in range(_REINDEX_ROUNDS):
-        width = float(residual.max() - residual.min())
-        best, at, shift = width - _REINDEX_GAIN * slope, 0, 0.0
-        for step in (1.0, -1.0):
-            starts, widths = _tail_shift_widths(x, y, step)
-            if step < 0.0:                                   # only where an index was skipped
-                widths = np.where(x[starts] - x[starts - 1] > 1.0, widths, np.inf)
-            k = int(np.argmin(widths))
-            if widths[k] < best:
-                best, at, shift = float(widths[k]), int(starts[k]), step
-        if not shift:
+        level = scipy.optimize.isotonic_regression(y / _least_squares(trial, y)[3] - count).x
+        turn = 2.0 * np.pi * level
+        offset = math.atan2(float(np.sin(turn).sum()), float(np.cos(turn).sum())) / (2.0 * np.pi)
+        drops = np.rint(level - offset)
+        update = count + drops - drops[0]
+        if np.array_equal(update, trial):
             break
-        x = x.copy()
-        x[at:] += shift
-        slope, residual = _least_squares(x, y)[3:]
-        changed = True
-    return (x.astype(np.int64).tolist() if changed else None), float(np.abs(residual).max())
-
-
-def _tail_shift_widths(x: NDArray[np.float64], y: NDArray[np.float64], step: float,
-                       ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
-    """Residual envelope widths of the refits with ``x[k:] += step``, for k = 1 .. n-1."""
-    n = len(x)
-    starts = np.arange(1, n)
-    tail = (n - starts).astype(float)
-    sx, sy = np.cumsum(x[::-1])[::-1][1:], np.cumsum(y[::-1])[::-1][1:]   # sums over x[k:]
-    total_x, total_y = float(x.sum()), float(y.sum())
-    mean_x = (total_x + step * tail) / n
-    sxx = float(x @ x) + 2.0 * step * sx + step * step * tail - n * mean_x * mean_x
-    sxy = float(x @ y) + step * sy - n * mean_x * (total_y / n)
-    slope = sxy / sxx
-    widths = np.empty(n - 1)
-    for lo in range(0, n - 1, _REINDEX_ROWS):                # bounded memory
-        rows = slice(lo, lo + _REINDEX_ROWS)
-        shifted = x + step * (np.arange(n) >= starts[rows, np.newaxis])
-        fitted = y - slope[rows, np.newaxis] * shifted
-        widths[rows] = fitted.max(axis=1) - fitted.min(axis=1)
-    return starts, widths
+        trial = update
+    if np.array_equal(trial, x):
+        return None, float(np.abs(residual).max())
+    trial_slope, trial_residual = _least_squares(trial, y)[3:]
+    if (float(trial_residual.max() - trial_residual.min()) / trial_slope
+            > float(residual.max() - residual.min()) / slope - _REINDEX_GAIN):
+        return None, float(np.abs(residual).max())
+    return trial.astype(np.int64).tolist(), float(np.abs(trial_residual).max())
 
 
 def _least_squares(x: NDArray[np.float64], y: NDArray[np.float64],

@@ -22,7 +22,8 @@ import numpy as np
 from npts_ros.config import DiagnosticThresholds
 from npts_ros.estimator import METRIC_CHANNELS, Estimator, Health
 from npts_ros.imu.samples import NS_PER_S
-from npts_ros.node.messages import ImuBatch, PsdSnapshot
+from npts_ros.imu.samples import ImuArrays
+from npts_ros.node.messages import PsdSnapshot
 from npts_ros.vibration import EXPOSURE_INDEX_NOTE, HealthGuidance, WbvMetrics
 
 #: DiagnosticStatus levels (diagnostic_msgs/msg/DiagnosticStatus bytes).
@@ -53,11 +54,11 @@ class IntakeCounters:
     _last_sequence: int | None = None
     _sequence_usable: bool = True
 
-    def add(self, batch: ImuBatch, *, messages: int, expected_frame_id: str,
+    def add(self, batch: ImuArrays, *, messages: int, expected_frame_id: str,
             max_batch: int = 0) -> None:
-        """Count one taken batch of ``messages`` raw messages."""
+        """Count one taken batch of ``messages`` raw messages, decoded into ``batch``."""
         self.messages += messages
-        self.undecodable += batch.undecodable
+        self.undecodable += messages - len(batch)
         self.frame_mismatch += batch.frame_mismatches(expected_frame_id)
         self.no_orientation += int(np.count_nonzero(~batch.has_orientation))
         self.batches += 1

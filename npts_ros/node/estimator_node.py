@@ -67,14 +67,11 @@ from std_msgs.msg import Float64MultiArray
 from npts_ros.config import NODE_NAME, Settings, read_params_document, settings_table
 from npts_ros.errors import NptsError, ParameterError
 from npts_ros.estimator import Estimator
+from npts_ros.msgs.topics import (DIAGNOSTICS_TOPIC, FLOOR_IMU_TOPIC as IMU_TOPIC,
+                                  NEONATE_ACCEL_TOPIC as NEONATE_TOPIC,
+                                  NPTS_ACCEL_TOPIC as NPTS_TOPIC, PSD_TOPIC)
 from npts_ros.node import diagnostics, messages
 from npts_ros.node.parameters import SETTING_NAMES, declare_settings, settings_of
-
-IMU_TOPIC = 'floor/imu'
-NPTS_TOPIC = 'npts/accel'
-NEONATE_TOPIC = 'neonate/accel'
-PSD_TOPIC = 'psd'
-DIAGNOSTICS_TOPIC = '/diagnostics'
 
 #: Sensor-data QoS (rclpy.qos.qos_profile_sensor_data) with a deep history for backlogs.
 IMU_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
@@ -239,14 +236,14 @@ class EstimatorNode(Node):
         node_now = self.get_clock().now().nanoseconds
         receive = np.asarray(received, dtype=np.int64)
         receive = np.where(receive > 0, receive, system_now) + (node_now - system_now)
-        batch = messages.imu_batch_from_raw(raws, receive)
+        batch = messages.imu_arrays_from_raw(raws, receive)
         self._counters.add(batch, messages=len(raws),
                            expected_frame_id=settings.expected_frame_id,
                            max_batch=settings.max_batch)
         try:
             predictions = self._estimator.process(
-                batch.header_stamp_ns, batch.specific_force, batch.angular_velocity,
-                receive_ns=batch.receive_stamp_ns)
+                batch.header_stamp_ns, batch.linear_acceleration, batch.angular_velocity,
+                receive_ns=batch.receive_time_ns)
         except NptsError as err:
             self._counters.processing_errors += 1
             self.get_logger().error(f'{len(batch)} IMU samples not processed: {err}',
