@@ -183,3 +183,105 @@ def test_clipped_samples_are_counted_once_and_never_reach_the_model(paper_params
     assert health.clipped == 2 and health.bad == {'clipped': 2}
     assert len(result) == len(stamps) - 2
     assert not np.isin(stamps[[100, 700]], result.stamp_ns).any()
+
+
+# --- the input stage's decisions -------------------------------------------------------------
+
+def test_a_rate_drop_is_one_rate_change_not_missed_samples(paper_params):
+    fast = _record(n=5000, fs=1000.0, seed=21)
+    slow = _record(n=1500, fs=100.0, seed=22, start_s=1.7e9 + 5.0)
+    stamps, force, gyro = (np.concatenate([x, y]) for x, y in zip(fast, slow))
+    estimator = Estimator(paper_params)
+    result = _run(estimator, stamps, force, gyro, chunk=256)
+    health = estimator.health()
+    assert health.rate_changes == 1 and health.missed == 0 and health.gap == 0
+    assert health.rate_hz == pytest.approx(100.0, rel=1e-3)
+    assert len(result) >= len(stamps) - 10
+    assert sum('1000.000 Hz -> 100.' in e for e in result.events) == 1
+
+
+def test_one_zero_stamp_in_a_stamped_stream_is_refused_without_a_restart(paper_params):
+    stamps, force, gyro = _record(n=3000, seed=23)
+    stamps[1234] = 0
+    estimator = Estimator(paper_params, EstimatorConfig(time_source='auto'))
+    receive = stamps + 300_000
+    receive[1234] = stamps[1233] + 2_300_000
+    parts = [estimator.process(stamps[i:i + 100], force[i:i + 100], gyro[i:i + 100],
+                               receive_ns=receive[i:i + 100]) for i in range(0, 3000, 100)]
+    result = Predictions.concatenate(parts + [estimator.flush()])
+    health = estimator.health()
+    assert health.time_source.startswith('header')
+    assert health.bad == {'header.stamp zero': 1} and health.gap == 0
+    assert health.backwards == 0 and len(result) == 2999
+
+
+def test_zero_header_stamps_fall_back_to_reception_times_once(paper_params):
+    stamps, force, gyro = _record(n=2000, seed=24)
+    estimator = Estimator(paper_params)
+    result = Predictions.concatenate([
+        estimator.process(np.zeros(2000, np.int64), force, gyro, receive_ns=stamps),
+        estimator.flush()])
+    assert estimator.health().time_source.startswith('receive')
+    np.testing.assert_array_equal(result.stamp_ns, stamps)
+    assert sum(e.startswith('sample times: receive') for e in result.events) == 1
+
+
+def test_upside_down_imu_is_reported_and_auto_mounting_corrects_it(paper_params):
+    stamps, force, gyro = _record(n=6000, seed=25)
+    flipped = force * [1, -1, -1]            # rolled 180 deg about x: gravity on -z
+    flipped_gyro = gyro * [1, -1, -1]
+    fixed = Estimator(paper_params)
+    events = _run(fixed, stamps, flipped, flipped_gyro, chunk=1000).events
+    assert fixed.health().tilt_deg > 170.0
+    assert any('upside down' in e for e in events)
+    auto = Estimator(paper_params, EstimatorConfig(mounting_mode='auto', mounting_auto_s=2.0))
+    corrected = _run(auto, stamps, flipped, flipped_gyro, chunk=1000)
+    assert auto.health().tilt_deg < 1.0 and 'auto' in auto.health().mounting
+    reference = _run(Estimator(paper_params), stamps, force, gyro, chunk=1000)
+    assert len(corrected) == len(reference)
+    # the found rotation is roll 180 deg, up to the tilt the noise leaves
+    np.testing.assert_allclose(corrected.outputs, reference.outputs, atol=0.05)
+
+
+def test_a_failing_block_is_reported_and_the_next_one_is_processed(paper_params, monkeypatch):
+    from npts_ros.estimator import ProcessingError
+    from npts_ros.vibration.psd import RollingWelch
+    stamps, force, gyro = _record(n=3000, seed=26)
+    estimator = Estimator(paper_params)
+    estimator.process(stamps[:1000], force[:1000], gyro[:1000])
+    original = RollingWelch.push
+
+    def broken(self, x):
+        raise MemoryError('simulated')
+    monkeypatch.setattr(RollingWelch, 'push', broken)
+    with pytest.raises(ProcessingError, match='MemoryError: simulated'):
+        estimator.process(stamps[1000:2000], force[1000:2000], gyro[1000:2000])
+    monkeypatch.setattr(RollingWelch, 'push', original)
+    after = Predictions.concatenate([estimator.process(stamps[2000:], force[2000:], gyro[2000:]),
+                                     estimator.flush()])
+    assert len(after) == 1000 and np.all(np.isfinite(after.outputs))
+    assert estimator.health().processing_errors == 1
+
+
+def test_a_non_finite_model_state_is_restarted_and_counted(paper_params, monkeypatch):
+    from npts_ros.physics.stepper import ModelStepper
+    stamps, force, gyro = _record(n=3000, seed=27)
+    estimator = Estimator(paper_params)
+    estimator.process(stamps[:1000], force[:1000], gyro[:1000])
+    original = ModelStepper.run
+    calls = []
+
+    def poisoned(self, u, dt_s, **kwargs):
+        out = original(self, u, dt_s, **kwargs)
+        if not calls:
+            calls.append(1)
+            out[len(out) // 2:] = np.inf
+        return out
+    monkeypatch.setattr(ModelStepper, 'run', poisoned)
+    result = estimator.process(stamps[1000:2000], force[1000:2000], gyro[1000:2000])
+    later = estimator.process(stamps[2000:], force[2000:], gyro[2000:])
+    health = estimator.health()
+    assert health.state_restarts == 1 and health.bad['model state not finite'] == 500
+    assert len(result) == 500 and len(later) == 1000
+    assert np.all(np.isfinite(later.outputs))
+    assert all(np.isfinite(m.a_w) for m in estimator.metrics().values())

@@ -637,6 +637,72 @@ def test_a_bad_params_file_value_exits_with_one_line(tmp_path):
     assert 'K1' in result.stderr and '> 0' in result.stderr
 
 
+# --- what must never stop or poison the node ---------------------------------------------------
+
+@pytest.mark.ros
+def test_absurd_samples_never_reach_the_model_and_are_named_on_diagnostics(tmp_path):
+    record = _floor_record(4000, 1000.0, seed=12)
+    record['accel'][1000, 2] = 1e6                # finite but impossible
+    record['accel'][2000, 2] = 1e300
+    record['accel'][2500] = 0.0                   # an all-zero message
+    record['stamp_ns'][3000] = 0                  # one unstamped message in a stamped stream
+    domain = _domain()
+    node = NodeProcess(tmp_path, domain, *RELIABLE_INPUT)
+    publisher = Publisher(tmp_path, domain, record, rate=1000.0)
+    probe = Probe(domain)
+    try:
+        _wait(probe.connected, 'the estimator on the graph', log=node)
+        publisher.go()
+        offline = Estimator(load_parameters(CONFIG), EstimatorConfig())
+        reference = Predictions.concatenate([
+            offline.process(record['stamp_ns'], record['accel'], record['gyro']),
+            offline.flush()])
+        assert len(reference) == 4000 - 4
+        _wait(lambda: _received(probe, len(reference)),
+              lambda: f'{len(reference)} predictions (have {probe.count()})', log=node)
+        _assert_matches(probe, reference)
+        neonate = np.array([z for _, z in probe.neonate])
+        assert np.all(np.isfinite(neonate)) and np.max(np.abs(neonate)) < 50.0
+        # the samples right after each absurd one are ordinary predictions: no recovery needed
+        stamps = np.array([s for s, *_ in probe.npts])
+        for row in (1000, 2000, 2500):
+            after = np.searchsorted(stamps, record['stamp_ns'][row + 1])
+            assert stamps[after] == record['stamp_ns'][row + 1]
+            assert abs(neonate[after]) < 10.0
+        _wait(lambda: probe.last_status(': input', lambda v: v['received'] == '4000'),
+              'diagnostics of all samples', log=node)
+        status = probe.last_status(': input', lambda v: v['received'] == '4000')
+        values = diagnostics.status_values(status)
+        assert values['bad: linear_acceleration implausible'] == '2'
+        assert values['bad: linear_acceleration all zero'] == '1'
+        assert values['bad: header.stamp zero'] == '1'
+        assert int(values['gap']) == 0 and int(values['backwards']) == 0
+        vibration = diagnostics.status_values(probe.last_status(': neonate vibration'))
+        assert 0.0 < float(vibration['a_w']) < 10.0
+        assert publisher.finished()
+        _clean_exit(node, signal.SIGTERM)
+    finally:
+        publisher.kill()
+        node.kill()
+        probe.close()
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('ros_args, expected', [
+    (('-p', 'psd.window:=notawindow'), "psd.window 'notawindow' is not a scipy.signal window"),
+    (('-p', 'psd.nperseg:=1048576', '-p', 'psd.segments:=10000'), 'MiB limit'),
+    (('--params-file', '/nonexistent.yaml'), '/nonexistent.yaml: cannot read params file'),
+])
+def test_settings_that_would_stop_the_output_are_refused_at_start(tmp_path, ros_args, expected):
+    result = subprocess.run(
+        [sys.executable, '-m', 'npts_ros', 'estimator', '--ros-args', *ros_args],
+        env=_env(_domain()), capture_output=True, text=True, timeout=TIMEOUT_S)
+    assert result.returncode == 2, result.stderr
+    assert 'Traceback' not in result.stderr
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and expected in lines[0], result.stderr
+
+
 if __name__ == '__main__':
     if sys.argv[1:2] == ['publish']:
         sys.exit(_publisher_main(sys.argv[2:]))

@@ -273,8 +273,9 @@ class EstimatorNode(Node):
     # --- outputs on timers ------------------------------------------------------------------
 
     def _psd_snapshot(self) -> messages.PsdSnapshot | None:
-        return messages.psd_snapshot(self._estimator, window=self._settings.psd_window,
-                                     detrend=self._settings.psd_detrend)
+        used = self._settings.values()
+        return messages.psd_snapshot(self._estimator, window=str(used['psd.window']),
+                                     detrend=str(used['psd.detrend']))
 
     def _publish_psd(self) -> None:
         """Publish the rolling PSD if samples arrived since the last one."""
