@@ -25,8 +25,8 @@ import pytest
 import scipy.signal
 
 from npts_ros.errors import InputError, ParameterError
-from npts_ros.fit import (SpectrumPredictor, _welch_kernels, check_band, fit_parameters,
-                          measured_spectra)
+from npts_ros.fit import (SpectrumPredictor, check_band, fit_parameters, measured_spectra,
+                          welch_kernels)
 from npts_ros.physics.model import LinearSystem, state_space
 from npts_ros.physics.params import PAPER_PARAMETERS, STIFFNESS_DAMPING, load_parameters
 from npts_ros.physics.stepper import ModelStepper
@@ -138,7 +138,7 @@ def test_kernel_reproduces_white_noise_welch_level_at_every_bin():
     rng = np.random.default_rng(0)
     u = rng.standard_normal((40_000, 3))
     spectra = measured_spectra(u, {'npts': u[:, 0]}, FS)
-    plus, minus = _welch_kernels(spectra, np.arange(1, 12))
+    plus, minus = welch_kernels(spectra, np.arange(1, 12))
     flat = np.full(len(spectra.fine_f_hz), 2.0 / FS)     # one-sided, doubled but DC, Nyquist
     flat[[0, -1]] = 1.0 / FS
     level = (plus + minus) @ flat

@@ -1,0 +1,44 @@
+"""
+Parameter identification: fit the Table III stiffness and damping to measured PSDs.
+
+Log-PSD least squares (:func:`scipy.optimize.least_squares` over log-parameters) of the
+model's Welch-consistent predicted spectra against the measured ones; the modules, in the
+order the data flow:
+
+- :mod:`npts_ros.fit.spectra`: Welch cross-spectral matrix of the floor inputs, target
+  spectra, coherence (:func:`measured_spectra`).
+- :mod:`npts_ros.fit.predictor`: expected Welch spectra of the model (:class:`SpectrumPredictor`).
+- :mod:`npts_ros.fit.band`: the fit band and its checks against the data (:func:`check_band`).
+- :mod:`npts_ros.fit.identify`: the fit itself (:func:`fit_parameters`, :func:`check_free`).
+- :mod:`npts_ros.fit.confidence`: standard errors and identifiability (:class:`ParameterEstimate`).
+- :mod:`npts_ros.fit.result`: the outcome, report and summary (:class:`FitResult`).
+
+The public names are re-exported here: ``from npts_ros.fit import fit_parameters``.
+"""
+
+from npts_ros.fit.band import check_band
+from npts_ros.fit.confidence import ParameterEstimate
+from npts_ros.fit.identify import Loss, check_free, fit_parameters
+from npts_ros.fit.predictor import SpectrumPredictor, welch_kernels
+from npts_ros.fit.result import FitResult
+from npts_ros.fit.spectra import (GOOD_COHERENCE, TARGET_INFO, TARGETS, MeasuredSpectra,
+                                  Spectrum, TargetInfo, coherent_output_psd, measured_spectra)
+
+__all__ = [
+    'GOOD_COHERENCE',
+    'TARGETS',
+    'TARGET_INFO',
+    'FitResult',
+    'Loss',
+    'MeasuredSpectra',
+    'ParameterEstimate',
+    'Spectrum',
+    'SpectrumPredictor',
+    'TargetInfo',
+    'check_band',
+    'check_free',
+    'coherent_output_psd',
+    'fit_parameters',
+    'measured_spectra',
+    'welch_kernels',
+]

@@ -1,0 +1,182 @@
+"""
+The outcome of a fit (:class:`FitResult`): fitted values, confidence, RMSE, report, summary.
+
+:func:`npts_ros.fit.identify.fit_parameters` builds it; :meth:`FitResult.as_json_dict` is the
+JSON report (method, parameters with confidence from :mod:`npts_ros.fit.confidence`, RMSE
+per target in dB before and after, coherence, modes by :func:`npts_ros.physics.model.
+modal_analysis`) and :meth:`FitResult.summary` its printable form; :attr:`FitResult.
+warnings` says, one line each, what a user must know before trusting the fitted file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from numpy.typing import NDArray
+
+from npts_ros.errors import ParameterError
+from npts_ros.fit.confidence import ParameterEstimate, finite_or_none
+from npts_ros.fit.spectra import GOOD_COHERENCE, MeasuredSpectra, Spectrum
+from npts_ros.physics.model import modal_analysis
+from npts_ros.physics.params import NptsParameters
+
+
+@dataclasses.dataclass(frozen=True)
+class FitResult:
+    """
+    Outcome of :func:`fit_parameters`.
+
+    ``free`` are the parameters asked for; ``fitted_names`` those finally fitted, with
+    ``estimates``; ``held`` the estimates (from the pass that flagged them) of those put back
+    to their start values as not identifiable. ``rmse_db_start``/``rmse_db_fitted`` are per
+    target over the bins used (``bins_used`` of ``bins_in_band``; see ``min_coherence``).
+    ``weakest_direction`` is the least determined combination of log-parameters (unit
+    vector of the smallest singular value of the Jacobian) and ``condition`` the ratio of
+    the largest to the smallest singular value. ``plot_f_hz`` with ``measured``,
+    ``predicted_start`` and ``predicted_fitted`` (n_plot, n_targets) are the fitted quantity
+    over twice the band, in each target's PSD unit (pitch as acceleration);
+    ``fitted_bins`` marks the bins each target was fitted on.
+    """
+
+    start: NptsParameters
+    fitted: NptsParameters
+    free: tuple[str, ...]
+    fitted_names: tuple[str, ...]
+    targets: tuple[str, ...]
+    band_hz: tuple[float, float]
+    spectrum: Spectrum
+    min_coherence: float
+    loss: str
+    bound_factor: float
+    estimates: tuple[ParameterEstimate, ...]
+    held: tuple[ParameterEstimate, ...]
+    correlation: NDArray[np.float64]
+    weakest_direction: dict[str, float]
+    condition: float
+    rmse_db_start: dict[str, float]
+    rmse_db_fitted: dict[str, float]
+    bins_used: dict[str, int]
+    bins_in_band: int
+    mean_coherence: dict[str, float]
+    incoherent_bins: dict[str, tuple[int, float, float]]
+    residual_rms_db: float
+    success: bool
+    message: str
+    nfev: int
+    runtime_s: float
+    plot_f_hz: NDArray[np.float64]
+    fitted_bins: NDArray[np.bool_]
+    measured: NDArray[np.float64]
+    predicted_start: NDArray[np.float64]
+    predicted_fitted: NDArray[np.float64]
+    spectra: MeasuredSpectra = dataclasses.field(repr=False)
+
+    @property
+    def not_identifiable(self) -> tuple[str, ...]:
+        """Free parameters the chosen targets do not determine (held or kept)."""
+        return tuple(e.name for e in self.held + self.estimates if not e.identifiable)
+
+    def estimate(self, name: str) -> ParameterEstimate:
+        """The estimate of free parameter ``name`` (the flagging pass's, if it was held)."""
+        for estimate in self.estimates + self.held:
+            if estimate.name == name:
+                return estimate
+        raise ParameterError(f'{name} was not a free parameter; free: {", ".join(self.free)}')
+
+    @property
+    def warnings(self) -> tuple[str, ...]:
+        """What a user must know before trusting the fitted file (one line each)."""
+        notes = []
+        if not self.success:
+            notes.append(f'the optimiser did not converge: {self.message}')
+        if self.not_identifiable:
+            what = ('held at their start values, the others refitted' if self.held else
+                    'kept at fitted values the data do not determine')
+            notes.append(f'not identifiable from targets {", ".join(self.targets)}: '
+                         f'{", ".join(self.not_identifiable)} ({what})')
+        for target, (count, f_lo, f_hi) in self.incoherent_bins.items():
+            if count >= 0.1 * self.bins_in_band:
+                left_out = self.bins_in_band - self.bins_used[target]
+                notes.append(
+                    f'{target}: coherence with the floor below {GOOD_COHERENCE:g} in {count} '
+                    f'of {self.bins_in_band} bins, between {f_lo:.1f} and {f_hi:.1f} Hz '
+                    f'({left_out} below {self.min_coherence:g} left out): the floor does not '
+                    'explain that part of the measured PSD (sensor noise, roll, other paths; '
+                    'noise on the floor IMU too), which biases the fit; a band avoiding it '
+                    'is safer')
+        return tuple(notes)
+
+    def as_json_dict(self) -> dict[str, object]:
+        """The report: method, parameters with confidence, RMSE, modes (JSON-ready)."""
+        spectra = self.spectra
+        return {
+            'method': {
+                'criterion': 'log-PSD least squares (dB residuals), scipy.optimize.'
+                             'least_squares over log(p / p_start)',
+                'prediction': 'S_yy = H S_uu H^H from the measured floor cross-spectral '
+                              'matrix, Welch-consistent (window kernel applied)',
+                'spectrum': self.spectrum, 'min_coherence': self.min_coherence,
+                'loss': self.loss, 'band_hz': list(self.band_hz),
+                'targets': list(self.targets), 'free': list(self.free),
+                'bounds': f'start / {self.bound_factor:g} .. start * {self.bound_factor:g}',
+                'nperseg': spectra.nperseg, 'noverlap': spectra.noverlap,
+                'detrend': spectra.detrend, 'fine_nperseg': spectra.fine_nperseg,
+                'bins_in_band': self.bins_in_band, 'bins_used': self.bins_used,
+            },
+            'sample_rate_hz': spectra.fs, 'samples': spectra.samples,
+            'duration_s': spectra.duration_s,
+            'success': self.success, 'message': self.message, 'nfev': self.nfev,
+            'runtime_s': self.runtime_s, 'warnings': list(self.warnings),
+            'parameters_start': self.start.as_dict(),
+            'parameters_fitted': self.fitted.as_dict(),
+            'free_parameters': [e.as_json_dict() for e in self.estimates],
+            'held_at_start': [e.as_json_dict() for e in self.held],
+            'not_identifiable': list(self.not_identifiable),
+            'correlation': {'names': list(self.fitted_names),
+                            'matrix': [[finite_or_none(v) for v in row]
+                                       for row in np.round(self.correlation, 6)]},
+            'weakest_direction': self.weakest_direction,
+            'condition_number': finite_or_none(self.condition),
+            'residual_rms_db': self.residual_rms_db,
+            'rmse_db': {t: {'start': self.rmse_db_start[t], 'fitted': self.rmse_db_fitted[t]}
+                        for t in self.targets},
+            'mean_coherence_in_band': self.mean_coherence,
+            'modes_start': modal_analysis(self.start).as_json_dict(),
+            'modes_fitted': modal_analysis(self.fitted).as_json_dict(),
+        }
+
+    def summary(self) -> str:
+        """A printable summary: RMSE, parameters with confidence, flags, modes."""
+        lines = [f'fit of {", ".join(self.free)} to {", ".join(self.targets)} '
+                 f'({self.spectrum} PSD, {self.band_hz[0]:g}-{self.band_hz[1]:g} Hz, '
+                 f'{self.bins_in_band} bins per target): '
+                 f'{"converged" if self.success else "NOT converged"} after {self.nfev} '
+                 f'evaluations in {self.runtime_s:.2f} s',
+                 '', f'{"target":<8} {"RMSE start dB":>13} {"RMSE fitted dB":>14} '
+                 f'{"coherence":>9} {"bins":>5}']
+        for t in self.targets:
+            lines.append(f'{t:<8} {self.rmse_db_start[t]:>13.2f} {self.rmse_db_fitted[t]:>14.2f}'
+                         f' {self.mean_coherence[t]:>9.3f} {self.bins_used[t]:>5}')
+        lines += ['', f'{"param":<6} {"start":>11} {"fitted":>11} {"ratio":>6} {"+-1 s.e.":>9} '
+                  f'{"dB/10%":>7}  note']
+        for e in self.estimates:
+            se = f'{100 * e.rel_std_error:.2g} %' if e.rel_std_error <= 10 else '> 1000 %'
+            note = ('; '.join(e.problems) if e.problems else
+                    'ok' + (f' (corr. {e.correlation:+.2f} with {e.correlated_with})'
+                            if e.correlated_with and abs(e.correlation) > 0.8 else ''))
+            lines.append(f'{e.name:<6} {e.start:>11.5g} {e.value:>11.5g} {e.ratio:>6.3f} '
+                         f'{se:>9} {e.sensitivity_db:>7.3f}  {note}')
+        for e in self.held:
+            lines.append(f'{e.name:<6} {e.start:>11.5g} {"(held)":>11} {"":>6} {"":>9} '
+                         f'{e.sensitivity_db:>7.3f}  held at start: {"; ".join(e.problems)}')
+        before, after = modal_analysis(self.start), modal_analysis(self.fitted)
+        lines += ['', 'natural frequencies (Hz): start '
+                  + ', '.join(f'{v:.2f}' for v in before.natural_frequencies_hz)
+                  + ' -> fitted ' + ', '.join(f'{v:.2f}' for v in after.natural_frequencies_hz),
+                  'damping ratios: start '
+                  + ', '.join(f'{v:.3f}' for v in before.damping_ratios)
+                  + ' -> fitted ' + ', '.join(f'{v:.3f}' for v in after.damping_ratios)]
+        if self.warnings:
+            lines += [''] + [f'warning: {w}' for w in self.warnings]
+        return '\n'.join(lines)
