@@ -5,6 +5,8 @@ Log-PSD least squares (:func:`scipy.optimize.least_squares` over log-parameters)
 model's Welch-consistent predicted spectra against the measured ones; the modules, in the
 order the data flow:
 
+- :mod:`npts_ros.fit.bagdata`: a bag's IMUs on one time grid (:func:`~npts_ros.fit.bagdata.
+  read_fit_data`).
 - :mod:`npts_ros.fit.spectra`: Welch cross-spectral matrix of the floor inputs, target
   spectra, coherence (:func:`measured_spectra`).
 - :mod:`npts_ros.fit.predictor`: expected Welch spectra of the model (:class:`SpectrumPredictor`).
@@ -12,6 +14,7 @@ order the data flow:
 - :mod:`npts_ros.fit.identify`: the fit itself (:func:`fit_parameters`, :func:`check_free`).
 - :mod:`npts_ros.fit.confidence`: standard errors and identifiability (:class:`ParameterEstimate`).
 - :mod:`npts_ros.fit.result`: the outcome, report and summary (:class:`FitResult`).
+- :mod:`npts_ros.fit.outputs`: the params file, JSON report and plots ``fit`` writes.
 
 The public names are re-exported here: ``from npts_ros.fit import fit_parameters``.
 """
