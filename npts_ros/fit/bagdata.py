@@ -96,9 +96,7 @@ def read_fit_data(bag_path: str | Path, *, targets: Sequence[str],
                   else time_source)
         times[role] = _check_times(arrays[topic].time_ns(source), topic)
         sources[topic] = source
-    steps = np.diff(times['floor'])
-    period_ns = float(np.median(steps))
-    fs = _NS_PER_S / period_ns
+    fs = _sample_rate_hz(times['floor'])
     first = max(int(t[0]) for t in times.values())
     last = min(int(t[-1]) for t in times.values())
     if last <= first:
@@ -139,6 +137,22 @@ def read_fit_data(bag_path: str | Path, *, targets: Sequence[str],
                    mounting=mounts, warnings=tuple(warnings))
 
 
+def _sample_rate_hz(stamp_ns: NDArray[np.int64]) -> float:
+    """
+    Long-run sample rate of increasing stamps, Hz: the inverse least-squares slope of the
+    stamps (s, relative to the first) against the sample index.
+
+    Unlike a median of differences it is not quantised by the stamps' resolution (stamps
+    made from float seconds near 1.7e9 s come in steps of 256 ns, which put the median of a
+    500 Hz record at 500.032 Hz, 64 ppm off; the slope is within 0.01 ppm), and jitter
+    averages out over the whole record.
+    """
+    # TODO(input-stage): analyse_stamps(stamp_ns).rate_hz once npts_ros.imu.stamps has it.
+    seconds = (stamp_ns - stamp_ns[0]) / _NS_PER_S
+    slope = float(np.polyfit(np.arange(len(stamp_ns), dtype=float), seconds, 1)[0])
+    return 1.0 / slope
+
+
 def _check_times(t_ns: NDArray[np.int64], topic: str) -> NDArray[np.int64]:
     if len(t_ns) < 2:
         raise InputError(f'topic {topic} has {len(t_ns)} samples; need many more to fit')
@@ -147,13 +161,13 @@ def _check_times(t_ns: NDArray[np.int64], topic: str) -> NDArray[np.int64]:
         i = int(np.argmax(steps <= 0))
         raise InputError(f'topic {topic}: sample times do not increase at sample {i + 1} '
                          f'({t_ns[i + 1] / _NS_PER_S:.6f} s after {t_ns[i] / _NS_PER_S:.6f} s)')
-    period = float(np.median(steps))
+    period = _NS_PER_S / _sample_rate_hz(t_ns)
     gaps = np.flatnonzero(steps > GAP_PERIODS * period)
     if len(gaps):
         i = int(gaps[0])
         raise InputError(f'topic {topic}: {len(gaps)} gap(s) in the samples, the first '
                          f'{steps[i] / _NS_PER_S:.3f} s long at {t_ns[i] / _NS_PER_S:.3f} s '
-                         f'(median period {period / _NS_PER_S * 1e3:.3f} ms); a spectral fit '
+                         f'(mean period {period / _NS_PER_S * 1e3:.3f} ms); a spectral fit '
                          'needs contiguous data: cut the bag at the gap')
     return t_ns
 
