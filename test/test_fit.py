@@ -233,11 +233,13 @@ def test_neonate_alone_leaves_interface_damping_poorly_determined(true_data):
 def test_coherent_spectrum_resists_output_noise():
     # 0.3 m/s^2 of white noise on the NPTS and neonate accelerometers (a rattling mount):
     # the auto PSD fit inflates the response (damping biased low); the floor-coherent
-    # PSD is unbiased by noise that the floor does not explain.
+    # PSD is unbiased by noise that the floor does not explain. Both on the paper's band (the
+    # default band would end where the noise takes over and hide most of the bias).
     u, measured, _ = simulate(TRUE, seed=7, output_noise=0.3)
     spectra = measured_spectra(u, measured, FS)
-    auto = fit_parameters(spectra, min_coherence=0.0)
-    coherent = fit_parameters(spectra, spectrum='coherent', min_coherence=0.0)
+    auto = fit_parameters(spectra, min_coherence=0.0, band_hz=(0.5, 30.0))
+    coherent = fit_parameters(spectra, spectrum='coherent', min_coherence=0.0,
+                              band_hz=(0.5, 30.0))
     auto_error = [abs(getattr(auto.fitted, n) / getattr(TRUE, n) - 1) for n in DAMPING]
     coherent_error = [abs(getattr(coherent.fitted, n) / getattr(TRUE, n) - 1) for n in DAMPING]
     assert max(auto_error) > 0.15          # the mattress damping c: +31 %

@@ -35,8 +35,9 @@ Coherence. Bins where a target's multiple coherence with the three floor inputs 
 ``min_coherence`` (default 0.5) are left out for that target, and the report warns where it
 is below 0.9: there the measured PSD holds power the floor does not explain (sensor noise on
 either IMU, roll, other paths), which no PSD criterion can fit without bias. On a synthetic
-ISO 8608 road the floor's content falls below the IMUs' noise above about 20 Hz; a band
-ending there recovers the parameters to 1.5 %, the default 0.5-30 Hz band to 12 %.
+ISO 8608 road the floor's content falls below the IMUs' noise above about 18-22 Hz; the
+default band (:func:`npts_ros.fit.band.choose_band`) ends there and recovers the parameters
+to about 1.5 %, where the paper's 0.5-30 Hz band puts the mattress damping 12-14 % high.
 """
 
 from __future__ import annotations
@@ -51,7 +52,7 @@ import scipy.optimize
 from numpy.typing import NDArray
 
 from npts_ros.errors import InputError, ParameterError
-from npts_ros.fit.band import check_band
+from npts_ros.fit.band import choose_band
 from npts_ros.fit.confidence import (ParameterEstimate, Residuals, central_jacobian, confidence,
                                      enbw_bins)
 from npts_ros.fit.predictor import SpectrumPredictor
@@ -67,7 +68,7 @@ Loss = Literal['linear', 'soft_l1', 'huber', 'cauchy', 'arctan']
 def fit_parameters(spectra: MeasuredSpectra, *, start: NptsParameters = PAPER_PARAMETERS,
                    free: Sequence[str] = STIFFNESS_DAMPING,
                    targets: Sequence[str] | None = None,
-                   band_hz: Sequence[float] = (0.5, 30.0), spectrum: Spectrum = 'auto',
+                   band_hz: Sequence[float] | None = None, spectrum: Spectrum = 'auto',
                    min_coherence: float = 0.5, bound_factor: float = 10.0,
                    loss: Loss = 'linear',
                    unidentifiable: Literal['hold', 'keep'] = 'hold') -> FitResult:
@@ -82,7 +83,8 @@ def fit_parameters(spectra: MeasuredSpectra, *, start: NptsParameters = PAPER_PA
     :param start: starting (and fixed, for the others) parameters; default the paper's.
     :param free: parameters to fit, from :data:`npts_ros.physics.params.STIFFNESS_DAMPING`.
     :param targets: targets to fit (default: all in ``spectra``).
-    :param band_hz: ``(f_lo, f_hi)``, Hz (see :func:`check_band`).
+    :param band_hz: ``(f_lo, f_hi)``, Hz (see :func:`npts_ros.fit.band.check_band`), or None
+        (default) for the band the data support (:func:`npts_ros.fit.band.choose_band`).
     :param spectrum: ``'auto'`` or ``'coherent'`` (see the module docstring).
     :param min_coherence: bins where a target's multiple coherence with the floor inputs is
         below this (0..1) are left out for that target: with the default 0.5, bins where
@@ -104,7 +106,8 @@ def fit_parameters(spectra: MeasuredSpectra, *, start: NptsParameters = PAPER_PA
     free = check_free(free, start)
     targets = _check_targets(spectra, targets)
     _check_options(spectrum, loss, unidentifiable, bound_factor, min_coherence)
-    band = check_band(band_hz, fs=spectra.fs, nperseg=spectra.nperseg)
+    chosen = choose_band(spectra, targets, band_hz=band_hz, start=start)
+    band = chosen.hz
     bins = _band_bins(spectra.f_hz, band)
     if len(bins) * len(targets) <= len(free) or len(bins) < 3:
         raise ParameterError(f'band {band[0]:g}-{band[1]:g} Hz holds {len(bins)} PSD bins of '
@@ -150,7 +153,8 @@ def fit_parameters(spectra: MeasuredSpectra, *, start: NptsParameters = PAPER_PA
     used[np.searchsorted(plot_bins, bins)] = objective.mask
     return FitResult(
         start=start, fitted=fitted, free=free, fitted_names=fitting, targets=targets,
-        band_hz=band, spectrum=spectrum, min_coherence=float(min_coherence), loss=loss,
+        band_hz=band, band_source=chosen.source, band_notes=chosen.notes, spectrum=spectrum,
+        min_coherence=float(min_coherence), loss=loss,
         bound_factor=float(bound_factor), estimates=estimates, held=tuple(held),
         correlation=correlation, weakest_direction=weakest, condition=condition,
         rmse_db_start=objective.rmse_db(start), rmse_db_fitted=objective.rmse_db(fitted),

@@ -67,12 +67,13 @@ def params_header(result: FitResult, data: FitData, *, bag: str, start: str,
     now = datetime.datetime.now(datetime.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')
     rmse = ', '.join(f'{t} {result.rmse_db_start[t]:.2f} -> {result.rmse_db_fitted[t]:.2f}'
                      for t in result.targets)
+    how = 'from the data' if result.band_source == 'default' else 'given'
     lines = [
         f'Fitted by `python -m npts_ros fit` (npts_ros {__version__}) on {now}.',
         f'bag: {bag} ({data.span_s[1] - data.span_s[0]:.1f} s at {data.fs:.1f} Hz); '
         f'targets: {", ".join(result.targets)}; free: {", ".join(result.free)}',
         f'log-PSD least squares ({result.spectrum} PSD) over {result.band_hz[0]:g}-'
-        f'{result.band_hz[1]:g} Hz, Welch {result.spectra.nperseg} points '
+        f'{result.band_hz[1]:g} Hz ({how}), Welch {result.spectra.nperseg} points '
         f'{result.spectra.noverlap} overlap; start: {start}',
         f'RMSE dB (start -> fitted): {rmse}',
     ]

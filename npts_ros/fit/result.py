@@ -11,6 +11,7 @@ warnings` says, one line each, what a user must know before trusting the fitted 
 from __future__ import annotations
 
 import dataclasses
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,6 +32,8 @@ class FitResult:
     ``estimates``; ``held`` the estimates (from the pass that flagged them) of those put back
     to their start values as not identifiable. ``rmse_db_start``/``rmse_db_fitted`` are per
     target over the bins used (``bins_used`` of ``bins_in_band``; see ``min_coherence``).
+    ``band_hz`` is the band fitted, ``band_source`` ``'given'`` or ``'default'`` (chosen from
+    the data, :mod:`npts_ros.fit.band`) and ``band_notes`` how it was chosen or adjusted.
     ``weakest_direction`` is the least determined combination of log-parameters (unit
     vector of the smallest singular value of the Jacobian) and ``condition`` the ratio of
     the largest to the smallest singular value. ``plot_f_hz`` with ``measured``,
@@ -45,6 +48,8 @@ class FitResult:
     fitted_names: tuple[str, ...]
     targets: tuple[str, ...]
     band_hz: tuple[float, float]
+    band_source: Literal['given', 'default']
+    band_notes: tuple[str, ...]
     spectrum: Spectrum
     min_coherence: float
     loss: str
@@ -118,6 +123,7 @@ class FitResult:
                               'matrix, Welch-consistent (window kernel applied)',
                 'spectrum': self.spectrum, 'min_coherence': self.min_coherence,
                 'loss': self.loss, 'band_hz': list(self.band_hz),
+                'band_source': self.band_source, 'band_notes': list(self.band_notes),
                 'targets': list(self.targets), 'free': list(self.free),
                 'bounds': f'start / {self.bound_factor:g} .. start * {self.bound_factor:g}',
                 'nperseg': spectra.nperseg, 'noverlap': spectra.noverlap,
@@ -149,7 +155,8 @@ class FitResult:
     def summary(self) -> str:
         """A printable summary: RMSE, parameters with confidence, flags, modes."""
         lines = [f'fit of {", ".join(self.free)} to {", ".join(self.targets)} '
-                 f'({self.spectrum} PSD, {self.band_hz[0]:g}-{self.band_hz[1]:g} Hz, '
+                 f'({self.spectrum} PSD, {self.band_hz[0]:g}-{self.band_hz[1]:g} Hz '
+                 f'{"from the data" if self.band_source == "default" else "as given"}, '
                  f'{self.bins_in_band} bins per target): '
                  f'{"converged" if self.success else "NOT converged"} after {self.nfev} '
                  f'evaluations in {self.runtime_s:.2f} s',
@@ -177,6 +184,8 @@ class FitResult:
                   'damping ratios: start '
                   + ', '.join(f'{v:.3f}' for v in before.damping_ratios)
                   + ' -> fitted ' + ', '.join(f'{v:.3f}' for v in after.damping_ratios)]
+        if self.band_notes:
+            lines += [''] + [f'note: {n}' for n in self.band_notes]
         if self.warnings:
             lines += [''] + [f'warning: {w}' for w in self.warnings]
         return '\n'.join(lines)

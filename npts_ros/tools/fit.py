@@ -49,8 +49,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--free', default=','.join(STIFFNESS_DAMPING), metavar='LIST',
                         help='comma-separated parameters to fit (default: all of '
                              f'{",".join(STIFFNESS_DAMPING)})')
-    parser.add_argument('--band', nargs=2, type=float, default=(0.5, 30.0),
-                        metavar=('F_LO', 'F_HI'), help='fit band, Hz (default 0.5 30)')
+    parser.add_argument('--band', nargs=2, type=float, default=None,
+                        metavar=('F_LO', 'F_HI'),
+                        help='fit band, Hz (default from the data: 0.5 Hz or the PSD '
+                             'resolution up to 30 Hz, ending lower where IMU noise takes over)')
     parser.add_argument('--targets', default='npts,neonate,pitch', metavar='LIST',
                         help='measured targets to fit: npts (npts/imu vertical), pitch '
                              '(npts/imu gyro y), neonate (neonate/imu vertical)')
