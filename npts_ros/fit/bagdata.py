@@ -102,8 +102,10 @@ def read_fit_data(bag_path: str | Path, *, targets: Sequence[str],
     if last <= first:
         raise InputError(f'topics {", ".join(roles.values())} in bag {bag_path} do not '
                          'overlap in time')
-    grid = np.arange(0.0, (last - first) / _NS_PER_S + 0.5 / fs, 1.0 / fs)
-    grid = grid[grid <= (last - first) / _NS_PER_S]
+    # One grid point per floor sample period in the common span, rounded: stamp quantisation,
+    # jitter or a rate estimate a hair low must not drop the last sample (np.interp holds the
+    # end values for what the grid may overhang, less than half a period).
+    grid = np.arange(round((last - first) / _NS_PER_S * fs) + 1) / fs
 
     series, mounts, warnings = {}, {}, []
     for role, topic in roles.items():
