@@ -370,10 +370,11 @@ def small_bag(tmp_path_factory):
     return folder
 
 
-def run_cli(*args, cwd):
+def run_cli(*args, cwd, **options):
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     return subprocess.run([sys.executable, '-m', 'npts_ros', 'fit', *map(str, args)],
-                          capture_output=True, text=True, cwd=cwd, env=env, timeout=120)
+                          capture_output=True, text=True, cwd=cwd, env=env, timeout=120,
+                          **options)
 
 
 @pytest.mark.slow

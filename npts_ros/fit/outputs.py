@@ -6,21 +6,84 @@ that ``--params-file``, ``replay --params`` and ``modes --params`` read unchange
 header saying how it was fitted; ``<stem>.report.json`` holds the bag's topics, time sources
 and mounting with :meth:`npts_ros.fit.result.FitResult.as_json_dict`; ``<stem>.psd_<target>
 .png`` shows measured, start and fitted PSDs (:func:`npts_ros.report.plot_psd`).
+
+Existing files are left alone unless asked (:func:`plan_outputs` refuses them before the bag
+is read, as ``replay`` and ``synth`` refuse theirs), and no file is written through a
+symbolic link: each is written to a new temporary file in its folder and renamed over the
+destination, which replaces a link itself instead of the file it points to.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import datetime
+import os
+import tempfile
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 from npts_ros import __version__
+from npts_ros.errors import ParameterError
 from npts_ros.fit.bagdata import FitData
 from npts_ros.fit.result import FitResult
 from npts_ros.fit.spectra import TARGET_INFO
-from npts_ros.report import PsdCurve, plot_psd
+from npts_ros.physics.params import dump_parameters
+from npts_ros.report import PsdCurve, plot_psd, write_json
 
 
-def write_plots(result: FitResult, folder: Path, *, stem: str) -> list[Path]:
+@dataclasses.dataclass(frozen=True)
+class FitOutputs:
+    """The files one ``fit`` run writes: ``params`` (YAML), ``report`` (JSON), ``plots``."""
+
+    params: Path
+    report: Path
+    plots: Mapping[str, Path]
+
+    @property
+    def paths(self) -> tuple[Path, ...]:
+        """Every file, params first."""
+        return (self.params, self.report, *self.plots.values())
+
+
+def plan_outputs(output: str | os.PathLike[str], *, targets: Sequence[str],
+                 report_dir: str | os.PathLike[str] | None = None,
+                 overwrite: bool = False) -> FitOutputs:
+    """
+    The files to write for ``-o output`` (report and plots in ``report_dir`` or beside it).
+
+    :raises ParameterError: ``output`` is not a ``.yaml``/``.yml`` file, one of the files is
+        a folder, or exists (or is a symbolic link) and ``overwrite`` is False.
+    """
+    params = Path(output)
+    if params.suffix not in ('.yaml', '.yml'):
+        raise ParameterError(f'output {params} should be a .yaml params file')
+    folder = Path(report_dir) if report_dir is not None else params.parent
+    outputs = FitOutputs(params=params, report=folder / f'{params.stem}.report.json',
+                         plots={t: folder / f'{params.stem}.psd_{t}.png' for t in targets})
+    present = [p for p in outputs.paths if os.path.lexists(p)]
+    folders = [p for p in present if p.is_dir() and not p.is_symlink()]
+    if folders:
+        raise ParameterError(f'output {folders[0]} is a folder; choose another -o or --report')
+    if present and not overwrite:
+        names = ', '.join(str(p) for p in present)
+        msg = (f'{names} already exist{"s" if len(present) == 1 else ""}: choose another -o '
+               '(or --report) or pass --overwrite')
+        raise ParameterError(msg)
+    return outputs
+
+
+def write_params(result: FitResult, outputs: FitOutputs, *, header: str) -> Path:
+    """The fitted params file (folders made as needed)."""
+    return _replace(outputs.params,
+                    lambda path: dump_parameters(result.fitted, path, header=header))
+
+
+def write_report(document: Mapping[str, object], outputs: FitOutputs) -> Path:
+    """The JSON report (strict JSON, :func:`npts_ros.report.write_json`)."""
+    return _replace(outputs.report, lambda path: write_json(path, document))
+
+
+def write_plots(result: FitResult, outputs: FitOutputs) -> list[Path]:
     """One PSD plot per target: measured, start and fitted, RMSE in dB in the legend."""
     paths = []
     band = result.band_hz
@@ -39,10 +102,9 @@ def write_plots(result: FitResult, folder: Path, *, stem: str) -> list[Path]:
         note = (f'{result.spectrum} PSD; RMSE over {result.bins_used[target]} bins in '
                 f'{band[0]:g}-{band[1]:g} Hz; Welch {result.spectra.nperseg} points, '
                 f'{result.spectra.noverlap} overlap, fs {result.spectra.fs:g} Hz')
-        paths.append(plot_psd(folder / f'{stem}.psd_{target}.png', curves,
-                              title=f'{info.quantity}: measured vs model',
-                              ylabel=f'PSD {info.psd_unit}', f_max_hz=float(f[-1]),
-                              note=note))
+        paths.append(_replace(outputs.plots[target], lambda path: plot_psd(
+            path, curves, title=f'{info.quantity}: measured vs model',
+            ylabel=f'PSD {info.psd_unit}', f_max_hz=float(f[-1]), note=note)))
     return paths
 
 
@@ -83,3 +145,26 @@ def params_header(result: FitResult, data: FitData, *, bag: str, start: str,
     lines += [f'warning: {w}' for w in result.warnings if 'identifiable' not in w]
     lines.append(f'report: {report_path}')
     return '\n'.join(lines)
+
+
+def _replace(path: Path, write: Callable[[Path], object]) -> Path:
+    """Write ``path`` through a new temporary file in its folder, then rename it into place."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, name = tempfile.mkstemp(prefix=f'.{path.name}.', suffix=path.suffix,
+                                    dir=path.parent)
+    os.close(handle)
+    temporary = Path(name)
+    try:
+        write(temporary)
+        os.chmod(temporary, 0o666 & ~_umask())
+        os.replace(temporary, path)
+    finally:
+        temporary.unlink(missing_ok=True)
+    return path
+
+
+def _umask() -> int:
+    """The process's umask (mkstemp makes files 0600; the outputs get the usual mode)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask

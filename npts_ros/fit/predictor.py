@@ -28,15 +28,22 @@ without the correction); the recovery bias vanishes and the r.m.s. recovery erro
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from npts_ros.errors import InputError
+from npts_ros.errors import InputError, ParameterError
 from npts_ros.fit.spectra import MeasuredSpectra, Spectrum, coherent_output_psd
 from npts_ros.physics.model import STATE_NAMES, LinearSystem, state_space
 from npts_ros.physics.params import NptsParameters
+
+#: Largest memory the Welch kernels of one predictor may take, bytes (1 GiB).
+KERNEL_MEMORY_LIMIT_BYTES = 2 ** 30
+# Peak bytes per (bin, fine-grid point) while the kernels are built (the complex transform of
+# the padded DFT weights, its power, the kernels): 36 measured with tracemalloc, rounded up.
+_KERNEL_BYTES_PER_POINT = 40
 
 _PITCH_RATE_STATE = STATE_NAMES.index('npts_pitch_rate')
 
@@ -73,6 +80,7 @@ class SpectrumPredictor:
         self._s_uu = spectra.s_uu[self._bins]
         self._corrected = spectra.fine_nperseg > spectra.nperseg
         if self._corrected:
+            _check_kernel_memory(spectra, len(self._bins))
             self._f = spectra.fine_f_hz
             self._at_bins = self._bins * (spectra.fine_nperseg // spectra.nperseg)
             plus, minus = welch_kernels(spectra, self._bins)
@@ -142,6 +150,19 @@ class SpectrumPredictor:
         if spectrum == 'auto':
             return self._spectra.s_yy[self._bins][:, columns]
         return coherent_output_psd(self._spectra.s_yu[self._bins][:, columns], self._s_uu)
+
+
+def _check_kernel_memory(spectra: MeasuredSpectra, n_bins: int) -> None:
+    """Refuse kernels larger than :data:`KERNEL_MEMORY_LIMIT_BYTES` before building them."""
+    needed = n_bins * spectra.fine_nperseg * _KERNEL_BYTES_PER_POINT
+    if needed > KERNEL_MEMORY_LIMIT_BYTES:
+        # Bins and fine grid both grow with nperseg: the memory goes as its square.
+        most = int(spectra.nperseg * math.sqrt(KERNEL_MEMORY_LIMIT_BYTES / needed))
+        msg = (f'nperseg {spectra.nperseg} needs {needed / 2 ** 30:.1f} GiB for the Welch '
+               f'kernels of {n_bins} bins on a {spectra.fine_nperseg}-point grid, above the '
+               f'{KERNEL_MEMORY_LIMIT_BYTES / 2 ** 30:g} GiB limit: use nperseg <= {most} '
+               'or a narrower band')
+        raise ParameterError(msg)
 
 
 def _apply(kernel: NDArray[np.float64], columns: NDArray[np.float64]) -> NDArray[np.float64]:

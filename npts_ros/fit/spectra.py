@@ -150,12 +150,18 @@ def measured_spectra(floor_inputs: ArrayLike, measured: Mapping[str, ArrayLike],
         this many times longer (reduced, down to 1, if the record has fewer than about 8
         such segments; 1 predicts from the target-resolution matrix directly).
     :raises InputError: wrong shapes, unequal lengths, unknown target, non-finite samples,
-        or a record shorter than ``nperseg``.
+        or a record shorter than ``nperseg`` (checked before anything of that length is
+        allocated).
     :raises ParameterError: bad Welch options.
     """
     u = np.asarray(floor_inputs, dtype=float)
     if u.ndim != 2 or u.shape[1] != 3:
         raise InputError(f'floor_inputs must have shape (n, 3), got {u.shape}')
+    if isinstance(nperseg, (int, np.integer)) and not isinstance(nperseg, bool) \
+            and nperseg > len(u):
+        msg = (f'nperseg {nperseg} is longer than the record, {len(u)} samples: use '
+               f'nperseg <= {len(u)}')
+        raise InputError(msg)
     if not measured:
         raise InputError(f'no measured targets given; expected some of {", ".join(TARGETS)}')
     unknown = sorted(set(measured) - set(TARGETS))

@@ -18,7 +18,8 @@ Writes ``PARAMS.yaml`` (a ROS 2 params file that ``--params-file``, ``replay --p
 ``modes --params`` read unchanged, with a header saying how it was fitted) and, beside it or
 in ``--report DIR``, ``<stem>.report.json`` (method, RMSE per target before and after,
 fitted values with standard errors, sensitivities, correlations and identifiability, modal
-frequencies) and one plot per target, ``<stem>.psd_<target>.png``.
+frequencies) and one plot per target, ``<stem>.psd_<target>.png``; existing files only with
+``--overwrite``, and never through a symbolic link (:mod:`npts_ros.fit.outputs`).
 """
 
 from __future__ import annotations
@@ -26,16 +27,14 @@ from __future__ import annotations
 import argparse
 import time
 from collections.abc import Sequence
-from pathlib import Path
 
 from npts_ros.bag.reader import FLOOR_IMU_TOPIC
 from npts_ros.errors import ParameterError
 from npts_ros.fit import TARGET_INFO, TARGETS, check_free, fit_parameters, measured_spectra
 from npts_ros.fit.bagdata import read_fit_data
-from npts_ros.fit.outputs import params_header, report_document, write_plots
-from npts_ros.physics.params import (PAPER_PARAMETERS, STIFFNESS_DAMPING, dump_parameters,
-                                     load_parameters)
-from npts_ros.report import write_json
+from npts_ros.fit.outputs import (params_header, plan_outputs, report_document,
+                                  write_params, write_plots, write_report)
+from npts_ros.physics.params import PAPER_PARAMETERS, STIFFNESS_DAMPING, load_parameters
 from npts_ros.tools.replay import TILT_WARNING_DEG, parse_mounting
 
 
@@ -65,6 +64,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         metavar='TOPIC', help='IMU at the neonate (default %(default)s)')
     parser.add_argument('--report', metavar='DIR',
                         help='folder for the report and plots (default: beside the YAML)')
+    parser.add_argument('--overwrite', action='store_true',
+                        help='replace existing output files (default: refuse)')
     parser.add_argument('--spectrum', choices=('auto', 'coherent'), default='auto',
                         help='fit the auto PSDs (default, the paper\'s criterion) or their '
                              'floor-coherent part (robust to output sensor noise)')
@@ -99,10 +100,8 @@ def run(args: argparse.Namespace) -> int:
     start = load_parameters(args.params) if args.params else PAPER_PARAMETERS
     targets = _names(args.targets, TARGETS, 'target')
     free = check_free(args.free, start)
-    output = Path(args.output)
-    if output.suffix not in ('.yaml', '.yml'):
-        raise ParameterError(f'output {output} should be a .yaml params file')
-    report_dir = Path(args.report) if args.report else output.parent
+    outputs = plan_outputs(args.output, targets=targets, report_dir=args.report,
+                           overwrite=args.overwrite)
 
     timing: dict[str, float] = {}
     data = read_fit_data(args.bag, targets=targets, floor_topic=args.imu_topic,
@@ -121,25 +120,21 @@ def run(args: argparse.Namespace) -> int:
     timing['spectra'] = time.perf_counter() - t_start - timing['read_bag'] - result.runtime_s
     timing['fit'] = result.runtime_s
 
-    output.parent.mkdir(parents=True, exist_ok=True)
-    report_dir.mkdir(parents=True, exist_ok=True)
-    report_path = report_dir / f'{output.stem}.report.json'
-    dump_parameters(result.fitted, output,
-                    header=params_header(result, data, bag=str(args.bag),
-                                         start=args.params or 'paper Tables I, III',
-                                         report_path=report_path))
-    plots = write_plots(result, report_dir, stem=output.stem)
-    document = report_document(result, data, bag=str(args.bag), output=output,
+    write_params(result, outputs, header=params_header(
+        result, data, bag=str(args.bag), start=args.params or 'paper Tables I, III',
+        report_path=outputs.report))
+    plots = write_plots(result, outputs)
+    document = report_document(result, data, bag=str(args.bag), output=outputs.params,
                                start=args.params or 'paper (Tables I and III)',
                                plots=plots)
     timing['total'] = time.perf_counter() - t_start
     document['timing_s'] = timing
-    write_json(report_path, document)
+    write_report(document, outputs)
     print(result.summary())
     for warning in data.warnings:
         print(f'warning: {warning}')
-    print(f'\nwrote {output}, {report_path} and {len(plots)} plot(s) in {report_dir} '
-          f'({time.perf_counter() - t_start:.2f} s in all)')
+    print(f'\nwrote {outputs.params}, {outputs.report} and {len(plots)} plot(s) in '
+          f'{outputs.report.parent} ({time.perf_counter() - t_start:.2f} s in all)')
     return 0
 
 
