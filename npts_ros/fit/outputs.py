@@ -56,14 +56,16 @@ def plan_outputs(output: str | os.PathLike[str], *, targets: Sequence[str],
     """
     params = Path(output)
     if params.suffix not in ('.yaml', '.yml'):
-        raise ParameterError(f'output {params} should be a .yaml params file')
+        msg = f'output {params} should be a .yaml params file'
+        raise ParameterError(msg)
     folder = Path(report_dir) if report_dir is not None else params.parent
     outputs = FitOutputs(params=params, report=folder / f'{params.stem}.report.json',
                          plots={t: folder / f'{params.stem}.psd_{t}.png' for t in targets})
     present = [p for p in outputs.paths if os.path.lexists(p)]
     folders = [p for p in present if p.is_dir() and not p.is_symlink()]
     if folders:
-        raise ParameterError(f'output {folders[0]} is a folder; choose another -o or --report')
+        msg = f'output {folders[0]} is a folder; choose another -o or --report'
+        raise ParameterError(msg)
     if present and not overwrite:
         names = ', '.join(str(p) for p in present)
         msg = (f'{names} already exist{"s" if len(present) == 1 else ""}: choose another -o '

@@ -10,7 +10,7 @@ cross-spectra ``S_yu`` of each target with them and the targets' auto-PSDs ``S_y
 plus ``S_uu`` on a grid ``fine_factor`` times finer for the Welch-consistent prediction
 (:mod:`npts_ros.fit.predictor`).
 
-Targets (measured counterparts, ARCHITECTURE.md): ``npts`` (vertical acceleration at the
+Targets (measured counterparts, :data:`TARGET_INFO`): ``npts`` (vertical acceleration at the
 NPTS centre of mass, ``npts/imu``, gravity removed), ``pitch`` (NPTS pitch acceleration,
 from the ``npts/imu`` gyro: ``S_pitch_acc = (2 pi f)^2 S_pitch_rate``, no differentiation
 in time; the model side uses its pitch-rate state, so both sides are rate spectra and the dB
