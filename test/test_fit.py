@@ -25,8 +25,8 @@ import pytest
 import scipy.signal
 
 from npts_ros.errors import InputError, ParameterError
-from npts_ros.fit import (SpectrumPredictor, _welch_kernels, check_band, fit_parameters,
-                          measured_spectra)
+from npts_ros.fit import (SpectrumPredictor, check_band, fit_parameters, measured_spectra,
+                          welch_kernels)
 from npts_ros.physics.model import LinearSystem, state_space
 from npts_ros.config import load_parameters
 from npts_ros.physics.params import PAPER_PARAMETERS, STIFFNESS_DAMPING
@@ -139,7 +139,7 @@ def test_kernel_reproduces_white_noise_welch_level_at_every_bin():
     rng = np.random.default_rng(0)
     u = rng.standard_normal((40_000, 3))
     spectra = measured_spectra(u, {'npts': u[:, 0]}, FS)
-    plus, minus = _welch_kernels(spectra, np.arange(1, 12))
+    plus, minus = welch_kernels(spectra, np.arange(1, 12))
     flat = np.full(len(spectra.fine_f_hz), 2.0 / FS)     # one-sided, doubled but DC, Nyquist
     flat[[0, -1]] = 1.0 / FS
     level = (plus + minus) @ flat
@@ -234,11 +234,13 @@ def test_neonate_alone_leaves_interface_damping_poorly_determined(true_data):
 def test_coherent_spectrum_resists_output_noise():
     # 0.3 m/s^2 of white noise on the NPTS and neonate accelerometers (a rattling mount):
     # the auto PSD fit inflates the response (damping biased low); the floor-coherent
-    # PSD is unbiased by noise that the floor does not explain.
+    # PSD is unbiased by noise that the floor does not explain. Both on the paper's band (the
+    # default band would end where the noise takes over and hide most of the bias).
     u, measured, _ = simulate(TRUE, seed=7, output_noise=0.3)
     spectra = measured_spectra(u, measured, FS)
-    auto = fit_parameters(spectra, min_coherence=0.0)
-    coherent = fit_parameters(spectra, spectrum='coherent', min_coherence=0.0)
+    auto = fit_parameters(spectra, min_coherence=0.0, band_hz=(0.5, 30.0))
+    coherent = fit_parameters(spectra, spectrum='coherent', min_coherence=0.0,
+                              band_hz=(0.5, 30.0))
     auto_error = [abs(getattr(auto.fitted, n) / getattr(TRUE, n) - 1) for n in DAMPING]
     coherent_error = [abs(getattr(coherent.fitted, n) / getattr(TRUE, n) - 1) for n in DAMPING]
     assert max(auto_error) > 0.15          # the mattress damping c: +31 %
@@ -369,10 +371,11 @@ def small_bag(tmp_path_factory):
     return folder
 
 
-def run_cli(*args, cwd):
+def run_cli(*args, cwd, **options):
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     return subprocess.run([sys.executable, '-m', 'npts_ros', 'fit', *map(str, args)],
-                          capture_output=True, text=True, cwd=cwd, env=env, timeout=120)
+                          capture_output=True, text=True, cwd=cwd, env=env, timeout=120,
+                          **options)
 
 
 @pytest.mark.slow
