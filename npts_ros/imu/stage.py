@@ -28,8 +28,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from npts_ros.errors import InputError, ParameterError
-from npts_ros.imu.guards import MAX_ANGULAR_VELOCITY_RAD_S, MAX_SPECIFIC_FORCE_M_S2
-from npts_ros.imu.guards import sample_problems
+from npts_ros.imu.guards import (
+    MAX_ANGULAR_VELOCITY_RAD_S,
+    MAX_SPECIFIC_FORCE_M_S2,
+    sample_problems,
+)
 from npts_ros.imu.stamps import choose_time_source
 
 #: Rows the auto time source looks at before it decides.
@@ -53,6 +56,22 @@ class GatedSamples:
     def __len__(self) -> int:
         """Number of rows."""
         return len(self.stamp_ns)
+
+    def take(self, start: int, stop: int) -> GatedSamples:
+        """Rows ``start:stop``."""
+        return GatedSamples(self.stamp_ns[start:stop], self.specific_force[start:stop],
+                            self.angular_velocity[start:stop],
+                            None if self.periods is None else self.periods[start:stop])
+
+    @staticmethod
+    def concatenate(parts: list[GatedSamples]) -> GatedSamples:
+        """Join consecutive rows (``periods`` 1 where a part has none)."""
+        periods = [p.periods if p.periods is not None else np.ones(len(p), np.int64)
+                   for p in parts]
+        return GatedSamples(np.concatenate([p.stamp_ns for p in parts]),
+                            np.concatenate([p.specific_force for p in parts]),
+                            np.concatenate([p.angular_velocity for p in parts]),
+                            np.concatenate(periods))
 
 
 class SampleGate:

@@ -1,252 +1,45 @@
 """
-The estimation pipeline, ROS-free: raw floor IMU rows in, predictions, spectra and metrics out.
-
-One code path serves the live node (a message, or a backlog, at a time) and the offline
-tools (a whole bag in chunks), so both give the same numbers to float rounding::
-
-    header stamps, reception times, specific force, gyro
-      ──> SampleGate: sample time (header | receive | auto), guards, exact duplicates
-      ──> SampleClock: long-run period, drops, gaps, rate changes, stamp restarts
-      ──> mounting (given or auto), lever arm, gravity removal (FloorInputStream)
-      ──> ModelStepper (exact FOH discretisation at the period in use)
-      ──> RollingWelch (floor, NPTS, neonate vertical; NPTS pitch)
-      ──> WbvMeter (ISO 2631-1 Wk: floor, NPTS, neonate vertical)
-
-Decisions per sample (all counted in :class:`Health`):
-
-* refused samples (non-finite, unstamped, all-zero, clipped, implausible) and exact repeats
-  never reach the model, the PSD or the meters (:mod:`npts_ros.imu.stage`);
-* the model is stepped at the *long-run* period of the stamps (the slope of stamps against
-  sample count, :class:`~npts_ros.imu.stamps.SampleClock`), not at each stamp difference:
-  coarse clock quanta, jitter and bursts never re-discretise it; the period in use moves
-  only when the estimate moves by more than ``period_tolerance`` and four of its standard
-  errors, and a move re-discretises with no jump in the state (beyond 1 % it is a rate
-  change: PSD and ISO meters restart, metrics are combined over the parts);
-* a gap (a sample far later than the stamp line predicts) restarts the model and the PSD at
-  the sample after it: the motion in the gap is unknown, so it is not bridged;
-* a stamp that goes back (a bag loop, a restarted driver) restarts model, PSD and clock;
-* a rate change found in the stamps keeps the model state and holds the samples until the
-  new period is known;
-* until the period is known (and, with ``mounting_mode='auto'``, until
-  ``mounting_auto_s`` of data give the mounting) samples are held, then processed together;
-* a model state that is no longer finite is restarted and reported; an unexpected error in
-  one block leaves the estimator ready for the next (:class:`ProcessingError`).
+The estimation pipeline (:class:`Estimator`): the decisions of :mod:`npts_ros.estimator`.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 from collections import Counter
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from npts_ros.errors import InputError, NptsError, ParameterError
-from npts_ros.imu.gravity import GRAVITY_CUTOFF_HZ
-from npts_ros.imu.guards import MAX_ANGULAR_VELOCITY_RAD_S, MAX_SPECIFIC_FORCE_M_S2
+from npts_ros.errors import InputError, NptsError
+from npts_ros.estimator.options import EstimatorConfig
+from npts_ros.estimator.rates import rate_problem
+from npts_ros.estimator.results import (
+    METRIC_CHANNELS,
+    PSD_CHANNELS,
+    Health,
+    Predictions,
+    empty_predictions,
+)
 from npts_ros.imu.inputs import FloorInputStream
 from npts_ros.imu.mounting import estimate_mounting, gravity_tilt_deg
 from npts_ros.imu.samples import NS_PER_S
 from npts_ros.imu.stage import GatedSamples, SampleGate
-from npts_ros.imu.stamps import SampleClock, StampReport, StampSummary
-from npts_ros.physics.model import modal_analysis, state_space
+from npts_ros.imu.stamps import SampleClock, StampReport
+from npts_ros.physics.model import state_space
 from npts_ros.physics.params import NptsParameters
 from npts_ros.physics.stepper import ModelStepper
 from npts_ros.vibration.guidance import health_guidance
 from npts_ros.vibration.psd import RollingWelch
 from npts_ros.vibration.wbv import WbvMeter, WbvMetrics, combine_metrics, push_meters
-from npts_ros.vibration.weighting import weighting_filter
-
-#: Channels of the rolling PSD, with units of the density.
-PSD_CHANNELS = ('floor_z_acc', 'npts_z_acc', 'neonate_z_acc', 'npts_pitch_acc')
-PSD_UNITS = ('(m/s^2)^2/Hz', '(m/s^2)^2/Hz', '(m/s^2)^2/Hz', '(rad/s^2)^2/Hz')
-#: Channels of the ISO 2631-1 metrics (vertical, Wk).
-METRIC_CHANNELS = ('floor', 'npts', 'neonate')
 
 _REBUILD_TOLERANCE = 0.01   # relative rate change that restarts PSD and ISO meters
-_IDENTITY = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 
 
 class ProcessingError(NptsError, RuntimeError):
     """One block could not be processed; the estimator restarted and takes the next."""
 
-
-@dataclasses.dataclass(frozen=True)
-class EstimatorConfig:
-    """
-    Settings of the pipeline (the model parameters are separate: :class:`NptsParameters`).
-
-    :param mounting: (3, 3) vehicle_from_sensor rotation (REP 103 vehicle frame).
-    :param mounting_mode: ``'fixed'`` (``mounting``) or ``'auto'`` (roll and pitch from the
-        gravity direction over the first ``mounting_auto_s``; the yaw of ``mounting`` kept).
-    :param mounting_auto_s: data averaged for the auto mounting, s.
-    :param imu_position_m: floor IMU position relative to the model's reference point (the
-        floor under the NPTS centre of mass), REP 103 (x forward, y left, z up), m.
-    :param tilt_warn_deg: gravity further than this from the vehicle's up axis after the
-        mounting rotation is reported (upside down or tilted), deg.
-    :param time_source: ``'header'``, ``'receive'`` or ``'auto'`` (:mod:`npts_ros.imu.stage`).
-    :param gravity_cutoff_hz: cutoff of the gravity tracker, Hz.
-    :param hold: input interpolation between samples, ``'foh'`` or ``'zoh'``.
-    :param gap_factor: a sample later than the stamp line predicts by this many periods
-        (beyond the stamp pattern's own spread) is a gap.
-    :param period_tolerance: relative move of the period estimate that changes the period in
-        use (and re-discretises).
-    :param warmup_samples: samples of a run before its period is trusted.
-    :param psd_nperseg: PSD segment length, samples (paper: 1000).
-    :param psd_noverlap: PSD overlap, samples (None: 50 %, the paper's).
-    :param psd_segments: segments averaged by the rolling PSD.
-    :param psd_window: scipy window name.
-    :param psd_detrend: ``'constant'``, ``'linear'`` or ``False``.
-    :param wbv_tau_s: running r.m.s. integration time (ISO 2631-1 6.3.1), s.
-    :param exposure_s: daily exposure duration for the Annex B caution zones, s.
-    :param full_scale_m_s2: accelerometer full scale; samples at it are refused (clipped).
-    :param max_specific_force_m_s2: plausibility limit per component, m/s^2.
-    :param max_angular_velocity_rad_s: plausibility limit per component, rad/s.
-    """
-
-    mounting: tuple[tuple[float, float, float], ...] = _IDENTITY
-    mounting_mode: str = 'fixed'
-    mounting_auto_s: float = 2.0
-    imu_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    tilt_warn_deg: float = 10.0
-    time_source: str = 'auto'
-    gravity_cutoff_hz: float = GRAVITY_CUTOFF_HZ
-    hold: str = 'foh'
-    gap_factor: float = 5.0
-    period_tolerance: float = 5e-4
-    warmup_samples: int = 32
-    psd_nperseg: int = 1000
-    psd_noverlap: int | None = None
-    psd_segments: int = 8
-    psd_window: str = 'hann'
-    psd_detrend: str | bool = 'constant'
-    wbv_tau_s: float = 1.0
-    exposure_s: float = 8 * 3600.0
-    full_scale_m_s2: float | None = None
-    max_specific_force_m_s2: float = MAX_SPECIFIC_FORCE_M_S2
-    max_angular_velocity_rad_s: float = MAX_ANGULAR_VELOCITY_RAD_S
-
-    def __post_init__(self) -> None:
-        """Check the settings that the pipeline's parts do not check themselves."""
-        mounting = np.asarray(self.mounting, dtype=float)
-        if mounting.shape != (3, 3) or not np.allclose(mounting @ mounting.T, np.eye(3),
-                                                       atol=1e-6):
-            raise ParameterError(f'mounting must be a (3, 3) rotation matrix, got '
-                                 f'{mounting.tolist()}')
-        object.__setattr__(self, 'mounting', tuple(map(tuple, mounting.tolist())))
-        object.__setattr__(self, 'imu_position_m',
-                           tuple(float(v) for v in self.imu_position_m))
-        if self.mounting_mode not in ('fixed', 'auto'):
-            raise ParameterError(f"mounting_mode must be 'fixed' or 'auto', got "
-                                 f'{self.mounting_mode!r}')
-        if self.time_source not in ('header', 'receive', 'auto'):
-            raise ParameterError(f"time_source must be 'header', 'receive' or 'auto', got "
-                                 f'{self.time_source!r}')
-        if self.warmup_samples < 2:
-            raise ParameterError(f'warmup_samples must be >= 2, got {self.warmup_samples}')
-        if not 0.0 < self.period_tolerance < 0.5:
-            raise ParameterError(f'period_tolerance must be in (0, 0.5), got '
-                                 f'{self.period_tolerance}')
-        if self.hold not in ('foh', 'zoh'):
-            raise ParameterError(f"hold must be 'foh' or 'zoh', got {self.hold!r}")
-        for name in ('exposure_s', 'mounting_auto_s', 'tilt_warn_deg',
-                     'max_specific_force_m_s2', 'max_angular_velocity_rad_s'):
-            value = getattr(self, name)
-            if not math.isfinite(value) or value <= 0:
-                raise ParameterError(f'{name} must be finite and > 0, got {value}')
-
-
-@dataclasses.dataclass(frozen=True)
-class Predictions:
-    """
-    Predictions for the accepted samples of one :meth:`Estimator.process` call.
-
-    ``stamp_ns`` (k,) sample times the predictions belong to; ``floor`` (k, 3) model inputs
-    ``[floor_z_acc m/s^2, floor_pitch_rate rad/s, floor_x_acc m/s^2]``; ``outputs`` (k, 3)
-    ``[npts_z_acc m/s^2, npts_pitch_acc rad/s^2, neonate_z_acc m/s^2]``; all REP 103,
-    gravity removed. ``events`` are one-line notes (time source, mounting, restarts, rate
-    changes).
-    """
-
-    stamp_ns: NDArray[np.int64]
-    floor: NDArray[np.float64]
-    outputs: NDArray[np.float64]
-    events: tuple[str, ...] = ()
-
-    def __len__(self) -> int:
-        """Number of predictions."""
-        return len(self.stamp_ns)
-
-    @staticmethod
-    def concatenate(parts: list[Predictions]) -> Predictions:
-        """Join several results in order."""
-        if not parts:
-            return _empty_predictions()
-        return Predictions(
-            stamp_ns=np.concatenate([p.stamp_ns for p in parts]),
-            floor=np.vstack([p.floor for p in parts]),
-            outputs=np.vstack([p.outputs for p in parts]),
-            events=tuple(e for p in parts for e in p.events))
-
-
-@dataclasses.dataclass(frozen=True)
-class Health:
-    """
-    Input health since the start; every refused or lost sample is counted once, by name.
-
-    ``received`` rows given; ``used`` rows that produced a prediction; ``bad`` refused rows
-    per reason (:data:`npts_ros.imu.guards.REASONS`, plus ``'model state not finite'`` and
-    ``'run too short for a period'``); ``duplicate`` exact repeats dropped; ``backwards``,
-    ``gap``, ``rate_changes`` stamp events; ``missed`` samples the stamps show were dropped
-    before they reached us; ``period_s``/``rate_hz`` the period in use; ``jitter_s`` r.m.s.
-    of the stamps about their long-run line; ``stamps`` the sample clock's summary;
-    ``time_source`` the sample time in use and why; ``mounting`` how the mounting was set;
-    ``tilt_deg`` angle of gravity from the vehicle's up axis after the mounting (NaN before
-    data); ``state_restarts`` model restarts for a non-finite state; ``processing_errors``
-    blocks that failed and were skipped; ``refusal`` why the current sample rate cannot be
-    used (None when it can).
-    """
-
-    received: int
-    used: int
-    bad: dict[str, int]
-    duplicate: int
-    backwards: int
-    gap: int
-    missed: int
-    rate_changes: int
-    period_s: float
-    rate_hz: float
-    jitter_s: float
-    stamps: StampSummary
-    time_source: str
-    mounting: str
-    tilt_deg: float
-    state_restarts: int
-    processing_errors: int
-    refusal: str | None = None
-
-    @property
-    def clipped(self) -> int:
-        """Samples refused at the accelerometer's full scale."""
-        return self.bad.get('clipped', 0)
-
-    @property
-    def skipped(self) -> int:
-        """Rows that produced no prediction and are not held (bad or duplicate)."""
-        return sum(self.bad.values()) + self.duplicate
-
-    def as_dict(self) -> dict[str, object]:
-        """Plain-JSON dict; NaN becomes None."""
-        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
-        out['stamps'] = self.stamps.as_dict()
-        out['bad'] = dict(self.bad)
-        out['skipped'] = self.skipped
-        out['clipped'] = self.clipped
-        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-                for k, v in out.items()}
 
 
 class Estimator:
@@ -342,7 +135,7 @@ class Estimator:
         :raises ProcessingError: the block failed; it is counted, the model restarted, and
             the next block is processed normally.
         """
-        batch = _Batch(self)
+        batch = _Batch(self._run)
         try:
             gated = self._gate.push(stamp_ns, specific_force, angular_velocity, receive_ns)
             batch.events.extend(self._gate.take_events())
@@ -359,7 +152,7 @@ class Estimator:
 
     def flush(self) -> Predictions:
         """Process samples still held (at the end of a record)."""
-        batch = _Batch(self)
+        batch = _Batch(self._run)
         gated = self._gate.flush()
         batch.events.extend(self._gate.take_events())
         if len(gated):
@@ -467,10 +260,10 @@ class Estimator:
                     ready &= (gated.stamp_ns[k:end] - first
                               >= self._config.mounting_auto_s * NS_PER_S)
                 if not ready.any():
-                    self._pending.append(_rows(gated, k, end))
+                    self._pending.append(gated.take(k, end))
                     return
                 j = k + int(np.argmax(ready))
-                self._pending.append(_rows(gated, k, j + 1))
+                self._pending.append(gated.take(k, j + 1))
                 if self._rotation is None:
                     self._find_mounting(batch.events)
                 self._release(batch, float(period[j]))
@@ -488,7 +281,7 @@ class Estimator:
                     _note(batch.events, self._adopt_period(float(period[k])))
                     batch.run.append((gated, k, k + 1))
                 else:                       # the clock lost its period: hold until it is back
-                    self._pending.append(_rows(gated, k, k + 1))
+                    self._pending.append(gated.take(k, k + 1))
                 k += 1
 
     def _stamp_event(self, batch: _Batch, gated: GatedSamples, report: StampReport,
@@ -540,7 +333,7 @@ class Estimator:
             self._pending.clear()
             return
         batch.flush()
-        held = _concatenate(self._pending)
+        held = GatedSamples.concatenate(self._pending)
         self._pending.clear()
         if math.isnan(self._period_in_use) or abs(period_s / self._period_in_use - 1.0) \
                 > self._tolerance(self._clock.rel_stderr):
@@ -630,7 +423,7 @@ class Estimator:
         """Process accepted, contiguous samples at the period in use (vectorised)."""
         if self._unusable is not None:
             self._lost['sample rate unusable'] += len(rows)
-            return _empty_predictions()
+            return empty_predictions()
         assert self._floor_stream is not None and self._psd is not None
         floor = self._floor_stream.update(rows.specific_force, rows.angular_velocity)
         outputs = self._stepper.run(floor, self._period_in_use, periods=rows.periods)
@@ -644,7 +437,7 @@ class Estimator:
             self._psd.reset()
             self._floor_stream.new_run()
         if not len(stamps):
-            return _empty_predictions()
+            return empty_predictions()
         meters = self._meters
         if len(stamps) == 1:                    # the live path: no block machinery
             floor_z, npts_z, npts_pitch, neonate_z = (floor[0, 0], *outputs[0].tolist())
@@ -678,46 +471,12 @@ class Estimator:
             self._floor_stream.new_run()
 
 
-def rate_problem(fs_hz: float, params: NptsParameters) -> str | None:
-    """
-    Why a sample rate cannot drive the model and the ISO meters, or None if it can.
-
-    Below twice the model's highest natural frequency the record cannot contain the band
-    where the NPTS and the neonate respond (a 20 Hz IMU, Nyquist 10 Hz, misses the 12.4 Hz
-    mode); ISO 2631-1 Wk needs its corners below 0.9 Nyquist.
-    """
-    modes = _natural_frequencies_hz(params)
-    problems = []
-    if fs_hz / 2.0 <= float(np.max(modes)):
-        problems.append(
-            f'its Nyquist frequency {fs_hz / 2.0:.2f} Hz lies below the model\'s natural '
-            f'frequencies ({np.min(modes):.2f}-{np.max(modes):.2f} Hz), so it cannot contain '
-            'the band where the stretcher and the neonate respond')
-    try:
-        weighting_filter(fs_hz, weighting='k')
-    except ParameterError as err:
-        problems.append(f'ISO 2631-1 Wk cannot be realised ({err})')
-    if not problems:
-        return None
-    return f'sample rate {fs_hz:.2f} Hz is too low: ' + '; '.join(problems)
-
-
-@functools.lru_cache(maxsize=16)
-def _natural_frequencies_hz(params: NptsParameters) -> NDArray[np.float64]:
-    return modal_analysis(params).natural_frequencies_hz
-
-
-def output_index(name: str) -> int:
-    """Column of a model output by name (:data:`npts_ros.physics.model.OUTPUT_NAMES`)."""
-    from npts_ros.physics.model import OUTPUT_NAMES
-    return OUTPUT_NAMES.index(name)
-
 
 class _Batch:
     """The predictions, events and current run of accepted rows of one process call."""
 
-    def __init__(self, estimator: Estimator) -> None:
-        self.estimator = estimator
+    def __init__(self, run: Callable[[GatedSamples], Predictions]) -> None:
+        self._run = run
         self.parts: list[Predictions] = []
         self.events: list[str] = []
         self.run: list[tuple[GatedSamples, int, int]] = []   # row ranges to run at once
@@ -726,10 +485,10 @@ class _Batch:
         """Run the accepted rows collected so far (one vectorised run)."""
         if not self.run:
             return
-        parts = [_rows(g, a, b) for g, a, b in self.run]
+        parts = [g.take(a, b) for g, a, b in self.run]
         self.run.clear()
-        self.parts.append(self.estimator._run(parts[0] if len(parts) == 1
-                                              else _concatenate(parts)))
+        self.parts.append(self._run(parts[0] if len(parts) == 1
+                                    else GatedSamples.concatenate(parts)))
 
     def finish(self) -> Predictions:
         """Flush and join everything: the result of the call."""
@@ -741,26 +500,6 @@ class _Batch:
         return result
 
 
-def _rows(gated: GatedSamples, start: int, stop: int) -> GatedSamples:
-    return GatedSamples(gated.stamp_ns[start:stop], gated.specific_force[start:stop],
-                        gated.angular_velocity[start:stop],
-                        None if gated.periods is None else gated.periods[start:stop])
-
-
-def _concatenate(parts: list[GatedSamples]) -> GatedSamples:
-    periods = [p.periods if p.periods is not None else np.ones(len(p), np.int64)
-               for p in parts]
-    return GatedSamples(np.concatenate([p.stamp_ns for p in parts]),
-                        np.concatenate([p.specific_force for p in parts]),
-                        np.concatenate([p.angular_velocity for p in parts]),
-                        np.concatenate(periods))
-
-
 def _note(events: list[str], event: str | None) -> None:
     if event is not None:
         events.append(event)
-
-
-def _empty_predictions() -> Predictions:
-    return Predictions(stamp_ns=np.empty(0, dtype=np.int64), floor=np.empty((0, 3)),
-                       outputs=np.empty((0, 3)))
