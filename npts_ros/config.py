@@ -91,7 +91,7 @@ class Setting:
             return value
         if isinstance(value, bool) or not isinstance(value, (int, float, np.integer,
                                                              np.floating)):
-            raise ParameterError(f'{source}: {self.name} must be a number, got {value!r}')
+            raise ParameterError(f'{source}: {self.name} expected a number, got {value!r}')
         if isinstance(self.default, int):
             if float(value) != int(value):
                 raise ParameterError(f'{source}: {self.name} must be a whole number, '

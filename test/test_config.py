@@ -79,7 +79,7 @@ def test_every_section_of_the_file_reaches_the_estimator(tmp_path):
     ({'input.max_batch': 1}, r'input.max_batch must be a finite number in \[100'),
     ({'output.frame_id': 'x' * 5000}, 'output.frame_id is 5000 characters'),
     ({'mounting.mode': 'upside_down'}, 'mounting.mode must be one of'),
-    ({'psd.nperseg': 'many'}, 'psd.nperseg must be a number'),
+    ({'psd.nperseg': 'many'}, 'psd.nperseg expected a number'),
     ({'psd.nperseg': 100.5}, 'psd.nperseg must be a whole number'),
 ])
 def test_invalid_settings_are_refused_at_start_with_the_name(values, match):

@@ -460,7 +460,8 @@ def test_bad_messages_are_counted_survived_and_do_not_corrupt_later_outputs(tmp_
     record['accel'][100, 0] = np.nan
     record['gyro'][101, 2] = np.inf
     stamps[150] = 0                               # unstamped (counted bad: stamps from header)
-    stamps[200] = stamps[199]                     # duplicate
+    stamps[200] = stamps[199]                     # an exact repeat of a message
+    record['accel'][200], record['gyro'][200] = record['accel'][199], record['gyro'][199]
     stamps[400:] -= 500_000_000                   # back 0.5 s: a bag loop
     stamps[800:] += 50_000_000                    # a 50 ms gap
     stamps[1500:] = stamps[1500] + np.arange(1500, dtype=np.int64) * 2_000_000  # 500 Hz

@@ -28,7 +28,7 @@ def descriptor(setting: Setting) -> ParameterDescriptor:
                                  read_only=setting.read_only)
     if setting.name.startswith('model.'):
         result.dynamic_typing = True    # '8000' (an integer) in a params file is fine too
-    elif setting.range is not None and isinstance(setting.default, float):
+    if setting.range is not None and isinstance(setting.default, float):
         result.floating_point_range = [FloatingPointRange(
             from_value=float(setting.range[0]), to_value=float(setting.range[1]), step=0.0)]
     elif setting.range is not None and isinstance(setting.default, int):
