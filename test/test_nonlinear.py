@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from npts_ros.physics.model import damping_matrix, mass_matrix, state_space, stiffness_matrix
-from npts_ros.physics.nonlinear import (FloorMotion, accelerations, neonate_vertical_acc,
+from npts_ros.physics.nonlinear import (AnalyticFloorMotion, accelerations, neonate_vertical_acc,
                                 simulate_nonlinear)
 from npts_ros.physics.stepper import ModelStepper
 
@@ -14,7 +14,7 @@ def _floor(scale):
     z0, wz = 1e-3 * scale, 2 * np.pi * 8.0
     th0, wt = 1e-3 * scale, 2 * np.pi * 3.0
     x0, wx = 0.5 * scale, 2 * np.pi * 1.5
-    return FloorMotion(
+    return AnalyticFloorMotion(
         z=lambda t: z0 * np.sin(wz * t), z_rate=lambda t: z0 * wz * np.cos(wz * t),
         z_acc=lambda t: -z0 * wz**2 * np.sin(wz * t),
         theta=lambda t: th0 * np.sin(wt * t), theta_rate=lambda t: th0 * wt * np.cos(wt * t),
@@ -38,7 +38,7 @@ def _relative_difference(params, scale, fs=4000.0, duration=2.0):
 def test_linearisation_at_rest_is_the_linear_model(paper_params):
     # Jacobian of the nonlinear accelerations at q = q' = 0, floor at rest, no gravity:
     # must be -M^-1 K and -M^-1 C of Eq. 31's left-hand side.
-    still = FloorMotion(*(lambda t: 0.0,) * 6)
+    still = AnalyticFloorMotion(*(lambda t: 0.0,) * 6)
     eps = 1e-7
     jac = np.zeros((3, 6))
     for j in range(6):
@@ -77,7 +77,7 @@ def test_gravity_only_sets_a_static_deflection(paper_params):
     g = 9.80665
     p = paper_params
     static = np.linalg.solve(stiffness_matrix(p), [(p.M + p.m) * g, -p.m * g * p.f, p.m * g])
-    still = FloorMotion(*(lambda t: 0.0,) * 6)
+    still = AnalyticFloorMotion(*(lambda t: 0.0,) * 6)
     residual = accelerations(p, 0.0, static, np.zeros(3), still, gravity_m_s2=g)
     assert np.abs(residual).max() < 1e-9
     t = np.linspace(0, 0.5, 51)

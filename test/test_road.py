@@ -4,13 +4,13 @@ import numpy as np
 import pytest
 from scipy import linalg, signal
 
-from npts_ros.sim import road
 from npts_ros.errors import InputError, ParameterError
+from npts_ros.sim import halfcar, road
 
 # ISO 8608:2016 class geometric means of Gd(n0), typed here from the standard (m^3).
 ISO_CLASSES_M3 = {'A': 16e-6, 'B': 64e-6, 'C': 256e-6, 'D': 1024e-6, 'E': 4096e-6,
                   'F': 16384e-6, 'G': 65536e-6, 'H': 262144e-6}
-VAN = road.AMBULANCE_VAN
+VAN = halfcar.AMBULANCE_VAN
 
 
 def iso_gd(n, road_class):
@@ -64,7 +64,7 @@ def test_profile_interpolation_is_exact_on_grid_and_bounded():
 
 def test_tyre_input_psd_in_time_is_gd_of_f_over_v_over_v():
     fs, speed_kmh = 200.0, 70.0
-    motion = road.synthesize_floor_motion(duration_s=200.0, fs=fs, road_class='C',
+    motion = halfcar.synthesize_floor_motion(duration_s=200.0, fs=fs, road_class='C',
                                           speed_kmh=speed_kmh, seed=5)
     v = speed_kmh / 3.6
     f, psd = signal.welch(motion.road_front_m, fs=fs, nperseg=4096)
@@ -78,7 +78,7 @@ def test_tyre_input_psd_in_time_is_gd_of_f_over_v_over_v():
 def test_rear_tyre_sees_front_profile_delayed_by_wheelbase_over_speed():
     fs, delay_samples = 200.0, 40
     v = VAN.wheelbase_m * fs / delay_samples  # the delay L / v is 40 samples exactly
-    motion = road.synthesize_floor_motion(duration_s=10.0, fs=fs, speed_kmh=3.6 * v,
+    motion = halfcar.synthesize_floor_motion(duration_s=10.0, fs=fs, speed_kmh=3.6 * v,
                                           seed=2)
     np.testing.assert_allclose(motion.road_rear_m[delay_samples:],
                                motion.road_front_m[:-delay_samples], atol=1e-9)
@@ -87,7 +87,7 @@ def test_rear_tyre_sees_front_profile_delayed_by_wheelbase_over_speed():
 
 def test_road_band_is_capped_below_nyquist():
     fs = 50.0
-    motion = road.synthesize_floor_motion(duration_s=60.0, fs=fs, speed_kmh=70.0, seed=1)
+    motion = halfcar.synthesize_floor_motion(duration_s=60.0, fs=fs, speed_kmh=70.0, seed=1)
     f, psd = signal.welch(motion.road_front_m, fs=fs, nperseg=1024)
     # No road content above 0.4 fs (= 20 Hz): spline leakage only, > 5 decades down.
     assert psd[f > 0.45 * fs].max() < 1e-5 * psd[(f > 1.0) & (f < 15.0)].min()
@@ -128,7 +128,7 @@ def test_half_car_matrices_match_the_energy_formulation():
     np.testing.assert_allclose(VAN.input_matrix()[:, :2], -full[:4, 4:], rtol=1e-6,
                                atol=1e-3)
     # Dampers: same deflection geometry as the springs, dissipation instead of energy.
-    dampers = road.HalfCar(front_spring_n_per_m=VAN.front_damper_ns_per_m,
+    dampers = halfcar.HalfCar(front_spring_n_per_m=VAN.front_damper_ns_per_m,
                            rear_spring_n_per_m=VAN.rear_damper_ns_per_m,
                            front_tyre_n_per_m=1.0, rear_tyre_n_per_m=1.0)
     dissipation = hessian(lambda v: half_car_energy(v, [0.0, 0.0], dampers), np.zeros(4))
@@ -167,7 +167,7 @@ def transfer(system, output, input_index, frequency_hz):
 
 def test_floor_follows_the_road_at_low_frequency():
     system = VAN.state_space(stretcher_x_m=-1.0)
-    outputs = road.HALF_CAR_OUTPUTS
+    outputs = halfcar.HALF_CAR_OUTPUTS
     f = 0.02  # Hz, far below the 1.5 Hz body modes
     heave = sum(transfer(system, outputs.index('floor_z_m'), k, f) for k in (0, 1))
     assert heave == pytest.approx(1.0, abs=1e-3)
@@ -183,7 +183,7 @@ def test_floor_rates_and_accelerations_are_derivatives_of_its_motion(frequency_h
     # Output rows checked against each other: for any input, acc = (j w)^2 displacement
     # and rate = j w angle; the floor surge from a road input is -0.3 m * theta''.
     system = VAN.state_space(stretcher_x_m=-1.0, floor_below_cg_m=0.3)
-    out = road.HALF_CAR_OUTPUTS
+    out = halfcar.HALF_CAR_OUTPUTS
     jw = 2j * np.pi * frequency_hz
     for k in (0, 1):  # front and rear road input
         z = transfer(system, out.index('floor_z_m'), k, frequency_hz)
@@ -201,7 +201,7 @@ def test_static_front_lift_tilts_the_body_nose_up():
     # rear axle, nose up, i.e. pitch = -0.01 / L (REP 103, nose down positive).
     system = VAN.state_space(stretcher_x_m=-1.0)
     dc_gain = system.D - system.C @ linalg.solve(system.A, system.B)
-    out = road.HALF_CAR_OUTPUTS
+    out = halfcar.HALF_CAR_OUTPUTS
     lift = 0.01
     assert dc_gain[out.index('floor_pitch_rad'), 0] * lift == pytest.approx(
         -lift / VAN.wheelbase_m, rel=1e-9)
@@ -222,7 +222,7 @@ def test_front_bump_first_gives_negative_pitch_rate_first():
         return np.where((x >= 0) & (x <= 0.5), 0.01 * (1 - np.cos(2 * np.pi * x / 0.5)), 0.0)
 
     front, rear = bump(t), bump(t - VAN.wheelbase_m / v)
-    motion = road.simulate_floor_motion(t, front, rear)
+    motion = halfcar.simulate_floor_motion(t, front, rear)
     rate = motion.floor_pitch_rate
     first = np.flatnonzero(np.abs(rate) > 0.01 * np.abs(rate).max())[0]
     assert rate[first] < 0.0
@@ -238,7 +238,7 @@ def test_braking_pitches_the_nose_down_by_the_static_amount():
     t = np.arange(int(12.0 * fs)) / fs
     accel = np.where(t > 1.0, -2.0, 0.0) * np.clip(t - 1.0, 0.0, 1.0)  # ramp to -2 m/s^2
     zeros = np.zeros_like(t)
-    motion = road.simulate_floor_motion(t, zeros, zeros, longitudinal_acc_mps2=accel)
+    motion = halfcar.simulate_floor_motion(t, zeros, zeros, longitudinal_acc_mps2=accel)
     # Second formulation: body on the two axles' series springs k_s kt / (k_s + kt), moment
     # balance about the CoM with the inertial moment m h (-a_x) about +y.
     k_front = 165e3 * 700e3 / (165e3 + 700e3)
@@ -260,7 +260,7 @@ def test_braking_pitches_the_nose_down_by_the_static_amount():
 
 def test_floor_psd_shows_body_and_wheel_hop_peaks():
     fs = 200.0
-    motion = road.synthesize_floor_motion(duration_s=200.0, fs=fs, road_class='C',
+    motion = halfcar.synthesize_floor_motion(duration_s=200.0, fs=fs, road_class='C',
                                           speed_kmh=70.0, seed=11)
     f, psd = signal.welch(motion.floor_z_acc, fs=fs, nperseg=1000)  # paper's Welch
 
@@ -281,17 +281,17 @@ def test_floor_psd_shows_body_and_wheel_hop_peaks():
 def test_floor_response_scales_with_the_square_root_of_the_class():
     # Same seed, same phases: class C is class B times sqrt(4) (linear system).
     kwargs = dict(duration_s=20.0, fs=200.0, speed_kmh=60.0, seed=4)
-    b = road.synthesize_floor_motion(road_class='B', **kwargs)
-    c = road.synthesize_floor_motion(road_class='C', **kwargs)
+    b = halfcar.synthesize_floor_motion(road_class='B', **kwargs)
+    c = halfcar.synthesize_floor_motion(road_class='C', **kwargs)
     np.testing.assert_allclose(c.floor_z_acc, 2.0 * b.floor_z_acc, rtol=1e-9, atol=1e-12)
 
 
 def test_synthesis_is_deterministic_for_a_seed():
     kwargs = dict(duration_s=5.0, fs=200.0, road_class='C', speed_kmh=70.0,
                   surge_rms_mps2=0.3)
-    first = road.synthesize_floor_motion(seed=7, **kwargs)
-    again = road.synthesize_floor_motion(seed=7, **kwargs)
-    other = road.synthesize_floor_motion(seed=8, **kwargs)
+    first = halfcar.synthesize_floor_motion(seed=7, **kwargs)
+    again = halfcar.synthesize_floor_motion(seed=7, **kwargs)
+    other = halfcar.synthesize_floor_motion(seed=8, **kwargs)
     for name in ('floor_z_acc', 'floor_pitch_rate', 'floor_x_acc', 'speed_mps'):
         np.testing.assert_array_equal(getattr(first, name), getattr(again, name))
         assert not np.allclose(getattr(first, name), getattr(other, name))
@@ -328,8 +328,8 @@ def test_reversing_and_bad_inputs_are_rejected():
     with pytest.raises(ParameterError, match='duration_s'):
         road.SpeedEvent(start_s=0.0, duration_s=0.0, delta_speed_kmh=1.0)
     with pytest.raises(InputError, match='uniform sampling'):
-        road.simulate_floor_motion([0.0, 0.1, 0.3], [0, 0, 0], [0, 0, 0])
+        halfcar.simulate_floor_motion([0.0, 0.1, 0.3], [0, 0, 0], [0, 0, 0])
     with pytest.raises(InputError, match='road_rear_m'):
-        road.simulate_floor_motion([0.0, 0.1, 0.2], [0, 0, 0], [0, 0])
+        halfcar.simulate_floor_motion([0.0, 0.1, 0.2], [0, 0, 0], [0, 0])
     with pytest.raises(ParameterError, match='HalfCar.sprung_mass_kg'):
-        road.HalfCar(sprung_mass_kg=-1.0)
+        halfcar.HalfCar(sprung_mass_kg=-1.0)

@@ -47,7 +47,7 @@ from npts_ros.physics.params import NptsParameters
 
 
 @dataclasses.dataclass(frozen=True)
-class FloorMotion:
+class AnalyticFloorMotion:
     """
     Analytic floor motion in SAE axes (z down, pitch nose-up positive).
 
@@ -80,7 +80,7 @@ def neonate_vertical_acc(result: NonlinearResult, p: NptsParameters) -> NDArray[
 
 
 def accelerations(p: NptsParameters, t: float, q: NDArray[np.float64],
-                  q_rate: NDArray[np.float64], floor: FloorMotion, *,
+                  q_rate: NDArray[np.float64], floor: AnalyticFloorMotion, *,
                   gravity_m_s2: float = 0.0) -> NDArray[np.float64]:
     """Generalised accelerations ``q''`` (SAE) of the nonlinear Eq. 31 at one instant."""
     q1, q2, q3 = q
@@ -115,7 +115,7 @@ def accelerations(p: NptsParameters, t: float, q: NDArray[np.float64],
     return np.linalg.solve(mass, rhs)
 
 
-def simulate_nonlinear(p: NptsParameters, floor: FloorMotion, t_eval: NDArray[np.float64], *,
+def simulate_nonlinear(p: NptsParameters, floor: AnalyticFloorMotion, t_eval: NDArray[np.float64], *,
                        q0: NDArray[np.float64] | None = None,
                        q_rate0: NDArray[np.float64] | None = None,
                        gravity_m_s2: float = 0.0, rtol: float = 1e-10,

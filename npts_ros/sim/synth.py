@@ -31,9 +31,10 @@ from npts_ros.msgs.topics import (
 )
 from npts_ros.physics.model import LinearSystem, state_space
 from npts_ros.physics.params import NptsParameters
-from npts_ros.sim.road import FloorMotion, SpeedEvent, synthesize_floor_motion
-from npts_ros.sim.sensor import simulate_imu
 from npts_ros.physics.stepper import ModelStepper
+from npts_ros.sim.halfcar import FloorMotion, synthesize_floor_motion
+from npts_ros.sim.road import SpeedEvent
+from npts_ros.sim.sensor import simulate_imu
 
 _PITCH_RATE_STATE = 4      # q2' in npts_ros.physics.model.STATE_NAMES
 _REL_PITCH_STATE = 1       # w2 = q2 - theta

@@ -1,17 +1,9 @@
 """
-One configuration for the node and the offline tools: the params YAML <-> settings, ROS-free.
+The schema of every setting: name, default, unit and meaning, range or choices.
 
-The node's ROS 2 params file (``config/npts_pitch.yaml``: ``estimator: ros__parameters:
-{model, input, mounting, output, psd, metrics, diagnostics}``) is the single source of every
-setting. :data:`SETTINGS` is its schema (name, default, unit and meaning, range or choices,
-whether it may change at run time); the node declares exactly these ROS parameters, and
-:func:`load_settings` reads the same file for ``replay``, ``fit`` and ``synth``, so one file
-gives the same numbers live and offline. :class:`Settings` is the validated whole, built once
-by :meth:`Settings.from_values` from ``{name: value}`` (defaults filled in); a setting that
-is invalid, alone or together with the others (a window scipy does not know, PSD buffers
-beyond the memory bound, ``noverlap >= nperseg``), is refused there with one line naming it.
-Command-line flags override the file through ``overrides``; :meth:`Settings.values` lists
-what was used (metrics.json records it).
+:data:`SETTINGS` is what the node declares as ROS parameters and what a params file may
+hold; :class:`Setting` checks one value; :class:`DiagnosticThresholds` are the levels of
+the node's /diagnostics.
 """
 
 from __future__ import annotations
@@ -19,20 +11,20 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping
-from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-import scipy.signal
-import yaml
 
 from npts_ros.errors import ParameterError
-from npts_ros.estimator import PSD_CHANNELS, EstimatorConfig
-from npts_ros.imu.guards import (MAX_ANGULAR_VELOCITY_RAD_S, MAX_FRAME_ID_LENGTH,
-                                 MAX_SPECIFIC_FORCE_M_S2)
-from npts_ros.imu.mounting import mounting_rotation
-from npts_ros.physics.params import PARAMETER_INFO, PAPER_PARAMETERS, NptsParameters
-from npts_ros.physics.params import parameters_from_mapping
+from npts_ros.estimator import EstimatorConfig
+from npts_ros.imu.guards import (
+    MAX_ANGULAR_VELOCITY_RAD_S,
+    MAX_SPECIFIC_FORCE_M_S2,
+)
+from npts_ros.physics.params import (
+    PAPER_PARAMETERS,
+    PARAMETER_INFO,
+)
 from npts_ros.vibration.guidance import VDV_CAUTION_ZONE
 
 #: Name of the node and of its section in the params file.
@@ -44,11 +36,10 @@ TIME_SOURCES: tuple[str, ...] = ('header', 'receive', 'auto')
 #: Largest rolling-PSD buffer the settings may ask for, bytes (segments x nperseg x channels).
 MAX_PSD_BUFFER_BYTES = 512 * 1024 * 1024
 #: Keys a params file may hold that are not settings of ours (rclpy's own).
-_ROS_KEYS = ('use_sim_time', 'qos_overrides.', 'start_type_description_service')
+ROS_KEYS = ('use_sim_time', 'qos_overrides.', 'start_type_description_service')
 
 TimeSource = Literal['header', 'receive', 'auto']
 Value = bool | int | float | str
-
 
 @dataclasses.dataclass(frozen=True)
 class Setting:
@@ -108,6 +99,7 @@ class Setting:
 
 
 # Plausibility ranges (SI) of the model parameters; NptsParameters checks the physics.
+
 _MODEL_RANGES: dict[str, tuple[float, float]] = {
     'K1': (0.0, 1e9), 'K2': (0.0, 1e9), 'k': (0.0, 1e9),
     'C1': (0.0, 1e7), 'C2': (0.0, 1e7), 'c': (0.0, 1e7),
@@ -115,6 +107,7 @@ _MODEL_RANGES: dict[str, tuple[float, float]] = {
     'h': (0.0, 10.0), 'r': (0.0, 10.0), 'd1': (0.0, 10.0), 'd2': (0.0, 10.0),
     'f': (-10.0, 10.0),
 }
+
 
 
 @dataclasses.dataclass(frozen=True)
@@ -159,6 +152,7 @@ class DiagnosticThresholds:
             if getattr(self, error) and getattr(self, warn) > getattr(self, error):
                 raise ParameterError(f'diagnostics.{warn} ({getattr(self, warn)}) must not '
                                      f'exceed diagnostics.{error} ({getattr(self, error)})')
+
 
 
 def _settings() -> tuple[Setting, ...]:
@@ -304,236 +298,3 @@ def _settings() -> tuple[Setting, ...]:
 #: Every setting, in the order of the params file (the node declares these parameters).
 SETTINGS: tuple[Setting, ...] = _settings()
 SETTINGS_BY_NAME: Mapping[str, Setting] = {s.name: s for s in SETTINGS}
-
-
-@dataclasses.dataclass(frozen=True)
-class Settings:
-    """
-    Everything the node and the offline tools run with, validated as a whole.
-
-    :param params: model parameters.
-    :param estimator: the estimation pipeline's settings.
-    :param thresholds: diagnostics levels (live).
-    :param expected_frame_id: frame_id the IMU should report ('' checks nothing).
-    :param batch_period_s: live intake batching, s.
-    :param max_batch: live intake block size, messages.
-    :param frame_id: output frame_id.
-    :param psd_rate_hz: live PSD publishing rate, Hz.
-    :param diagnostics_period_s: live /diagnostics period, s.
-    :param used: every setting's value as validated (``{name: value}``, all names).
-    :param source: where the values came from (a file, a node name), for messages.
-    :param unknown: keys of the source that are not settings (ignored, as ROS does).
-    """
-
-    params: NptsParameters
-    estimator: EstimatorConfig
-    thresholds: DiagnosticThresholds
-    expected_frame_id: str
-    batch_period_s: float
-    max_batch: int
-    frame_id: str
-    psd_rate_hz: float
-    diagnostics_period_s: float
-    used: Mapping[str, Value] = dataclasses.field(default_factory=dict)
-    source: str = NODE_NAME
-    unknown: tuple[str, ...] = ()
-
-    @property
-    def stamp_source(self) -> TimeSource:
-        """The sample-time source (``input.stamp_source``)."""
-        return self.estimator.time_source
-
-    @classmethod
-    def from_values(cls, values: Mapping[str, Any] | None = None, *,
-                    source: str = NODE_NAME) -> Settings:
-        """
-        Build from ``{setting name: value}``; names not given take their defaults.
-
-        :raises ParameterError: a value out of range, of the wrong kind, or inconsistent with
-            the others (one line naming it).
-        """
-        given = dict(values or {})
-        unknown = tuple(sorted(k for k in given if k not in SETTINGS_BY_NAME
-                               and not k.startswith(_ROS_KEYS)))
-        for key in unknown:
-            if key.startswith('model.'):     # a typo in a physical parameter is refused
-                raise ParameterError(
-                    f'{source}: unknown model parameter {key!r} (value {given[key]!r}); '
-                    f'known: {", ".join(PARAMETER_INFO)}')
-        v = {s.name: (s.check(given[s.name], source=source) if s.name in given
-                      else s.default) for s in SETTINGS}
-        model = {k: val for k, val in v.items() if k.startswith('model.')}
-        params = parameters_from_mapping(model, source=source)
-        nperseg, noverlap = int(v['psd.nperseg']), int(v['psd.noverlap'])
-        if noverlap >= nperseg:
-            raise ParameterError(f'{source}: psd.noverlap must be < psd.nperseg ({nperseg}), '
-                                 f'got {noverlap}')
-        buffer = int(v['psd.segments']) * nperseg * len(PSD_CHANNELS) * 8
-        if buffer > MAX_PSD_BUFFER_BYTES:
-            raise ParameterError(
-                f'{source}: psd.segments x psd.nperseg = {int(v["psd.segments"])} x {nperseg} '
-                f'needs {buffer / 2**20:.0f} MiB of PSD buffers, more than the '
-                f'{MAX_PSD_BUFFER_BYTES / 2**20:.0f} MiB limit')
-        window = str(v['psd.window'])
-        try:
-            scipy.signal.get_window(window, nperseg)
-        except (ValueError, TypeError) as err:
-            raise ParameterError(f'{source}: psd.window {window!r} is not a scipy.signal '
-                                 f'window ({str(err).splitlines()[0]})') from None
-        full_scale = float(v['input.full_scale_m_s2'])
-        detrend = str(v['psd.detrend'])
-        try:
-            estimator = EstimatorConfig(
-                mounting=tuple(map(tuple, mounting_rotation(
-                    v['mounting.roll_rad'], v['mounting.pitch_rad'],
-                    v['mounting.yaw_rad']).tolist())),
-                mounting_mode=v['mounting.mode'],
-                mounting_auto_s=float(v['mounting.auto_duration_s']),
-                imu_position_m=(float(v['mounting.x_m']), float(v['mounting.y_m']),
-                                float(v['mounting.z_m'])),
-                tilt_warn_deg=float(v['mounting.tilt_warn_deg']),
-                time_source=v['input.stamp_source'],
-                gravity_cutoff_hz=float(v['input.gravity_cutoff_hz']),
-                hold=v['input.hold'], gap_factor=float(v['input.gap_factor']),
-                period_tolerance=float(v['input.period_tolerance']),
-                warmup_samples=int(v['input.warmup_samples']),
-                psd_nperseg=nperseg, psd_noverlap=None if noverlap < 0 else noverlap,
-                psd_segments=int(v['psd.segments']), psd_window=window,
-                psd_detrend=False if detrend == 'none' else detrend,
-                wbv_tau_s=float(v['metrics.tau_s']),
-                exposure_s=float(v['metrics.exposure_s']),
-                full_scale_m_s2=full_scale if full_scale > 0 else None,
-                max_specific_force_m_s2=float(v['input.max_specific_force_m_s2']),
-                max_angular_velocity_rad_s=float(v['input.max_angular_velocity_rad_s']))
-            thresholds = DiagnosticThresholds(**{
-                f.name: float(v[f'diagnostics.{f.name}'])
-                for f in dataclasses.fields(DiagnosticThresholds)})
-        except ParameterError as err:
-            raise ParameterError(f'{source}: {err}') from None
-        frame_id = str(v['output.frame_id'])
-        for name in ('output.frame_id', 'input.expected_frame_id'):
-            if len(str(v[name])) > MAX_FRAME_ID_LENGTH:
-                raise ParameterError(f'{source}: {name} is {len(str(v[name]))} characters, '
-                                     f'longer than {MAX_FRAME_ID_LENGTH}')
-        return cls(params=params, estimator=estimator, thresholds=thresholds,
-                   expected_frame_id=str(v['input.expected_frame_id']),
-                   batch_period_s=float(v['input.batch_period_s']),
-                   max_batch=int(v['input.max_batch']), frame_id=frame_id,
-                   psd_rate_hz=float(v['psd.rate_hz']),
-                   diagnostics_period_s=float(v['diagnostics.period_s']),
-                   used=v, source=source, unknown=unknown)
-
-    def values(self) -> dict[str, Value]:
-        """Every setting in use as ``{name: value}`` (the params file's vocabulary)."""
-        return dict(self.used)
-
-    def replace(self, overrides: Mapping[str, Any], *, source: str | None = None) -> Settings:
-        """These settings with some changed (``{name: value}``), validated as a whole."""
-        values: dict[str, Any] = dict(self.values())
-        values.update(overrides)
-        return Settings.from_values(values, source=source or self.source)
-
-
-def read_ros_parameters(path: str | Path, *, node_name: str = NODE_NAME) -> dict[str, Any]:
-    """
-    Read the ``ros__parameters`` of ``node_name`` (and of ``/**``) from a ROS 2 params file.
-
-    Nested mappings are flattened to dotted names, as ``--params-file`` does
-    (``model: {K1: 1.0}`` becomes ``model.K1``).
-
-    :raises ParameterError: missing, unreadable, binary or non-YAML file, or no section for
-        the node (one line naming the file).
-    """
-    path = Path(path)
-    document = read_params_document(path)
-    flat: dict[str, Any] = {}
-    found = False
-    for key in ('/**', node_name, '/' + node_name):
-        section = document.get(key)
-        if isinstance(section, dict) and isinstance(section.get('ros__parameters'), dict):
-            found = True
-            flat.update(_flatten(section['ros__parameters']))
-    if not found:
-        raise ParameterError(f'{path}: no "{node_name}: ros__parameters:" section (has: '
-                             f'{", ".join(map(str, document)) or "nothing"})')
-    return flat
-
-
-def read_params_document(path: str | Path) -> dict[str, Any]:
-    """
-    The YAML mapping of a params file (node names -> sections).
-
-    :raises ParameterError: missing, unreadable, binary or non-YAML file, or not a mapping
-        (one line naming the file).
-    """
-    path = Path(path)
-    try:
-        text = path.read_bytes().decode('utf-8')
-    except IsADirectoryError:
-        raise ParameterError(f'{path}: is a directory, not a params file') from None
-    except OSError as err:
-        raise ParameterError(f'{path}: cannot read params file: {err.strerror}') from None
-    except UnicodeDecodeError:
-        raise ParameterError(f'{path}: not a params file (not UTF-8 text)') from None
-    try:
-        document = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise ParameterError(f'{path}: not valid YAML: {str(err).splitlines()[0]}') from None
-    if not isinstance(document, dict):
-        raise ParameterError(f'{path}: expected a mapping of node names, got '
-                             f'{type(document).__name__}')
-    return document
-
-
-def load_settings(path: str | Path | None = None, *, overrides: Mapping[str, Any] | None = None,
-                  node_name: str = NODE_NAME) -> Settings:
-    """
-    The settings of a params file (None: the defaults), with ``overrides`` applied on top.
-
-    :param path: a ROS 2 params file, the node's (``config/npts_pitch.yaml`` layout).
-    :param overrides: ``{setting name: value}`` from the command line; they win.
-    :raises ParameterError: as :func:`read_ros_parameters` and :meth:`Settings.from_values`.
-    """
-    values = {} if path is None else read_ros_parameters(path, node_name=node_name)
-    values.update(overrides or {})
-    return Settings.from_values(values, source=NODE_NAME if path is None else str(path))
-
-
-def load_parameters(path: str | Path, *, node_name: str = NODE_NAME) -> NptsParameters:
-    """The model parameters (``model.*``) of a params file; the other settings are checked."""
-    return load_settings(path, node_name=node_name).params
-
-
-def dump_parameters(params: NptsParameters, path: str | Path, *, node_name: str = NODE_NAME,
-                    header: str = '') -> None:
-    """Write ``params`` as a ROS 2 params file that :func:`load_settings` reads back."""
-    lines = [f'# {line}' for line in header.splitlines()]
-    lines += [f'{node_name}:', '  ros__parameters:', '    model:']
-    for name, value in params.as_dict().items():
-        unit, meaning = PARAMETER_INFO[name]
-        lines.append(f'      {name}: {value!r}  # {unit}, {meaning}')
-    Path(path).write_text('\n'.join(lines) + '\n')
-
-
-def settings_table() -> str:
-    """The settings as a Markdown table (name, type, default, range, meaning)."""
-    lines = ['| parameter | type | default | range / choices | description |',
-             '|---|---|---|---|---|']
-    for spec in SETTINGS:
-        limits = (' / '.join(spec.choices) if spec.choices
-                  else f'[{spec.range[0]:g}, {spec.range[1]:g}]' if spec.range else '')
-        access = '' if spec.read_only else ' (settable at run time)'
-        lines.append(f'| `{spec.name}` | {spec.type_name} | `{spec.default!r}` | {limits} | '
-                     f'{spec.description}{access} |')
-    return '\n'.join(lines)
-
-
-def _flatten(mapping: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
-    flat: dict[str, Any] = {}
-    for key, value in mapping.items():
-        name = f'{prefix}{key}'
-        if isinstance(value, Mapping):
-            flat.update(_flatten(value, name + '.'))
-        else:
-            flat[name] = value
-    return flat

@@ -1,0 +1,125 @@
+"""
+The params file: read it (ROS 2 layout, flattened to dotted names), load settings from it,
+write fitted parameters back.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from npts_ros.config.schema import NODE_NAME, SETTINGS
+from npts_ros.config.settings import Settings
+from npts_ros.errors import ParameterError
+from npts_ros.physics.params import (
+    PARAMETER_INFO,
+    NptsParameters,
+)
+
+
+def read_ros_parameters(path: str | Path, *, node_name: str = NODE_NAME) -> dict[str, Any]:
+    """
+    Read the ``ros__parameters`` of ``node_name`` (and of ``/**``) from a ROS 2 params file.
+
+    Nested mappings are flattened to dotted names, as ``--params-file`` does
+    (``model: {K1: 1.0}`` becomes ``model.K1``).
+
+    :raises ParameterError: missing, unreadable, binary or non-YAML file, or no section for
+        the node (one line naming the file).
+    """
+    path = Path(path)
+    document = read_params_document(path)
+    flat: dict[str, Any] = {}
+    found = False
+    for key in ('/**', node_name, '/' + node_name):
+        section = document.get(key)
+        if isinstance(section, dict) and isinstance(section.get('ros__parameters'), dict):
+            found = True
+            flat.update(_flatten(section['ros__parameters']))
+    if not found:
+        raise ParameterError(f'{path}: no "{node_name}: ros__parameters:" section (has: '
+                             f'{", ".join(map(str, document)) or "nothing"})')
+    return flat
+
+
+def read_params_document(path: str | Path) -> dict[str, Any]:
+    """
+    The YAML mapping of a params file (node names -> sections).
+
+    :raises ParameterError: missing, unreadable, binary or non-YAML file, or not a mapping
+        (one line naming the file).
+    """
+    path = Path(path)
+    try:
+        text = path.read_bytes().decode('utf-8')
+    except IsADirectoryError:
+        raise ParameterError(f'{path}: is a directory, not a params file') from None
+    except OSError as err:
+        raise ParameterError(f'{path}: cannot read params file: {err.strerror}') from None
+    except UnicodeDecodeError:
+        raise ParameterError(f'{path}: not a params file (not UTF-8 text)') from None
+    try:
+        document = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        raise ParameterError(f'{path}: not valid YAML: {str(err).splitlines()[0]}') from None
+    if not isinstance(document, dict):
+        raise ParameterError(f'{path}: expected a mapping of node names, got '
+                             f'{type(document).__name__}')
+    return document
+
+
+def load_settings(path: str | Path | None = None, *, overrides: Mapping[str, Any] | None = None,
+                  node_name: str = NODE_NAME) -> Settings:
+    """
+    The settings of a params file (None: the defaults), with ``overrides`` applied on top.
+
+    :param path: a ROS 2 params file, the node's (``config/npts_pitch.yaml`` layout).
+    :param overrides: ``{setting name: value}`` from the command line; they win.
+    :raises ParameterError: as :func:`read_ros_parameters` and :meth:`Settings.from_values`.
+    """
+    values = {} if path is None else read_ros_parameters(path, node_name=node_name)
+    values.update(overrides or {})
+    return Settings.from_values(values, source=NODE_NAME if path is None else str(path))
+
+
+def load_parameters(path: str | Path, *, node_name: str = NODE_NAME) -> NptsParameters:
+    """The model parameters (``model.*``) of a params file; the other settings are checked."""
+    return load_settings(path, node_name=node_name).params
+
+
+def dump_parameters(params: NptsParameters, path: str | Path, *, node_name: str = NODE_NAME,
+                    header: str = '') -> None:
+    """Write ``params`` as a ROS 2 params file that :func:`load_settings` reads back."""
+    lines = [f'# {line}' for line in header.splitlines()]
+    lines += [f'{node_name}:', '  ros__parameters:', '    model:']
+    for name, value in params.as_dict().items():
+        unit, meaning = PARAMETER_INFO[name]
+        lines.append(f'      {name}: {value!r}  # {unit}, {meaning}')
+    Path(path).write_text('\n'.join(lines) + '\n')
+
+
+def settings_table() -> str:
+    """The settings as a Markdown table (name, type, default, range, meaning)."""
+    lines = ['| parameter | type | default | range / choices | description |',
+             '|---|---|---|---|---|']
+    for spec in SETTINGS:
+        limits = (' / '.join(spec.choices) if spec.choices
+                  else f'[{spec.range[0]:g}, {spec.range[1]:g}]' if spec.range else '')
+        access = '' if spec.read_only else ' (settable at run time)'
+        lines.append(f'| `{spec.name}` | {spec.type_name} | `{spec.default!r}` | {limits} | '
+                     f'{spec.description}{access} |')
+    return '\n'.join(lines)
+
+
+def _flatten(mapping: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
+    flat: dict[str, Any] = {}
+    for key, value in mapping.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, Mapping):
+            flat.update(_flatten(value, name + '.'))
+        else:
+            flat[name] = value
+    return flat
