@@ -5,6 +5,8 @@ from __future__ import annotations
 import csv
 import json
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -151,3 +153,12 @@ def test_plot_psd_writes_a_png(tmp_path):
     path = plot_psd(tmp_path / 'p.png', [curve, PsdCurve(f, np.zeros_like(f), 'zeros')],
                     title='t', ylabel='PSD ((m/s$^2$)$^2$/Hz)', f_max_hz=50.0, note='n')
     assert path.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+def test_importing_the_report_does_not_load_matplotlib():
+    code = ('import sys\nimport npts_ros.report\nimport npts_ros.report.plots\n'
+            'print("matplotlib" in sys.modules)')
+    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                            timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == 'False'

@@ -1,0 +1,125 @@
+"""
+``predicted.csv``: the offline replay's per-sample predictions, written and read back.
+
+:class:`PredictedCsvWriter` streams the file chunk by chunk (:data:`CSV_COLUMNS`; the time
+column is written exactly from integer nanoseconds) and flushes every chunk, so a stopped run
+leaves a readable file; :func:`read_predicted_csv` reads it back.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from pathlib import Path
+from types import TracebackType
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from npts_ros.errors import InputError
+
+#: ``predicted.csv`` header, in this order.
+CSV_COLUMNS = ('time_s', 'floor_z_acc', 'floor_x_acc', 'floor_pitch_rate', 'npts_z_acc',
+               'npts_pitch_acc', 'neonate_z_acc')
+#: SI unit of each CSV column.
+CSV_UNITS = ('s', 'm/s^2', 'm/s^2', 'rad/s', 'm/s^2', 'rad/s^2', 'm/s^2')
+
+_NS_PER_S = 1_000_000_000
+# Columns of Predictions.floor, outputs -> CSV order (floor: z, pitch rate, x).
+_FLOOR_TO_CSV = (0, 2, 1)
+_VALUE_FORMAT = '%.10g'
+
+
+def prediction_table(floor: ArrayLike, outputs: ArrayLike) -> NDArray[np.float64]:
+    """
+    The six value columns of ``predicted.csv`` from the estimator's arrays.
+
+    :param floor: (n, 3) ``[floor_z_acc, floor_pitch_rate, floor_x_acc]`` (estimator order).
+    :param outputs: (n, 3) ``[npts_z_acc, npts_pitch_acc, neonate_z_acc]``.
+    :returns: (n, 6) in :data:`CSV_COLUMNS` order without ``time_s``.
+    """
+    floor = np.asarray(floor, dtype=float).reshape(-1, 3)
+    outputs = np.asarray(outputs, dtype=float).reshape(-1, 3)
+    if len(floor) != len(outputs):
+        raise InputError(f'floor has {len(floor)} rows, outputs {len(outputs)}')
+    return np.column_stack([floor[:, _FLOOR_TO_CSV], outputs])
+
+
+class PredictedCsvWriter:
+    """
+    Write ``predicted.csv`` incrementally: header once, then one row per prediction.
+
+    ``time_s`` is printed from the integer stamp as ``sec.nanosec`` (exact, 9 decimals);
+    values with 10 significant digits (relative rounding 5e-11, far below any IMU's noise).
+    Rows are flushed to disk with every :meth:`write`, so an interrupted run leaves a
+    readable file.
+
+    :param path: file to create (overwritten).
+    """
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        """Create the file and write the header row."""
+        self.path = Path(path)
+        self.rows = 0
+        self._file: io.TextIOWrapper | None = self.path.open('w', encoding='ascii')
+        self._file.write(','.join(CSV_COLUMNS) + '\n')
+        self._file.flush()
+
+    def __enter__(self) -> PredictedCsvWriter:
+        """Return self."""
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 traceback: TracebackType | None) -> None:
+        """Close the file however the block ends."""
+        self.close()
+
+    def write(self, stamp_ns: ArrayLike, floor: ArrayLike, outputs: ArrayLike) -> int:
+        """
+        Append rows; returns how many.
+
+        :param stamp_ns: (n,) sample times, integer ns (>= 0).
+        :param floor: (n, 3) estimator floor inputs (see :func:`prediction_table`).
+        :param outputs: (n, 3) estimator outputs.
+        """
+        if self._file is None:
+            raise InputError(f'{self.path} is closed')
+        stamps = np.asarray(stamp_ns, dtype=np.int64).reshape(-1)
+        values = prediction_table(floor, outputs)
+        if len(stamps) != len(values):
+            raise InputError(f'{len(stamps)} stamps for {len(values)} prediction rows')
+        if not len(stamps):
+            return 0
+        if np.any(stamps < 0):
+            raise InputError('predicted.csv needs stamps >= 0 ns')
+        sec, nsec = np.divmod(stamps, _NS_PER_S)
+        table = np.column_stack([sec.astype(float), nsec.astype(float), values])
+        fmt = '%d.%09d,' + ','.join([_VALUE_FORMAT] * values.shape[1])
+        np.savetxt(self._file, table, fmt=fmt)
+        self._file.flush()
+        self.rows += len(stamps)
+        return len(stamps)
+
+    def close(self) -> None:
+        """Close the file (idempotent)."""
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+
+def read_predicted_csv(path: str | os.PathLike[str]) -> dict[str, NDArray[np.float64]]:
+    """
+    Read ``predicted.csv`` back: column name -> (n,) float array (``time_s`` in s).
+
+    :raises InputError: the header is not :data:`CSV_COLUMNS`.
+    """
+    path = Path(path)
+    with path.open(encoding='ascii') as stream:
+        header = tuple(stream.readline().strip().split(','))
+        if header != CSV_COLUMNS:
+            raise InputError(f'{path}: header is {",".join(header)}, expected '
+                             f'{",".join(CSV_COLUMNS)}')
+        data = np.loadtxt(stream, delimiter=',', ndmin=2)
+    data = data.reshape(-1, len(CSV_COLUMNS))
+    return {name: data[:, i] for i, name in enumerate(CSV_COLUMNS)}
+
