@@ -34,9 +34,9 @@ from npts_ros.bag import BagReader  # noqa: E402
 from npts_ros.bag.reader import TopicSummary  # noqa: E402
 from npts_ros.bag.writer import SENSOR_DATA_QOS, BagWriter, imu_cdr  # noqa: E402
 from npts_ros.imu import STANDARD_GRAVITY_MPS2  # noqa: E402
+from npts_ros.offline import replay_offline  # noqa: E402
 from npts_ros.report import read_predicted_csv  # noqa: E402
 from npts_ros.tools.live import qos_for  # noqa: E402
-from npts_ros.tools.replay import replay_offline  # noqa: E402
 
 pytestmark = pytest.mark.ros
 

@@ -30,7 +30,8 @@ from npts_ros.vibration import EXPOSURE_INDEX_NOTE, wbv_metrics
 from npts_ros.physics.model import STATE_NAMES, state_space
 from npts_ros.physics.params import PAPER_PARAMETERS
 from npts_ros.report import CSV_COLUMNS, read_predicted_csv
-from npts_ros.tools.replay import parse_mounting, replay_offline
+from npts_ros.offline import replay_offline
+from npts_ros.tools.replay import parse_mounting
 
 EXTERNAL = Path(__file__).resolve().parents[2] / 'shared' / 'external-bags'
 T0_NS = 1_700_000_000_000_000_000
@@ -156,7 +157,7 @@ def test_csv_equals_the_estimator_on_the_same_samples(replayed, road_bag):
 def test_metrics_contract_units_and_values(replayed, road_data):
     out, result = replayed
     metrics = json.loads((out / 'metrics.json').read_text())
-    assert metrics == json.loads(json.dumps(result.metrics))
+    assert metrics == result.metrics.to_json()
     for key in ('sample_rate_hz', 'samples', 'skipped_samples', 'duration_s', 'parameters',
                 'floor', 'npts', 'neonate', 'health', 'events', 'mounting', 'warnings',
                 'units', 'exposure_indices', 'comparison'):
@@ -220,7 +221,7 @@ def test_output_bag_is_readable_by_bagreader_and_the_mcap_library(replayed, road
 
 def test_measured_topics_agree_with_the_predictions_and_are_plotted(replayed):
     out, result = replayed
-    comparison = result.metrics['comparison']
+    comparison = result.metrics.to_json()['comparison']
     # measured = scipy lsim of the model + 0.1 mm/s^2 noise: the curves must coincide
     assert comparison['npts_z_acc']['psd_rmse_db'] < 0.1
     assert comparison['neonate_z_acc']['psd_rmse_db'] < 0.1
@@ -229,8 +230,8 @@ def test_measured_topics_agree_with_the_predictions_and_are_plotted(replayed):
     # (2 pi f)^2 S_rate weights the leakage of the 1.5 Hz pitch tone by each bin's own
     # frequency: up to 5 dB off one bin away, 0.8 dB r.m.s. over the band
     assert comparison['npts_pitch_acc']['psd_rmse_db'] < 1.0
-    measured = result.metrics['measured']
-    assert measured['neonate']['a_w'] == pytest.approx(result.metrics['neonate']['a_w'], rel=0.02)
+    measured = result.metrics.to_json()['measured']
+    assert measured['neonate']['a_w'] == pytest.approx(result.metrics.neonate.iso.a_w, rel=0.02)
     for name in ('psd_npts_vertical.png', 'psd_npts_pitch.png', 'psd_neonate_vertical.png'):
         assert (out / name).read_bytes()[:4] == b'\x89PNG'
 
@@ -242,7 +243,7 @@ def test_chunking_does_not_change_the_predictions(tmp_path, replayed, road_bag):
     b = read_predicted_csv(tmp_path / 'r' / 'predicted.csv')
     for name in CSV_COLUMNS[1:]:
         np.testing.assert_allclose(b[name], a[name], rtol=1e-9, atol=1e-12, err_msg=name)
-    assert result.metrics['neonate']['a_w'] == pytest.approx(
+    assert result.metrics.to_json()['neonate']['a_w'] == pytest.approx(
         json.loads((out / 'metrics.json').read_text())['neonate']['a_w'], rel=1e-9)
 
 
@@ -290,14 +291,15 @@ def test_sqlite3_and_mcap_ros2_bags_give_the_same_predictions(tmp_path, road_dat
         writer.finish()
     a = replay_offline(sqlite, tmp_path / 'a', plots=False)
     b = replay_offline(other, tmp_path / 'b', plots=False)
-    assert a.metrics['input']['storage'] == 'sqlite3' and b.metrics['input']['storage'] == 'mcap'
+    assert a.metrics.input.storage == 'sqlite3' and b.metrics.input.storage == 'mcap'
     ca, cb = read_predicted_csv(tmp_path / 'a' / 'predicted.csv'), read_predicted_csv(
         tmp_path / 'b' / 'predicted.csv')
     assert len(ca['time_s']) == 2400
     for name in CSV_COLUMNS:
         np.testing.assert_array_equal(ca[name], cb[name])
     # 2400 samples < 4 x 1000: the documented Welch fallback, said in metrics.json
-    assert a.metrics['psd']['nperseg'] == 600 and 'samples // 4' in a.metrics['psd']['note']
+    psd = a.metrics.to_json()['psd']
+    assert psd['nperseg'] == 600 and 'samples // 4' in psd['note']
 
 
 def test_zero_header_stamps_fall_back_to_bag_times(tmp_path, road_data):
@@ -305,8 +307,8 @@ def test_zero_header_stamps_fall_back_to_bag_times(tmp_path, road_data):
     bag = write_road_bag(tmp_path / 'zero', data, measured=False,
                          header_stamps=np.zeros(2000, np.int64))
     result = replay_offline(bag, tmp_path / 'o', plots=False)
-    assert result.metrics['time_source']['used'] == 'bag'
-    assert any('all zero' in w for w in result.metrics['warnings'])
+    assert result.metrics.to_json()['time_source']['used'] == 'bag'
+    assert any('all zero' in w for w in result.metrics.warnings)
     np.testing.assert_array_equal(csv_stamps_ns(tmp_path / 'o' / 'predicted.csv'),
                                   data['stamps'])
     with BagReader(tmp_path / 'o' / 'bag') as out:     # written stamps: the times used
@@ -324,18 +326,18 @@ def test_mounting_given_and_found_from_gravity(tmp_path, road_data):
     plain = replay_offline(level, tmp_path / 'plain', plots=False)
     given = replay_offline(tilted, tmp_path / 'given', mounting=parse_mounting('90deg,0,0'),
                            plots=False)
-    assert math.degrees(given.metrics['mounting']['roll_rad']) == pytest.approx(90.0, abs=1e-9)
+    assert math.degrees(given.metrics.mounting.roll_rad) == pytest.approx(90.0, abs=1e-9)
     found = replay_offline(tilted, tmp_path / 'found', mounting='auto', plots=False)
     wrong = replay_offline(tilted, tmp_path / 'wrong', plots=False)
     a = read_predicted_csv(tmp_path / 'plain' / 'predicted.csv')
     b = read_predicted_csv(tmp_path / 'given' / 'predicted.csv')
     np.testing.assert_allclose(b['neonate_z_acc'], a['neonate_z_acc'], rtol=1e-6, atol=1e-9)
-    assert math.degrees(found.metrics['mounting']['roll_rad']) == pytest.approx(90.0, abs=0.5)
-    assert found.metrics['neonate']['a_w'] == pytest.approx(plain.metrics['neonate']['a_w'],
-                                                            rel=0.01)
-    assert not any('gravity is not on +z' in w for w in found.metrics['warnings'])
-    assert any('gravity is not on +z' in w for w in wrong.metrics['warnings'])
-    assert wrong.metrics['mounting']['gravity_from_up_deg'] == pytest.approx(90.0, abs=0.5)
+    assert math.degrees(found.metrics.mounting.roll_rad) == pytest.approx(90.0, abs=0.5)
+    assert found.metrics.neonate.iso.a_w == pytest.approx(plain.metrics.neonate.iso.a_w,
+                                                       rel=0.01)
+    assert not any('gravity is not on +z' in w for w in found.metrics.warnings)
+    assert any('gravity is not on +z' in w for w in wrong.metrics.warnings)
+    assert wrong.metrics.mounting.gravity_from_up_deg == pytest.approx(90.0, abs=0.5)
 
 
 def test_parse_mounting():
@@ -503,7 +505,7 @@ needs_external = pytest.mark.skipif(not EXTERNAL.exists(), reason=f'{EXTERNAL} n
 @needs_external
 def test_abitobot_simulation_time_header_stamps(tmp_path):
     result = replay_offline(EXTERNAL / 'abitobot' / 'rosbag', tmp_path / 'o', plots=False)
-    m = result.metrics
+    m = result.metrics.to_json()
     assert m['input']['floor_topic'] == '/imu/data' and m['samples'] == 4712   # README
     assert m['sample_rate_hz'] == pytest.approx(50.0, rel=1e-3)
     assert m['time_source']['used'] == 'header'
@@ -528,16 +530,16 @@ def test_cougars_ten_hertz_and_zero_stamps_is_a_clear_statement(tmp_path, capsys
 def test_robot_localization_ros1_rotated_imu(tmp_path):
     bag = EXTERNAL / 'robot_localization' / 'test1.bag'
     plain = replay_offline(bag, tmp_path / 'plain', plots=False)
-    assert plain.metrics['input']['storage'] == 'rosbag1'
-    assert plain.metrics['samples'] == 11865                  # README
-    assert any('gravity is not on +z' in w for w in plain.metrics['warnings'])
+    assert plain.metrics.to_json()['input']['storage'] == 'rosbag1'
+    assert plain.metrics.to_json()['samples'] == 11865                  # README
+    assert any('gravity is not on +z' in w for w in plain.metrics.warnings)
     found = replay_offline(bag, tmp_path / 'auto', mounting='auto', plots=False)
-    mounting = found.metrics['mounting']
+    mounting = found.metrics.to_json()['mounting']
     # gravity on +y: roll +90 deg puts the sensor's +y on the vehicle's +z
     assert math.degrees(mounting['roll_rad']) == pytest.approx(90.0, abs=3.0)
     assert mounting['gravity_from_up_deg'] < 0.5
     assert 'roll' in mounting['summary']
-    assert not any('gravity is not on +z' in w for w in found.metrics['warnings'])
+    assert not any('gravity is not on +z' in w for w in found.metrics.warnings)
 
 
 def test_synth_round_trip_predicted_matches_the_simulated_imus(tmp_path, capsys):
@@ -546,7 +548,7 @@ def test_synth_round_trip_predicted_matches_the_simulated_imus(tmp_path, capsys)
                      '--with-measured', '--seed', '3']) == 0
     capsys.readouterr()
     result = replay_offline(bag, tmp_path / 'o', plots=False)
-    m = result.metrics
+    m = result.metrics.to_json()
     assert set(m['measured']) == {'npts', 'neonate'} and m['complete']
     # synth drives the same model with the true floor motion; the replay, with what the
     # floor IMU read: in the band where the response lives the PSDs must agree closely

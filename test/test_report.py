@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 import subprocess
@@ -13,6 +14,7 @@ import pytest
 import scipy.signal
 
 from npts_ros.errors import InputError
+from npts_ros.report.metrics import OMIT_IF_NONE, flat
 from npts_ros.report import (
     CSV_COLUMNS,
     PredictedCsvWriter,
@@ -162,3 +164,30 @@ def test_importing_the_report_does_not_load_matplotlib():
                             timeout=60)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == 'False'
+
+
+@dataclasses.dataclass(frozen=True)
+class _Figures:
+    value: float
+    count: int
+    note: str = 'dropped'
+
+
+@dataclasses.dataclass(frozen=True)
+class _Document:
+    name: str
+    figures: _Figures = dataclasses.field(metadata=flat(drop=('note',)))
+    optional: str | None = dataclasses.field(default=None, metadata=OMIT_IF_NONE)
+    nullable: float | None = None
+    series: tuple[float, ...] = ()
+
+
+def test_dataclass_documents_keep_field_order_flatten_and_omit():
+    doc = _Document('x', _Figures(math.nan, np.int64(3)), series=(np.float64(0.5), math.inf))
+    assert json.dumps(json_ready(doc)) == (
+        '{"name": "x", "value": null, "count": 3, "nullable": null, "series": [0.5, null]}')
+    with_optional = dataclasses.replace(doc, optional='here', nullable=2.0)
+    assert list(json_ready(with_optional)) == ['name', 'value', 'count', 'optional',
+                                               'nullable', 'series']
+    with pytest.raises(TypeError, match='no JSON form'):
+        json_ready({'x': object()})

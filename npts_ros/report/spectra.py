@@ -69,6 +69,29 @@ def choose_nperseg(samples: int, *, nperseg: int = PAPER_NPERSEG) -> PsdChoice:
                                f"paper's {nperseg}")
 
 
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class PsdSettings:
+    """
+    How a :class:`RecordPsd` was estimated (:meth:`RecordPsd.settings`), for metrics.json.
+
+    Rate ``fs_hz``, Hz; ``nperseg``/``noverlap`` samples; the Welch window, detrend and
+    scaling; bin spacing ``resolution_hz``, Hz; ``segments`` averaged; contiguous runs used
+    and skipped; samples in the runs used.
+    """
+
+    fs_hz: float
+    nperseg: int
+    noverlap: int
+    window: str = 'hann'
+    detrend: str = 'constant'
+    scaling: str = 'density'
+    resolution_hz: float
+    segments: int
+    runs_used: int
+    runs_skipped: int
+    samples_used: int
+
+
 @dataclasses.dataclass(frozen=True)
 class RecordPsd:
     """
@@ -95,13 +118,12 @@ class RecordPsd:
         """Bin spacing ``fs / nperseg``, Hz."""
         return self.fs / self.nperseg
 
-    def info(self) -> dict[str, object]:
-        """Settings for metrics.json (no arrays)."""
-        return {'fs_hz': self.fs, 'nperseg': self.nperseg, 'noverlap': self.noverlap,
-                'window': 'hann', 'detrend': 'constant', 'scaling': 'density',
-                'resolution_hz': self.resolution_hz, 'segments': self.segments,
-                'runs_used': self.runs_used, 'runs_skipped': self.runs_skipped,
-                'samples_used': self.samples_used}
+    def settings(self) -> PsdSettings:
+        """How the PSD was estimated (for metrics.json; no arrays)."""
+        return PsdSettings(fs_hz=self.fs, nperseg=self.nperseg, noverlap=self.noverlap,
+                           resolution_hz=self.resolution_hz, segments=self.segments,
+                           runs_used=self.runs_used, runs_skipped=self.runs_skipped,
+                           samples_used=self.samples_used)
 
 
 def contiguous_runs(stamp_ns: ArrayLike, *, fs: float,
@@ -118,7 +140,7 @@ def contiguous_runs(stamp_ns: ArrayLike, *, fs: float,
     dt = np.diff(stamps)
     breaks = np.flatnonzero((dt <= 0) | (dt > gap_factor * _NS_PER_S / fs)) + 1
     edges = np.concatenate([[0], breaks, [len(stamps)]])
-    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
+    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True)]
 
 
 def record_psd(stamp_ns: ArrayLike, x: ArrayLike, *, fs: float, nperseg: int,
@@ -127,9 +149,10 @@ def record_psd(stamp_ns: ArrayLike, x: ArrayLike, *, fs: float, nperseg: int,
     Welch PSD of a record, channels along the last axis, averaged over its contiguous runs.
 
     Each run (:func:`contiguous_runs`) at least ``nperseg`` long whose own median period is
-    within ``rate_tolerance`` of ``1/fs`` is estimated with :func:`npts_ros.vibration.psd.welch_psd`
-    (Hann, 50 % overlap, constant detrend); the run PSDs are averaged weighted by their
-    segment counts, which for one run is exactly ``welch_psd`` of the record.
+    within ``rate_tolerance`` of ``1/fs`` is estimated with
+    :func:`npts_ros.vibration.psd.welch_psd` (Hann, 50 % overlap, constant detrend); the run
+    PSDs are averaged weighted by their segment counts, which for one run is exactly
+    ``welch_psd`` of the record.
 
     :param stamp_ns: (n,) sample times, ns.
     :param x: (n,) or (n, channels), SI units.

@@ -60,9 +60,10 @@ def run(args: argparse.Namespace) -> int:
         status = _live(bag, rate=args.rate, env=env)
     print('\n== offline: python -m npts_ros replay '
           f'{bag} -o {args.output} --overwrite')
-    from npts_ros.tools.replay import replay_offline
+    from npts_ros.offline import replay_offline
+    from npts_ros.tools.replay import summary_text
     result = replay_offline(bag, args.output, overwrite=True, progress=sys.stderr)
-    print(result.summary_text())
+    print(summary_text(result))
     return status
 
 

@@ -1,0 +1,119 @@
+"""
+``OUT/bag``: the rosbag2 (mcap) an offline replay writes beside its report.
+
+It holds the input IMU topics (``/floor/imu`` and, when the bag has them, ``/npts/imu``,
+``/neonate/imu``) with their header stamps set to the sample times used, and the predicted
+``/npts/accel`` and ``/neonate/accel`` (geometry_msgs/AccelStamped, frame ``base_link``),
+each stamped with its input sample's time and written at that sample's bag receive time, so
+``ros2 bag play`` replays the predictions in step with their inputs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from npts_ros.bag.reader import IMU_TYPE, ImuArrays, TimeSource
+from npts_ros.bag.writer import ACCEL_STAMPED_TYPE, BagWriter, accel_stamped_cdr
+from npts_ros.estimator import Predictions
+
+#: Output topics, stored absolute as ros2 bag record stores them.
+FLOOR_OUT_TOPIC = '/floor/imu'
+NPTS_OUT_TOPIC = '/npts/accel'
+NEONATE_OUT_TOPIC = '/neonate/accel'
+#: frame_id of the predicted accelerations (vehicle frame, REP 103).
+OUTPUT_FRAME_ID = 'base_link'
+
+
+def measured_out_topic(key: str) -> str:
+    """Output topic of a measured IMU (``'npts'`` -> ``/npts/imu``)."""
+    return f'/{key}/imu'
+
+
+class OutputBag:
+    """
+    The output bag being written; :meth:`close` writes its index and metadata.
+
+    :param path: folder to create.
+    :param measured_keys: keys of the measured IMUs copied (``'npts'``, ``'neonate'``).
+    :param time_source: which input times are the sample times.
+    """
+
+    def __init__(self, path: Path, measured_keys: Sequence[str], *,
+                 time_source: TimeSource) -> None:
+        """Create the bag and its topics."""
+        self.time_source = time_source
+        self.writer = BagWriter(path)
+        self.writer.add_topic(FLOOR_OUT_TOPIC, IMU_TYPE)
+        for key in measured_keys:
+            self.writer.add_topic(measured_out_topic(key), IMU_TYPE)
+        self.writer.add_topic(NPTS_OUT_TOPIC, ACCEL_STAMPED_TYPE)
+        self.writer.add_topic(NEONATE_OUT_TOPIC, ACCEL_STAMPED_TYPE)
+        self._times = _BagTimes()
+
+    @property
+    def message_counts(self) -> dict[str, int]:
+        """Messages written per topic."""
+        return self.writer.message_counts
+
+    def write_floor(self, chunk: ImuArrays) -> None:
+        """Copy floor IMU samples (the estimator's input, in the order it gets them)."""
+        self._times.feed(chunk.time_ns(self.time_source), chunk.bag_time_ns)
+        self.write_imu(FLOOR_OUT_TOPIC, chunk)
+
+    def write_imu(self, topic: str, chunk: ImuArrays) -> None:
+        """Copy IMU samples with their header stamps set to the sample times used."""
+        times = chunk.time_ns(self.time_source)
+        self.writer.write_imu(topic, dataclasses.replace(chunk, header_stamp_ns=times))
+
+    def write_predictions(self, predictions: Predictions) -> None:
+        """The predicted accelerations, at their input samples' bag times."""
+        bag_ns = self._times.match(predictions.stamp_ns)
+        zeros = np.zeros(len(predictions))
+        out = predictions.outputs
+        self.writer.write_many(NPTS_OUT_TOPIC, bag_ns, accel_stamped_cdr(
+            predictions.stamp_ns, np.column_stack([zeros, zeros, out[:, 0]]),
+            np.column_stack([zeros, out[:, 1], zeros]), frame_id=OUTPUT_FRAME_ID))
+        self.writer.write_many(NEONATE_OUT_TOPIC, bag_ns, accel_stamped_cdr(
+            predictions.stamp_ns, np.column_stack([zeros, zeros, out[:, 2]]),
+            np.zeros((len(out), 3)), frame_id=OUTPUT_FRAME_ID))
+
+    def close(self) -> None:
+        """Write the index and metadata.yaml (idempotent)."""
+        self.writer.close()
+
+
+class _BagTimes:
+    """Bag receive times of the fed samples, to stamp each prediction's output message."""
+
+    def __init__(self) -> None:
+        self._times = np.empty(0, np.int64)
+        self._bag = np.empty(0, np.int64)
+
+    def feed(self, times_ns: NDArray[np.int64], bag_ns: NDArray[np.int64]) -> None:
+        self._times = np.concatenate([self._times, times_ns])
+        self._bag = np.concatenate([self._bag, bag_ns])
+
+    def match(self, stamps_ns: NDArray[np.int64]) -> NDArray[np.int64]:
+        """Bag times of predictions (an in-order subsequence of the fed samples)."""
+        n = len(stamps_ns)
+        if n <= len(self._times) and np.array_equal(self._times[:n], stamps_ns):
+            used = n
+            bag = self._bag[:n]
+        else:
+            positions = []
+            j = 0
+            times = self._times.tolist()
+            for stamp in stamps_ns.tolist():
+                while times[j] != stamp:
+                    j += 1
+                positions.append(j)
+                j += 1
+            bag = self._bag[positions]
+            used = j
+        self._times, self._bag = self._times[used:], self._bag[used:]
+        return bag

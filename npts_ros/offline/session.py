@@ -1,0 +1,412 @@
+"""
+The offline replay: a recorded floor IMU through one Estimator into the report folder.
+
+:func:`replay_offline` streams the bag in chunks through one
+:class:`~npts_ros.estimator.Estimator` (the same pipeline the live node runs), writes
+``predicted.csv`` and the output bag as it goes, and at the end the whole-record spectra,
+the measured-vs-predicted comparison (:mod:`npts_ros.offline.measured`), ``metrics.json``
+(:class:`~npts_ros.report.metrics.ReplayMetrics`) and the plots
+(:mod:`npts_ros.offline.figures`). What it accepts from the bag is
+:mod:`npts_ros.offline.policy`; the folder's names and safety :mod:`npts_ros.offline.outputs`.
+
+A damaged bag gets the report of what was read before the damage, then the error; a stop
+request (:mod:`npts_ros.offline.stop`) ends the run after the chunk in hand with the report
+of what was processed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import TextIO
+
+import numpy as np
+from numpy.typing import NDArray
+
+from npts_ros.bag.errors import BagDamagedError
+from npts_ros.bag.reader import BagReader, ImuArrays, TimeSource
+from npts_ros.errors import BagError, InputError, NptsError, ParameterError
+from npts_ros.estimator import Estimator, EstimatorConfig, Predictions
+from npts_ros.imu import estimate_mounting, mounting_rotation
+from npts_ros.offline.figures import PLOTS, plot_replay_psds
+from npts_ros.offline.measured import MEASURED_KEYS, MeasuredTopic, analyse_measured
+from npts_ros.offline.outbag import OutputBag, measured_out_topic
+from npts_ros.offline.outputs import BAG, METRICS_JSON, PREDICTED_CSV, check_output
+from npts_ros.offline.policy import (
+    TILT_WARNING_DEG,
+    check_rate,
+    choose_time_source,
+    drop_implausible,
+    gravity_tilt_deg,
+    implausible_warning,
+    stamp_rate_hz,
+)
+from npts_ros.offline.predicted import predicted_spectra
+from npts_ros.offline.progress import PROGRESS_MIN_MESSAGES, Progress
+from npts_ros.offline.stop import deferred_stop
+from npts_ros.physics.model import modal_analysis
+from npts_ros.physics.params import PAPER_PARAMETERS, NptsParameters
+from npts_ros.report.csv import CSV_COLUMNS, PredictedCsvWriter
+from npts_ros.report.metrics import (
+    ChannelMetrics,
+    ExposureIndices,
+    InputInfo,
+    ModelInfo,
+    MountingInfo,
+    OutputInfo,
+    PitchMetrics,
+    ReplayMetrics,
+    TimeSourceInfo,
+    write_json,
+)
+from npts_ros.report.spectra import RecordPsd, psd_peak_hz
+from npts_ros.vibration import EXPOSURE_INDEX_NOTE
+from npts_ros.vibration.guidance import HealthGuidance
+from npts_ros.vibration.weighting import weighting_coverage
+
+#: ``mounting`` of :func:`replay_offline`: ``'auto'`` or (roll, pitch, yaw), rad.
+Mounting = str | tuple[float, float, float]
+
+_NS_PER_S = 1_000_000_000
+_EVENTS_KEPT = 100
+_BAG_NOTE = ('IMU header stamps are the sample times used; predicted messages carry the stamp '
+             'of their input sample and its bag time')
+
+
+@dataclasses.dataclass(frozen=True)
+class ReplayResult:
+    """
+    What an offline replay wrote and found.
+
+    ``metrics`` is the metrics.json document; ``paths`` the files written; ``error`` the
+    error to report after writing (a damaged bag), ``interrupted`` True after a stop request.
+    """
+
+    out: Path
+    metrics: ReplayMetrics
+    paths: tuple[Path, ...]
+    error: NptsError | None = None
+    interrupted: bool = False
+
+
+def replay_offline(bag: str | Path, out: str | Path, *, imu_topic: str | None = None,
+                   params: NptsParameters = PAPER_PARAMETERS,
+                   mounting: Mounting = (0.0, 0.0, 0.0),
+                   time_source: str = 'auto', plots: bool = True, overwrite: bool = False,
+                   chunk_size: int = 10_000, progress: TextIO | None = None) -> ReplayResult:
+    """
+    Replay ``bag`` through one :class:`~npts_ros.estimator.Estimator` and write ``out``.
+
+    :param bag: rosbag2 folder, .mcap/.db3 file, or ROS 1 .bag.
+    :param out: output folder (created; :mod:`npts_ros.offline.outputs`).
+    :param imu_topic: floor IMU topic (default: chosen by :meth:`BagReader.find_imu_topic`).
+    :param params: model parameters.
+    :param mounting: ``'auto'`` or (roll, pitch, yaw) radians, vehicle_from_sensor.
+    :param time_source: ``'auto'``, ``'header'`` or ``'bag'``.
+    :param plots: write the PSD plots.
+    :param overwrite: replace an earlier replay's files in ``out``.
+    :param chunk_size: samples per chunk read.
+    :param progress: stream for the progress bar (None: none).
+    :raises BagError: bad bag (before anything is written).
+    :returns: the result; a damaged bag is reported in ``result.error`` after writing.
+    """
+    if isinstance(mounting, str) and mounting != 'auto':
+        msg = f"mounting must be 'auto' or (roll, pitch, yaw) radians, got {mounting!r}"
+        raise ParameterError(msg)
+    out = Path(out)
+    with BagReader(bag) as reader:
+        floor_topic = reader.find_imu_topic(imu_topic)
+        measured = {name: stored for name, stored in reader.measured_imu_topics().items()
+                    if stored != floor_topic}
+        floor_info = reader.topic(floor_topic)
+        source, time_notes = choose_time_source(time_source, floor_info.stamps, floor_topic,
+                                                reader.path)
+        check_rate(floor_info.stamps, floor_topic, reader.path, params, source)
+        check_output(out, overwrite=overwrite)
+        session = _Session(reader=reader, out=out, params=params, mounting=mounting,
+                           floor_topic=floor_topic, measured=measured, time_source=source)
+        session.warnings.extend(time_notes)
+        session.time_info = TimeSourceInfo(requested=time_source, used=source,
+                                           stamp_check=floor_info.stamps)
+        topics = [floor_topic, *measured.values()]
+        total = sum(reader.topic(t).message_count for t in topics)
+        bar = Progress(progress, total) if progress and total >= PROGRESS_MIN_MESSAGES else None
+        damage: BagDamagedError | None = None
+        failure: NptsError | None = None
+        with deferred_stop() as stop:
+            try:
+                for chunk in reader.iter_imu(topics, chunk_size=chunk_size):
+                    session.add(chunk)
+                    if bar:
+                        bar.update(len(chunk))
+                    if stop.requested:
+                        session.interrupted = True
+                        break
+            except BagDamagedError as exc:
+                damage = exc
+            except NptsError as exc:        # e.g. the rate dropped below what Wk can realise
+                failure = exc
+            finally:
+                if bar:
+                    bar.close()
+            result = session.finish(plots=plots, damage=damage, failure=failure)
+    return result
+
+
+class _Session:
+    """One offline replay: estimator, writers and the accumulated record."""
+
+    def __init__(self, *, reader: BagReader, out: Path, params: NptsParameters,
+                 mounting: Mounting, floor_topic: str, measured: dict[str, str],
+                 time_source: TimeSource) -> None:
+        self.reader, self.out, self.params = reader, out, params
+        self.mounting_request = mounting
+        self.floor_topic, self.time_source = floor_topic, time_source
+        self.measured = {stored: MeasuredTopic(MEASURED_KEYS[name], stored)
+                         for name, stored in measured.items()}
+        self.warnings: list[str] = [f'bag: {note}' for note in reader.summary.notes]
+        self.time_info: TimeSourceInfo | None = None
+        self.interrupted = False
+        self.estimator: Estimator | None = None
+        self.mounting_info: MountingInfo | None = None
+        self.rotation: NDArray[np.float64] | None = None
+        self.csv: PredictedCsvWriter | None = None
+        self.bag: OutputBag | None = None
+        self.parts: list[Predictions] = []
+        self.events: list[str] = []
+        self.events_total = 0
+        self.floor_read = 0
+        self.pending_measured: list[ImuArrays] = []
+        self.read_counts: dict[str, int] = {}
+        self.implausible: dict[str, int] = {}
+        self._spectra: RecordPsd | None = None
+        self._measured_psd: dict[str, RecordPsd] = {}
+
+    # --- streaming ----------------------------------------------------------------------
+
+    def add(self, chunk: ImuArrays) -> None:
+        """Take one chunk of the floor IMU (predict, write) or of a measured IMU (keep)."""
+        self.read_counts[chunk.topic] = self.read_counts.get(chunk.topic, 0) + len(chunk)
+        if chunk.topic == self.floor_topic:
+            self.floor_read += len(chunk)
+        chunk = self._plausible(chunk)
+        if chunk.topic != self.floor_topic:
+            item = self.measured[chunk.topic]
+            item.chunks.append(chunk)
+            if self.bag is None:
+                self.pending_measured.append(chunk)
+            else:
+                self.bag.write_imu(measured_out_topic(item.key), chunk)
+            return
+        if self.estimator is None:
+            self._start(chunk)
+        assert self.estimator is not None and self.bag is not None
+        self.bag.write_floor(chunk)
+        self._emit(self.estimator.process(chunk.time_ns(self.time_source),
+                                          chunk.linear_acceleration, chunk.angular_velocity))
+
+    def _plausible(self, chunk: ImuArrays) -> ImuArrays:
+        """Drop samples no IMU can produce (corrupted bytes), counting and noting them."""
+        kept = drop_implausible(chunk)
+        if kept.first_dropped is None:
+            return chunk
+        if chunk.topic not in self.implausible:
+            self.warnings.append(implausible_warning(chunk.topic, kept.first_dropped))
+        self.implausible[chunk.topic] = self.implausible.get(chunk.topic, 0) + kept.dropped
+        return kept.chunk
+
+    def _start(self, chunk: ImuArrays) -> None:
+        """First floor chunk: mounting, estimator, output files."""
+        applies_to = (self.floor_topic, *self.measured)
+        request = self.mounting_request
+        if isinstance(request, str):
+            estimate = estimate_mounting(chunk.linear_acceleration)
+            rotation = estimate.rotation
+            tilt = gravity_tilt_deg(rotation, chunk.linear_acceleration)
+            self.mounting_info = MountingInfo(
+                mode='auto', roll_rad=estimate.roll_rad, pitch_rad=estimate.pitch_rad,
+                yaw_rad=estimate.yaw_rad, estimated_from_samples=estimate.samples,
+                gravity_mps2=estimate.gravity_mps2,
+                residual_rms_mps2=estimate.residual_rms_mps2, summary=estimate.summary(),
+                rotation=_rows(rotation), gravity_from_up_deg=tilt, applies_to=applies_to)
+        else:
+            roll, pitch, yaw = request
+            rotation = mounting_rotation(roll, pitch, yaw)
+            tilt = gravity_tilt_deg(rotation, chunk.linear_acceleration)
+            self.mounting_info = MountingInfo(
+                mode='given', roll_rad=roll, pitch_rad=pitch, yaw_rad=yaw,
+                rotation=_rows(rotation), gravity_from_up_deg=tilt, applies_to=applies_to)
+            if tilt > TILT_WARNING_DEG:
+                mean = np.round(chunk.linear_acceleration.mean(axis=0), 3).tolist()
+                self.warnings.append(
+                    f'gravity is not on +z of the vehicle frame: the mean specific force of '
+                    f'{self.floor_topic} (first {len(chunk)} samples, {mean} m/s^2) is '
+                    f'{tilt:.1f} deg from up after the mounting, so the vertical input is '
+                    'wrong; pass --mounting auto or ROLL,PITCH,YAW')
+        self.rotation = rotation
+        config = EstimatorConfig(mounting=_rows(rotation))
+        self.estimator = Estimator(self.params, config)
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.csv = PredictedCsvWriter(self.out / PREDICTED_CSV)
+        self.bag = OutputBag(self.out / BAG, [m.key for m in self.measured.values()],
+                             time_source=self.time_source)
+        for pending in self.pending_measured:
+            self.bag.write_imu(measured_out_topic(self.measured[pending.topic].key), pending)
+        self.pending_measured.clear()
+
+    def _emit(self, predictions: Predictions) -> None:
+        assert self.csv is not None and self.bag is not None
+        self.events_total += len(predictions.events)
+        room = _EVENTS_KEPT - len(self.events)
+        self.events.extend(predictions.events[:max(room, 0)])
+        if not len(predictions):
+            return
+        self.parts.append(predictions)
+        self.csv.write(predictions.stamp_ns, predictions.floor, predictions.outputs)
+        self.bag.write_predictions(predictions)
+
+    # --- the end ------------------------------------------------------------------------
+
+    def finish(self, *, plots: bool, damage: BagDamagedError | None,
+               failure: NptsError | None = None) -> ReplayResult:
+        """Flush the estimator, close the files, compute spectra, write metrics and plots."""
+        try:
+            if self.estimator is None:
+                if failure is not None:
+                    raise failure
+                if damage is not None:
+                    msg = (f'{damage}; no sample of {self.floor_topic} was read before the '
+                           'damage, nothing written')
+                    raise BagError(msg)
+                msg = f'no sample of {self.floor_topic} could be read from bag {self.reader.path}'
+                raise BagError(msg)
+            if failure is None:
+                self._emit(self.estimator.flush())
+        finally:
+            if self.csv is not None:
+                self.csv.close()
+            if self.bag is not None:
+                self.bag.close()
+        if self.interrupted:
+            self.warnings.append(f'interrupted by the user after {self.floor_read} samples of '
+                                 f'{self.floor_topic}: the report covers only those')
+        if damage is not None:
+            self.warnings.append(f'{damage}: the report covers the {self.floor_read} samples '
+                                 'read before the damage')
+        if failure is not None:
+            self.warnings.append(f'stopped: {failure}')
+        missing = self._missing_messages() if damage is None and not self.interrupted else None
+        if missing is not None:
+            self.warnings.append(f'{missing}: the report covers the messages read')
+        metrics = self._metrics(damage)
+        paths = [self.out / PREDICTED_CSV, self.out / METRICS_JSON, self.out / BAG]
+        if plots and self._spectra is not None:
+            paths.extend(plot_replay_psds(
+                self.out, self._spectra, self._measured_psd, floor_topic=self.floor_topic,
+                measured_topics={m.key: m.topic for m in self.measured.values()}))
+        write_json(self.out / METRICS_JSON, metrics)
+        return ReplayResult(out=self.out, metrics=metrics, paths=tuple(paths),
+                            error=self._error(metrics, damage, failure, missing),
+                            interrupted=self.interrupted)
+
+    def _error(self, metrics: ReplayMetrics, damage: BagDamagedError | None,
+               failure: NptsError | None, missing: str | None) -> NptsError | None:
+        """The one-line error to report after the outputs were written, if any."""
+        if failure is not None:
+            return BagError(f'{failure}; wrote the report of the samples processed before it '
+                            f'to {self.out}')
+        if damage is not None:
+            return BagError(f'{damage}; wrote the report of the {self.floor_read} samples read '
+                            f'before the damage to {self.out}')
+        if missing is not None:
+            return BagError(f'{missing}; wrote the report of the {self.floor_read} samples '
+                            f'read to {self.out}')
+        if not metrics.samples:
+            return InputError(f'no prediction from the {self.floor_read} samples of '
+                              f'{self.floor_topic}: see {self.out / METRICS_JSON} (health)')
+        return None
+
+    def _missing_messages(self) -> str | None:
+        """Say so when fewer messages could be read than the bag's index lists."""
+        for topic in [self.floor_topic, *self.measured]:
+            listed = self.reader.topic(topic).message_count
+            read = self.read_counts.get(topic, 0)
+            if read < listed:
+                return (f'bag {self.reader.path} is damaged: its index lists {listed} messages '
+                        f'on {topic} but only {read} could be read')
+        return None
+
+    def _metrics(self, damage: BagDamagedError | None) -> ReplayMetrics:
+        est = self.estimator
+        assert est is not None and self.bag is not None
+        assert self.mounting_info is not None and self.time_info is not None
+        health = est.health()
+        summary = self.reader.summary
+        pred = Predictions.concatenate(self.parts)
+        fs = stamp_rate_hz(pred.stamp_ns)
+        duration = (float(pred.stamp_ns[-1] - pred.stamp_ns[0]) / _NS_PER_S
+                    if len(pred) > 1 else 0.0)
+        modes = modal_analysis(self.params).natural_frequencies_hz
+        channels = est.metrics()
+        pitch = pred.outputs[:, 1] if len(pred) else np.zeros(0)
+        predicted = predicted_spectra(pred, fs, float(np.max(modes)))
+        self.warnings.extend(predicted.warnings)
+        spectra = self._spectra = predicted.spectra
+
+        def peak(row: int) -> float | None:
+            return psd_peak_hz(spectra.f_hz, spectra.psd[row]) if spectra else None
+
+        analysis = analyse_measured(
+            list(self.measured.values()), pred, spectra, time_source=self.time_source,
+            rotation=None if isinstance(self.mounting_request, str) else self.rotation)
+        self._measured_psd = analysis.psds
+        guidance = {k: g for k, g in est.guidance().items() if isinstance(g, HealthGuidance)}
+        coverage = weighting_coverage(fs) if math.isfinite(fs) else None
+        if coverage and coverage.accurate_to_hz < 80.0:
+            self.warnings.append(
+                f'at {fs:.1f} Hz the digital Wk weighting follows ISO 2631-1 Annex A within '
+                f'0.5 dB only up to {coverage.accurate_to_hz:.1f} Hz (Nyquist '
+                f'{coverage.nyquist_hz:.1f} Hz): a_w, MTVV and VDV miss content above that; '
+                'prefer IMU rates >= 500 Hz for ISO figures')
+        complete = damage is None and not self.interrupted and not any(
+            w.startswith(('stopped: ', f'bag {self.reader.path} is damaged'))
+            for w in self.warnings)
+        return ReplayMetrics(
+            sample_rate_hz=fs, samples=len(pred),
+            skipped_samples=health.skipped + self.implausible.get(self.floor_topic, 0),
+            implausible_samples=self.implausible.get(self.floor_topic, 0),
+            duration_s=duration, parameters=self.params,
+            floor=ChannelMetrics(channels['floor'], peak(0)),
+            npts=ChannelMetrics(channels['npts'], peak(1)),
+            neonate=ChannelMetrics(channels['neonate'], peak(3)),
+            npts_pitch=PitchMetrics(
+                rms=float(np.sqrt(np.mean(pitch ** 2))) if len(pitch) else None,
+                peak=float(np.max(np.abs(pitch))) if len(pitch) else None,
+                psd_peak_hz=peak(2)),
+            psd=predicted.info,
+            measured=analysis.measured or None,
+            comparison=analysis.comparison if analysis.measured else None,
+            exposure_indices=ExposureIndices(EXPOSURE_INDEX_NOTE, est.config.exposure_s,
+                                             guidance),
+            health=health, events=tuple(self.events), events_total=self.events_total,
+            mounting=self.mounting_info, time_source=self.time_info, iso_weighting=coverage,
+            model=ModelInfo(tuple(modes.tolist()), est.config.gravity_cutoff_hz,
+                            est.config.hold),
+            input=InputInfo(
+                bag=str(self.reader.path), storage=summary.storage,
+                ros_distro=summary.ros_distro, floor_topic=self.floor_topic,
+                floor_messages=self.reader.topic(self.floor_topic).message_count,
+                floor_samples_read=self.floor_read,
+                measured_topics={m.key: m.topic for m in self.measured.values()},
+                damage=str(damage) if damage else summary.damage, notes=tuple(summary.notes)),
+            output=OutputInfo(
+                predicted_csv=PREDICTED_CSV, csv_columns=CSV_COLUMNS, bag=BAG,
+                bag_topics=self.bag.message_counts, bag_note=_BAG_NOTE,
+                plots=tuple(PLOTS.values()) if spectra is not None else ()),
+            complete=complete, interrupted=self.interrupted, warnings=tuple(self.warnings))
+
+
+def _rows(rotation: NDArray[np.float64]) -> tuple[tuple[float, float, float], ...]:
+    """A (3, 3) rotation as a tuple of row tuples (JSON- and config-ready)."""
+    return tuple((float(x), float(y), float(z)) for x, y, z in rotation.tolist())
