@@ -4,17 +4,19 @@ Command-line dispatcher: ``python -m npts_ros <tool> ...`` and the console scrip
 Each tool lives in its own module and exposes ``add_arguments(parser)`` and ``run(args)``;
 this module only wires them up and turns :class:`~npts_ros.errors.NptsError` (a user
 mistake: bad file, bad parameter, bad bag) into one line on stderr and exit status 2, and
-Ctrl-C into exit status 130, never a traceback.
+Ctrl-C into exit status 130 (a tool stopped by another signal,
+:class:`~npts_ros.errors.Interrupted`: 128 + its number), never a traceback.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
 from collections.abc import Sequence
 
-from npts_ros.errors import NptsError
+from npts_ros.errors import Interrupted, NptsError
 
 #: tool name -> (module, one-line help)
 TOOLS: dict[str, tuple[str, str]] = {
@@ -57,6 +59,10 @@ def run_tool(name: str, argv: Sequence[str]) -> int:
     except NptsError as err:
         print(f'npts_ros {name}: error: {err}', file=sys.stderr)
         return 2
+    except Interrupted as err:
+        by = '' if err.signal == signal.SIGINT else f' by {err.signal.name}'
+        print(f'npts_ros {name}: interrupted{by}', file=sys.stderr)
+        return err.exit_status
     except KeyboardInterrupt:
         print(f'npts_ros {name}: interrupted', file=sys.stderr)
         return 130

@@ -2,7 +2,11 @@
 
 Every error a user can cause (a bad parameter, a bad sample array, an unreadable bag) is an
 :class:`NptsError`, so the command-line tools can print it as one line without a traceback.
+:class:`Interrupted` is a stop signal (SIGINT, SIGTERM, SIGHUP) that ended a tool; the tools
+exit with ``128 + signal number``, as a shell reports a process the signal killed.
 """
+
+import signal
 
 
 class NptsError(Exception):
@@ -19,3 +23,19 @@ class InputError(NptsError, ValueError):
 
 class BagError(NptsError):
     """A bag cannot be read or does not contain what was asked for."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """A stop signal ended the run (a KeyboardInterrupt, so Ctrl-C handling still applies).
+
+    :param signum: the signal.
+    """
+
+    def __init__(self, signum: signal.Signals) -> None:
+        self.signal = signal.Signals(signum)
+        super().__init__(f'interrupted by {self.signal.name}')
+
+    @property
+    def exit_status(self) -> int:
+        """``128 + signal number`` (130 for SIGINT, 143 for SIGTERM, 129 for SIGHUP)."""
+        return 128 + int(self.signal)

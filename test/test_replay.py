@@ -3,7 +3,8 @@
 Truth from outside the replay: the Estimator run directly on the same samples (one call, not
 chunked), scipy's ``lsim`` of the model for the measured IMUs, ``scipy.signal.welch`` and
 iso2631's batch ``wbv_metrics`` on the written CSV, the ``mcap`` library reading the output
-bag, and the counts and quirks published in ../shared/external-bags/README.md.
+bag, and the counts and quirks other people's bags are documented with (their README, in
+the folder ``NPTS_EXTERNAL_BAGS`` names; those tests skip without it).
 """
 
 from __future__ import annotations
@@ -11,100 +12,28 @@ from __future__ import annotations
 import json
 import math
 import os
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 import scipy.signal
+from replay_bags import FS, IMU, T0_NS, csv_stamps_ns, estimator_on, road, write_road_bag
 
 from npts_ros import cli
 from npts_ros.bag import BagReader
-from npts_ros.bag.writer import RELIABLE_QOS, BagWriter, imu_cdr
-from npts_ros.estimator import Estimator, EstimatorConfig
-from npts_ros.imu import STANDARD_GRAVITY_MPS2, mounting_rotation
-from npts_ros.vibration import EXPOSURE_INDEX_NOTE, wbv_metrics
-from npts_ros.physics.model import STATE_NAMES, state_space
+from npts_ros.bag.writer import RELIABLE_QOS, BagWriter
+from npts_ros.imu import mounting_rotation
+from npts_ros.offline import replay_offline
 from npts_ros.physics.params import PAPER_PARAMETERS
 from npts_ros.report import CSV_COLUMNS, read_predicted_csv
-from npts_ros.offline import replay_offline
 from npts_ros.tools.replay import parse_mounting
+from npts_ros.vibration import EXPOSURE_INDEX_NOTE, wbv_metrics
 
-EXTERNAL = Path(__file__).resolve().parents[2] / 'shared' / 'external-bags'
-T0_NS = 1_700_000_000_000_000_000
-FS = 400.0
-IMU = 'sensor_msgs/msg/Imu'
-
-
-# --- test bags ----------------------------------------------------------------------------
-
-def road(n: int, fs: float = FS, seed: int = 0) -> dict[str, np.ndarray]:
-    """Floor motion (2 Hz and 9 Hz heave, pitch rate, surge, faded in) and the model's response."""
-    rng = np.random.default_rng(seed)
-    t = np.arange(n) / fs
-    z = (0.8 * np.sin(2 * np.pi * 2.0 * t) + 0.3 * np.sin(2 * np.pi * 9.0 * t + 0.4)
-         + 0.05 * rng.normal(size=n))
-    pitch_rate = 0.02 * np.sin(2 * np.pi * 1.5 * t) + 0.002 * rng.normal(size=n)
-    x = 0.2 * np.sin(2 * np.pi * 0.7 * t) + 0.02 * rng.normal(size=n)
-    fade = np.clip(t / 2.0, 0.0, 1.0) ** 2      # start at rest: no gravity-tracker transient
-    u = np.column_stack([z, pitch_rate, x]) * fade[:, np.newaxis]
-    sys_ = state_space(PAPER_PARAMETERS)
-    _, y, states = scipy.signal.lsim((sys_.A, sys_.B, sys_.C, sys_.D), u, t, interp=True)
-    stamps = T0_NS + np.round(t * 1e9).astype(np.int64)
-    return {'stamps': stamps, 't': t, 'u': u, 'y': y,
-            'q2_rate': states[:, STATE_NAMES.index('npts_pitch_rate')], 'rng': rng}
+#: Bags recorded by other people's software (not shipped): a folder with their README.
+EXTERNAL = Path(os.environ.get('NPTS_EXTERNAL_BAGS', '/nonexistent'))
 
 
-def imu_messages(stamps, accel, gyro, frame='imu'):
-    return imu_cdr(stamps, accel, gyro, frame_id=frame)
-
-
-def write_road_bag(path: Path, data, *, measured: bool = True, storage: str = 'mcap',
-                   rotation=None, header_stamps=None, floor_topic='floor/imu') -> Path:
-    """A road bag: floor/imu (+ npts/imu, neonate/imu) with gravity on the sensor's up axis."""
-    n = len(data['stamps'])
-    g = np.array([0.0, 0.0, STANDARD_GRAVITY_MPS2])
-    floor_acc = np.column_stack([data['u'][:, 2], np.zeros(n), data['u'][:, 0]]) + g
-    floor_gyro = np.column_stack([np.zeros(n), data['u'][:, 1], np.zeros(n)])
-    if rotation is not None:         # sensor = R^T vehicle
-        floor_acc, floor_gyro = floor_acc @ rotation, floor_gyro @ rotation
-    stamps = data['stamps'] if header_stamps is None else header_stamps
-    with BagWriter(path, storage=storage) as bag:
-        bag.add_topic(floor_topic, IMU)
-        bag.write_many(floor_topic, data['stamps'], imu_messages(stamps, floor_acc, floor_gyro))
-        if measured:
-            rng = data['rng']
-            for topic, column in (('npts/imu', 0), ('neonate/imu', 2)):
-                acc = (np.column_stack([data['u'][:, 2], np.zeros(n), data['y'][:, column]])
-                       + g + 1e-4 * rng.normal(size=(n, 3)))
-                gyro = np.column_stack([np.zeros(n), data['q2_rate'], np.zeros(n)])
-                bag.add_topic(topic, IMU)
-                bag.write_many(topic, data['stamps'] + 7, imu_messages(data['stamps'] + 7, acc,
-                                                                       gyro))
-    return path
-
-
-def estimator_on(bag: Path, topic: str = '/floor/imu', *, mounting=np.eye(3),
-                 time_source='header'):
-    """The Estimator on all samples of the bag at once (not chunked): the truth for the CSV."""
-    with BagReader(bag) as reader:
-        imu = reader.read_imu(topic)
-    est = Estimator(PAPER_PARAMETERS, EstimatorConfig(mounting=tuple(map(tuple, mounting))))
-    times = imu.time_ns(time_source)
-    first = est.process(times, imu.linear_acceleration, imu.angular_velocity)
-    rest = est.flush()
-    stamps = np.concatenate([first.stamp_ns, rest.stamp_ns])
-    return stamps, np.vstack([first.floor, rest.floor]), np.vstack([first.outputs, rest.outputs])
-
-
-def csv_stamps_ns(path: Path) -> np.ndarray:
-    with path.open() as stream:
-        next(stream)
-        return np.array([int(line.split(',', 1)[0].replace('.', '')) for line in stream])
-
+# --- helpers ------------------------------------------------------------------------------
 
 def run_cli(capsys, *argv):
     code = cli.main(['replay', *map(str, argv)])
@@ -463,38 +392,6 @@ def test_corrupted_bag_is_one_line(tmp_path, capsys, long_bag):
     assert metrics['implausible_samples'] >= 1
     assert any('no IMU measures' in w for w in metrics['warnings'])
     assert metrics['neonate']['a_w'] < 10.0                 # garbage did not reach the metrics
-
-
-@pytest.mark.slow
-def test_interrupted_run_leaves_a_readable_bag_and_exit_130(tmp_path):
-    data = road(60000, fs=1000.0, seed=6)
-    bag = write_road_bag(tmp_path / 'big', data, measured=False)
-    out = tmp_path / 'o'
-    env = {**os.environ, 'PYTHONUNBUFFERED': '1'}
-    proc = subprocess.Popen(
-        [sys.executable, '-m', 'npts_ros', 'replay', str(bag), '-o', str(out), '--no-plots',
-         '--chunk-size', '2000'], stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
-    # wait until predictions are being written, then Ctrl-C
-    deadline = time.monotonic() + 60
-    csv_path = out / 'predicted.csv'
-    while time.monotonic() < deadline and proc.poll() is None:
-        if csv_path.exists() and csv_path.stat().st_size > 100_000:
-            break
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGINT)
-    stdout, stderr = proc.communicate(timeout=60)
-    assert proc.returncode == 130, stderr.decode()
-    assert b'Traceback' not in stderr
-    assert stderr.decode().strip().splitlines()[-1] == 'npts_ros replay: interrupted'
-    metrics = json.loads((out / 'metrics.json').read_text())
-    assert metrics['interrupted'] is True and metrics['complete'] is False
-    samples = metrics['samples']
-    assert 0 < samples < len(data['stamps'])
-    with BagReader(out / 'bag') as written:
-        assert written.topic('/npts/accel').message_count == samples
-        assert written.topic('/floor/imu').message_count >= samples
-    assert len(read_predicted_csv(csv_path)['time_s']) == samples
-    assert str(out / 'bag') in stdout.decode()
 
 
 # --- bags recorded by other people's software ---------------------------------------------

@@ -23,6 +23,7 @@ from npts_ros.report import (
     contiguous_runs,
     json_ready,
     log_psd_rmse_db,
+    partial_reason,
     pitch_acc_psd_from_rate,
     plot_psd,
     psd_peak_hz,
@@ -57,6 +58,20 @@ def test_csv_header_column_order_and_exact_times(tmp_path):
     back = read_predicted_csv(path)
     assert tuple(back) == CSV_COLUMNS
     np.testing.assert_allclose(back['floor_pitch_rate'], floor[:, 1], rtol=1e-9)
+
+
+def test_a_partial_csv_ends_with_its_reason_and_reads_back(tmp_path):
+    path = tmp_path / 'predicted.csv'
+    with PredictedCsvWriter(path) as writer:
+        writer.write(T0_NS + np.arange(3), np.ones((3, 3)), np.zeros((3, 3)))
+        writer.mark_partial('interrupted by SIGTERM\nafter 3 samples')
+    last = path.read_text().splitlines()[-1]
+    assert last == '# incomplete: interrupted by SIGTERM after 3 samples'
+    assert partial_reason(path) == 'interrupted by SIGTERM after 3 samples'
+    assert len(read_predicted_csv(path)['time_s']) == 3
+    with PredictedCsvWriter(tmp_path / 'whole.csv') as writer:
+        writer.write(T0_NS + np.arange(3), np.ones((3, 3)), np.zeros((3, 3)))
+    assert partial_reason(tmp_path / 'whole.csv') is None
 
 
 def test_csv_rejects_foreign_header(tmp_path):

@@ -339,6 +339,13 @@ class BagWriter:
         """Messages written per topic."""
         return dict(self._counts)
 
+    def set_custom_data(self, key: str, value: str) -> None:
+        """Store ``key: value`` in the bag's ``custom_data``, written when it is closed.
+
+        rosbag2 metadata: metadata.yaml and, for mcap, the file's ``rosbag2`` metadata record.
+        """
+        self._open_writer().set_custom_data(key, value)
+
     def _open_writer(self) -> Writer:
         if self._writer is None:
             msg = f'bag {self.path} is closed'

@@ -5,7 +5,9 @@ It holds the input IMU topics (``/floor/imu`` and, when the bag has them, ``/npt
 ``/neonate/imu``) with their header stamps set to the sample times used, and the predicted
 ``/npts/accel`` and ``/neonate/accel`` (geometry_msgs/AccelStamped, frame ``base_link``),
 each stamped with its input sample's time and written at that sample's bag receive time, so
-``ros2 bag play`` replays the predictions in step with their inputs.
+``ros2 bag play`` replays the predictions in step with their inputs. Its ``custom_data``
+says whether it covers the whole input (:data:`COMPLETE_KEY`) and, if not, why
+(:data:`INCOMPLETE_KEY`).
 """
 
 from __future__ import annotations
@@ -27,6 +29,9 @@ NPTS_OUT_TOPIC = '/npts/accel'
 NEONATE_OUT_TOPIC = '/neonate/accel'
 #: frame_id of the predicted accelerations (vehicle frame, REP 103).
 OUTPUT_FRAME_ID = 'base_link'
+#: custom_data keys: ``'true'``/``'false'``, and the reason of a partial bag.
+COMPLETE_KEY = 'npts_ros.replay.complete'
+INCOMPLETE_KEY = 'npts_ros.replay.incomplete'
 
 
 def measured_out_topic(key: str) -> str:
@@ -81,6 +86,12 @@ class OutputBag:
         self.writer.write_many(NEONATE_OUT_TOPIC, bag_ns, accel_stamped_cdr(
             predictions.stamp_ns, np.column_stack([zeros, zeros, out[:, 2]]),
             np.zeros((len(out), 3)), frame_id=OUTPUT_FRAME_ID))
+
+    def mark(self, incomplete: str | None) -> None:
+        """Record in the metadata whether the bag is complete (``incomplete`` None) or why not."""
+        self.writer.set_custom_data(COMPLETE_KEY, 'true' if incomplete is None else 'false')
+        if incomplete is not None:
+            self.writer.set_custom_data(INCOMPLETE_KEY, ' '.join(incomplete.split()))
 
     def close(self) -> None:
         """Write the index and metadata.yaml (idempotent)."""

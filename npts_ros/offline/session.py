@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import signal
 from pathlib import Path
 from typing import TextIO
 
@@ -80,14 +81,20 @@ class ReplayResult:
     What an offline replay wrote and found.
 
     ``metrics`` is the metrics.json document; ``paths`` the files written; ``error`` the
-    error to report after writing (a damaged bag), ``interrupted`` True after a stop request.
+    error to report after writing (a damaged bag); ``stop_signal`` the signal that stopped
+    the run early (:mod:`npts_ros.offline.stop`), None if none did.
     """
 
     out: Path
     metrics: ReplayMetrics
     paths: tuple[Path, ...]
     error: NptsError | None = None
-    interrupted: bool = False
+    stop_signal: signal.Signals | None = None
+
+    @property
+    def interrupted(self) -> bool:
+        """A stop signal ended the run before the end of the bag."""
+        return self.stop_signal is not None
 
 
 def replay_offline(bag: str | Path, out: str | Path, *, imu_topic: str | None = None,
@@ -115,7 +122,7 @@ def replay_offline(bag: str | Path, out: str | Path, *, imu_topic: str | None = 
         msg = f"mounting must be 'auto' or (roll, pitch, yaw) radians, got {mounting!r}"
         raise ParameterError(msg)
     out = Path(out)
-    with BagReader(bag) as reader:
+    with deferred_stop() as stop, BagReader(bag) as reader:
         floor_topic = reader.find_imu_topic(imu_topic)
         measured = {name: stored for name, stored in reader.measured_imu_topics().items()
                     if stored != floor_topic}
@@ -123,6 +130,7 @@ def replay_offline(bag: str | Path, out: str | Path, *, imu_topic: str | None = 
         source, time_notes = choose_time_source(time_source, floor_info.stamps, floor_topic,
                                                 reader.path)
         check_rate(floor_info.stamps, floor_topic, reader.path, params, source)
+        stop.check()                    # stopped while the bag was opened: nothing written
         check_output(out, overwrite=overwrite)
         session = _Session(reader=reader, out=out, params=params, mounting=mounting,
                            floor_topic=floor_topic, measured=measured, time_source=source)
@@ -134,24 +142,22 @@ def replay_offline(bag: str | Path, out: str | Path, *, imu_topic: str | None = 
         bar = Progress(progress, total) if progress and total >= PROGRESS_MIN_MESSAGES else None
         damage: BagDamagedError | None = None
         failure: NptsError | None = None
-        with deferred_stop() as stop:
-            try:
-                for chunk in reader.iter_imu(topics, chunk_size=chunk_size):
-                    session.add(chunk)
-                    if bar:
-                        bar.update(len(chunk))
-                    if stop.requested:
-                        session.interrupted = True
-                        break
-            except BagDamagedError as exc:
-                damage = exc
-            except NptsError as exc:        # e.g. the rate dropped below what Wk can realise
-                failure = exc
-            finally:
+        try:
+            for chunk in reader.iter_imu(topics, chunk_size=chunk_size):
+                session.add(chunk)
                 if bar:
-                    bar.close()
-            result = session.finish(plots=plots, damage=damage, failure=failure)
-    return result
+                    bar.update(len(chunk))
+                if stop.signal is not None:
+                    session.stop_signal = stop.signal
+                    break
+        except BagDamagedError as exc:
+            damage = exc
+        except NptsError as exc:        # e.g. the rate dropped below what Wk can realise
+            failure = exc
+        finally:
+            if bar:
+                bar.close()
+        return session.finish(plots=plots, damage=damage, failure=failure)
 
 
 class _Session:
@@ -167,7 +173,7 @@ class _Session:
                          for name, stored in measured.items()}
         self.warnings: list[str] = [f'bag: {note}' for note in reader.summary.notes]
         self.time_info: TimeSourceInfo | None = None
-        self.interrupted = False
+        self.stop_signal: signal.Signals | None = None
         self.estimator: Estimator | None = None
         self.mounting_info: MountingInfo | None = None
         self.rotation: NDArray[np.float64] | None = None
@@ -270,7 +276,15 @@ class _Session:
 
     def finish(self, *, plots: bool, damage: BagDamagedError | None,
                failure: NptsError | None = None) -> ReplayResult:
-        """Flush the estimator, close the files, compute spectra, write metrics and plots."""
+        """
+        Flush the estimator, close the files, then write metrics.json and the plots.
+
+        A partial run's CSV ends with its reason and its bag says so in its metadata, before
+        they are closed; metrics.json is written before the plots, so a second stop signal
+        during the plots still leaves it.
+        """
+        missing: str | None = None
+        incomplete: str | None = None
         try:
             if self.estimator is None:
                 if failure is not None:
@@ -283,32 +297,45 @@ class _Session:
                 raise BagError(msg)
             if failure is None:
                 self._emit(self.estimator.flush())
+            if damage is None and self.stop_signal is None:
+                missing = self._missing_messages()
+            incomplete = self._incomplete(damage, failure, missing)
+            if self.csv is not None and incomplete is not None:
+                self.csv.mark_partial(incomplete)
+            if self.bag is not None:
+                self.bag.mark(incomplete)
         finally:
             if self.csv is not None:
                 self.csv.close()
             if self.bag is not None:
                 self.bag.close()
-        if self.interrupted:
-            self.warnings.append(f'interrupted by the user after {self.floor_read} samples of '
-                                 f'{self.floor_topic}: the report covers only those')
-        if damage is not None:
-            self.warnings.append(f'{damage}: the report covers the {self.floor_read} samples '
-                                 'read before the damage')
-        if failure is not None:
-            self.warnings.append(f'stopped: {failure}')
-        missing = self._missing_messages() if damage is None and not self.interrupted else None
-        if missing is not None:
-            self.warnings.append(f'{missing}: the report covers the messages read')
-        metrics = self._metrics(damage)
+        metrics = self._metrics(damage, complete=incomplete is None)
+        write_json(self.out / METRICS_JSON, metrics)
         paths = [self.out / PREDICTED_CSV, self.out / METRICS_JSON, self.out / BAG]
         if plots and self._spectra is not None:
             paths.extend(plot_replay_psds(
                 self.out, self._spectra, self._measured_psd, floor_topic=self.floor_topic,
                 measured_topics={m.key: m.topic for m in self.measured.values()}))
-        write_json(self.out / METRICS_JSON, metrics)
         return ReplayResult(out=self.out, metrics=metrics, paths=tuple(paths),
                             error=self._error(metrics, damage, failure, missing),
-                            interrupted=self.interrupted)
+                            stop_signal=self.stop_signal)
+
+    def _incomplete(self, damage: BagDamagedError | None, failure: NptsError | None,
+                    missing: str | None) -> str | None:
+        """Note in the warnings why the report covers only part of the bag; the first reason."""
+        reasons = []
+        if self.stop_signal is not None:
+            reasons.append(f'interrupted by {self.stop_signal.name} after {self.floor_read} '
+                           f'samples of {self.floor_topic}: the report covers only those')
+        if damage is not None:
+            reasons.append(f'{damage}: the report covers the {self.floor_read} samples read '
+                           'before the damage')
+        if failure is not None:
+            reasons.append(f'stopped: {failure}')
+        if missing is not None:
+            reasons.append(f'{missing}: the report covers the messages read')
+        self.warnings.extend(reasons)
+        return reasons[0] if reasons else None
 
     def _error(self, metrics: ReplayMetrics, damage: BagDamagedError | None,
                failure: NptsError | None, missing: str | None) -> NptsError | None:
@@ -316,9 +343,10 @@ class _Session:
         if failure is not None:
             return BagError(f'{failure}; wrote the report of the samples processed before it '
                             f'to {self.out}')
-        if damage is not None:
-            return BagError(f'{damage}; wrote the report of the {self.floor_read} samples read '
-                            f'before the damage to {self.out}')
+        if damage is not None:       # its reason, not its text: that repeats the counts
+            return BagError(f'bag {damage.path} is damaged: {damage.reason}; wrote the report '
+                            f'of the {self.floor_read} samples read before the damage to '
+                            f'{self.out}')
         if missing is not None:
             return BagError(f'{missing}; wrote the report of the {self.floor_read} samples '
                             f'read to {self.out}')
@@ -337,7 +365,7 @@ class _Session:
                         f'on {topic} but only {read} could be read')
         return None
 
-    def _metrics(self, damage: BagDamagedError | None) -> ReplayMetrics:
+    def _metrics(self, damage: BagDamagedError | None, *, complete: bool) -> ReplayMetrics:
         est = self.estimator
         assert est is not None and self.bag is not None
         assert self.mounting_info is not None and self.time_info is not None
@@ -369,9 +397,6 @@ class _Session:
                 f'0.5 dB only up to {coverage.accurate_to_hz:.1f} Hz (Nyquist '
                 f'{coverage.nyquist_hz:.1f} Hz): a_w, MTVV and VDV miss content above that; '
                 'prefer IMU rates >= 500 Hz for ISO figures')
-        complete = damage is None and not self.interrupted and not any(
-            w.startswith(('stopped: ', f'bag {self.reader.path} is damaged'))
-            for w in self.warnings)
         return ReplayMetrics(
             sample_rate_hz=fs, samples=len(pred),
             skipped_samples=health.skipped + self.implausible.get(self.floor_topic, 0),
@@ -404,7 +429,9 @@ class _Session:
                 predicted_csv=PREDICTED_CSV, csv_columns=CSV_COLUMNS, bag=BAG,
                 bag_topics=self.bag.message_counts, bag_note=_BAG_NOTE,
                 plots=tuple(PLOTS.values()) if spectra is not None else ()),
-            complete=complete, interrupted=self.interrupted, warnings=tuple(self.warnings))
+            complete=complete, interrupted=self.stop_signal is not None,
+            interrupted_by=self.stop_signal.name if self.stop_signal is not None else None,
+            warnings=tuple(self.warnings))
 
 
 def _rows(rotation: NDArray[np.float64]) -> tuple[tuple[float, float, float], ...]:

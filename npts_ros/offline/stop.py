@@ -1,44 +1,67 @@
 """
-Stop requests during an offline replay: Ctrl-C ends the run between chunks, cleanly.
+Stop requests during an offline replay: SIGINT, SIGTERM and SIGHUP end a run cleanly.
 
-:func:`deferred_stop` turns the first SIGINT into a flag the replay loop checks after each
-chunk, so the outputs are finished (report of what was processed, a readable bag) instead of
-abandoned; a second SIGINT raises KeyboardInterrupt at once (the bag writer still closes).
+Ctrl-C (SIGINT), ``kill``, ``timeout``, ``systemctl stop`` or ``docker stop`` (SIGTERM) and a
+closed terminal (SIGHUP) all mean "stop now, keep what you have". :func:`deferred_stop` turns
+the first of them into a flag the replay loop checks after each chunk, so the outputs are
+finished (the report of what was processed, marked partial; a closed, readable bag) instead
+of abandoned. A second signal raises :class:`~npts_ros.errors.Interrupted` at once (the
+files still close in their ``finally``). SIGKILL cannot be caught: the bag's MCAP file is
+then left without its summary, and :class:`~npts_ros.bag.reader.BagReader` salvages the
+records written before it.
 """
 
 from __future__ import annotations
 
 import signal
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
+from types import FrameType
+
+from npts_ros.errors import Interrupted
+
+#: The signals a replay finishes cleanly on.
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
 class StopRequest:
-    """Set by the first SIGINT (the loop stops after the chunk in hand)."""
+    """The first stop signal received (None: none yet)."""
 
-    requested = False
+    def __init__(self) -> None:
+        """No request yet."""
+        self.signal: signal.Signals | None = None
+
+    @property
+    def requested(self) -> bool:
+        """A stop signal has arrived."""
+        return self.signal is not None
+
+    def check(self) -> None:
+        """Raise :class:`~npts_ros.errors.Interrupted` if a stop was requested."""
+        if self.signal is not None:
+            raise Interrupted(self.signal)
 
 
 @contextmanager
 def deferred_stop() -> Iterator[StopRequest]:
     """
-    Turn the first Ctrl-C into :attr:`StopRequest.requested` while the block runs.
+    Record the first of :data:`STOP_SIGNALS` in a :class:`StopRequest` while the block runs.
 
-    Only in the main thread, where Python delivers signals; elsewhere Python's default stays.
+    The previous handlers come back when the block ends. Only in the main thread, where
+    Python delivers signals; elsewhere the defaults stay.
     """
-    flag = StopRequest()
+    request = StopRequest()
 
-    def handler(signum: int, frame: object) -> None:
-        if flag.requested:
-            raise KeyboardInterrupt
-        flag.requested = True
+    def handler(signum: int, frame: FrameType | None) -> None:
+        if request.signal is not None:
+            raise Interrupted(signal.Signals(signum))
+        request.signal = signal.Signals(signum)
 
-    try:
-        previous = signal.signal(signal.SIGINT, handler)
-    except ValueError:          # not the main thread: leave Python's default in place
-        yield flag
-        return
-    try:
-        yield flag
-    finally:
-        signal.signal(signal.SIGINT, previous)
+    with ExitStack() as restore:
+        for signum in STOP_SIGNALS:
+            try:
+                previous = signal.signal(signum, handler)
+            except ValueError:          # not the main thread: leave the defaults in place
+                break
+            restore.callback(signal.signal, signum, previous)
+        yield request

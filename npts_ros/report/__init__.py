@@ -15,7 +15,9 @@ produces the same files. One idea per module:
 from npts_ros.report.csv import (
     CSV_COLUMNS,
     CSV_UNITS,
+    PARTIAL_PREFIX,
     PredictedCsvWriter,
+    partial_reason,
     prediction_table,
     read_predicted_csv,
 )
@@ -43,6 +45,7 @@ __all__ = [
     'CSV_UNITS',
     'MIN_NPERSEG',
     'PAPER_NPERSEG',
+    'PARTIAL_PREFIX',
     'PEAK_MIN_HZ',
     'PredictedCsvWriter',
     'PsdChoice',
@@ -53,6 +56,7 @@ __all__ = [
     'contiguous_runs',
     'json_ready',
     'log_psd_rmse_db',
+    'partial_reason',
     'pitch_acc_psd_from_rate',
     'plot_psd',
     'prediction_table',

@@ -3,7 +3,10 @@
 
 :class:`PredictedCsvWriter` streams the file chunk by chunk (:data:`CSV_COLUMNS`; the time
 column is written exactly from integer nanoseconds) and flushes every chunk, so a stopped run
-leaves a readable file; :func:`read_predicted_csv` reads it back.
+leaves a readable file; :func:`read_predicted_csv` reads it back. A partial file (a stopped or
+damaged replay) ends with one comment line, ``# incomplete: <reason>``
+(:data:`PARTIAL_PREFIX`, :func:`partial_reason`), which :func:`read_predicted_csv` and
+``numpy.loadtxt`` skip, and pandas with ``comment='#'``.
 """
 
 from __future__ import annotations
@@ -23,6 +26,8 @@ CSV_COLUMNS = ('time_s', 'floor_z_acc', 'floor_x_acc', 'floor_pitch_rate', 'npts
                'npts_pitch_acc', 'neonate_z_acc')
 #: SI unit of each CSV column.
 CSV_UNITS = ('s', 'm/s^2', 'm/s^2', 'rad/s', 'm/s^2', 'rad/s^2', 'm/s^2')
+#: Start of the last line of a partial file.
+PARTIAL_PREFIX = '# incomplete: '
 
 _NS_PER_S = 1_000_000_000
 # Columns of Predictions.floor, outputs -> CSV order (floor: z, pitch rate, x).
@@ -100,6 +105,13 @@ class PredictedCsvWriter:
         self.rows += len(stamps)
         return len(stamps)
 
+    def mark_partial(self, reason: str) -> None:
+        """End the file with ``# incomplete: <reason>`` (one line): it covers only part."""
+        if self._file is None:
+            raise InputError(f'{self.path} is closed')
+        self._file.write(PARTIAL_PREFIX + ' '.join(reason.split()) + '\n')
+        self._file.flush()
+
     def close(self) -> None:
         """Close the file (idempotent)."""
         if self._file is not None:
@@ -111,6 +123,8 @@ def read_predicted_csv(path: str | os.PathLike[str]) -> dict[str, NDArray[np.flo
     """
     Read ``predicted.csv`` back: column name -> (n,) float array (``time_s`` in s).
 
+    Comment lines (``#``, the partial marker) are skipped.
+
     :raises InputError: the header is not :data:`CSV_COLUMNS`.
     """
     path = Path(path)
@@ -119,7 +133,17 @@ def read_predicted_csv(path: str | os.PathLike[str]) -> dict[str, NDArray[np.flo
         if header != CSV_COLUMNS:
             raise InputError(f'{path}: header is {",".join(header)}, expected '
                              f'{",".join(CSV_COLUMNS)}')
-        data = np.loadtxt(stream, delimiter=',', ndmin=2)
+        data = np.loadtxt(stream, delimiter=',', ndmin=2, comments='#')
     data = data.reshape(-1, len(CSV_COLUMNS))
     return {name: data[:, i] for i, name in enumerate(CSV_COLUMNS)}
 
+
+
+def partial_reason(path: str | os.PathLike[str]) -> str | None:
+    """The reason in a partial file's last line (:meth:`PredictedCsvWriter.mark_partial`)."""
+    with Path(path).open('rb') as stream:
+        stream.seek(0, os.SEEK_END)
+        stream.seek(max(0, stream.tell() - 4096))
+        lines = stream.read().decode('ascii', errors='replace').splitlines()
+    last = lines[-1] if lines else ''
+    return last.removeprefix(PARTIAL_PREFIX) if last.startswith(PARTIAL_PREFIX) else None

@@ -351,7 +351,8 @@ class ReplayMetrics:
     ``skipped_samples`` floor samples without a prediction (bad, duplicate, implausible);
     ``duration_s`` first to last prediction, s; ``measured`` and ``comparison`` only when
     the bag has measured IMUs; ``complete`` False when the report covers only part of the
-    bag (stopped, damaged, failed).
+    bag (stopped, damaged, failed); ``interrupted_by`` the stop signal (``'SIGTERM'``) of an
+    interrupted run.
     """
 
     schema: str = SCHEMA
@@ -381,6 +382,7 @@ class ReplayMetrics:
     output: OutputInfo
     complete: bool
     interrupted: bool
+    interrupted_by: str | None = None
     warnings: tuple[str, ...]
     units: Mapping[str, str | Mapping[str, str]] = dataclasses.field(
         default_factory=lambda: UNITS)

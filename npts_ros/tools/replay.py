@@ -24,9 +24,9 @@ Decisions the report states in ``metrics.json``:
   because the record cannot contain the band where the NPTS and the neonate respond.
 
 Bad bags end with one line and exit status 2 (:class:`~npts_ros.errors.NptsError`); a
-damaged bag first gets the report of what was read before the damage. Ctrl-C stops after
-the current chunk, writes the report of what was processed (a readable ``bag/``) and exits
-with 130.
+damaged bag first gets the report of what was read before the damage. Ctrl-C, SIGTERM or
+SIGHUP stops after the current chunk, writes the report of what was processed (marked
+partial; a readable ``bag/``) and exits with 128 + the signal number (130 for Ctrl-C).
 
 This module is the command line only: arguments, and the summary it prints.
 """
@@ -38,7 +38,7 @@ import math
 import re
 import sys
 
-from npts_ros.errors import ParameterError
+from npts_ros.errors import Interrupted, ParameterError
 from npts_ros.offline import ReplayResult, replay_offline
 from npts_ros.offline.policy import TILT_WARNING_DEG
 from npts_ros.physics.params import PAPER_PARAMETERS, load_parameters
@@ -105,8 +105,8 @@ def run(args: argparse.Namespace) -> int:
     print(summary_text(result))
     if result.error is not None:
         raise result.error
-    if result.interrupted:
-        raise KeyboardInterrupt
+    if result.stop_signal is not None:
+        raise Interrupted(result.stop_signal)
     return 0
 
 
