@@ -25,6 +25,10 @@ class BagError(NptsError):
     """A bag cannot be read or does not contain what was asked for."""
 
 
+class OutputError(NptsError):
+    """An output cannot be written as asked: it exists, is a symbolic link, is not a folder."""
+
+
 class Interrupted(KeyboardInterrupt):
     """A stop signal ended the run (a KeyboardInterrupt, so Ctrl-C handling still applies).
 
@@ -39,3 +43,4 @@ class Interrupted(KeyboardInterrupt):
     def exit_status(self) -> int:
         """``128 + signal number`` (130 for SIGINT, 143 for SIGTERM, 129 for SIGHUP)."""
         return 128 + int(self.signal)
+

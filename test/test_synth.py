@@ -86,3 +86,55 @@ def test_compressed_bag_reads_like_the_uncompressed_one(tmp_path):
     from mcap.reader import make_reader
     with open(next((tmp_path / 'z').glob('*.mcap')), 'rb') as stream:
         assert sum(1 for _ in make_reader(stream).iter_messages()) == 1000
+
+
+def _limit_memory():
+    import resource
+    resource.setrlimit(resource.RLIMIT_AS, (2 * 2**30, 2 * 2**30))
+
+
+def test_synth_states_its_memory_bound_instead_of_running_out(tmp_path):
+    # 1e12 s at 400 Hz would need ~3e8 GiB; under a 2 GiB address-space limit it used to
+    # die with a MemoryError traceback.
+    result = subprocess.run([sys.executable, '-m', 'npts_ros', 'synth', '-o',
+                             str(tmp_path / 'huge'), '--duration', '1e12', '--start-time', '0'],
+                            capture_output=True, text=True, timeout=120,
+                            preexec_fn=_limit_memory)
+    assert result.returncode == 2 and 'Traceback' not in result.stderr
+    (line,) = result.stderr.strip().splitlines()
+    assert '4e+14 samples' in line and 'limit of 4 GiB' in line and '5,368,709 samples' in line
+    assert not (tmp_path / 'huge').exists()
+
+
+def test_synth_refuses_stamps_before_the_epoch_before_writing(tmp_path):
+    # seed 1: the stamp jitter (20 us) puts a first stamp just before 0 s
+    out = tmp_path / 'early'
+    result = subprocess.run([sys.executable, '-m', 'npts_ros', 'synth', '-o', str(out),
+                             '--duration', '1', '--start-time', '0', '--seed', '1',
+                             '--with-measured'], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2 and 'Traceback' not in result.stderr
+    assert 'before the epoch' in result.stderr and len(result.stderr.splitlines()) == 1
+    assert not out.exists()
+
+
+@pytest.mark.slow
+def test_sigterm_while_writing_removes_the_half_written_bag(tmp_path):
+    import signal
+    import time
+
+    out = tmp_path / 'long'
+    proc = subprocess.Popen([sys.executable, '-m', 'npts_ros', 'synth', '-o', str(out),
+                             '--duration', '600', '--rate', '1000', '--no-compress'],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 120
+    mcap = out / 'long.mcap'
+    while proc.poll() is None and time.monotonic() < deadline:
+        if mcap.exists() and mcap.stat().st_size > 1_000_000:
+            break
+        time.sleep(0.02)
+    assert proc.poll() is None, 'synth ended before it was signalled'
+    proc.send_signal(signal.SIGTERM)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + signal.SIGTERM
+    assert stderr.decode().strip().splitlines() == ['npts_ros synth: interrupted by SIGTERM']
+    assert not out.exists()

@@ -9,12 +9,15 @@ of abandoned. A second signal raises :class:`~npts_ros.errors.Interrupted` at on
 files still close in their ``finally``). SIGKILL cannot be caught: the bag's MCAP file is
 then left without its summary, and :class:`~npts_ros.bag.reader.BagReader` salvages the
 records written before it.
+
+A tool whose partial output is worthless (``synth``: half a synthetic bag) uses
+:func:`raise_on_stop` instead: any of the signals raises at once, so its cleanup runs.
 """
 
 from __future__ import annotations
 
 import signal
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import ExitStack, contextmanager
 from types import FrameType
 
@@ -47,8 +50,7 @@ def deferred_stop() -> Iterator[StopRequest]:
     """
     Record the first of :data:`STOP_SIGNALS` in a :class:`StopRequest` while the block runs.
 
-    The previous handlers come back when the block ends. Only in the main thread, where
-    Python delivers signals; elsewhere the defaults stay.
+    The previous handlers come back when the block ends.
     """
     request = StopRequest()
 
@@ -57,6 +59,27 @@ def deferred_stop() -> Iterator[StopRequest]:
             raise Interrupted(signal.Signals(signum))
         request.signal = signal.Signals(signum)
 
+    with _handling(handler):
+        yield request
+
+
+@contextmanager
+def raise_on_stop() -> Iterator[None]:
+    """Raise :class:`~npts_ros.errors.Interrupted` at once on any of :data:`STOP_SIGNALS`."""
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        raise Interrupted(signal.Signals(signum))
+
+    with _handling(handler):
+        yield
+
+
+@contextmanager
+def _handling(handler: Callable[[int, FrameType | None], None]) -> Iterator[None]:
+    """Install ``handler`` for :data:`STOP_SIGNALS`, restore the previous ones after.
+
+    Only in the main thread, where Python delivers signals; elsewhere the defaults stay.
+    """
     with ExitStack() as restore:
         for signum in STOP_SIGNALS:
             try:
@@ -64,4 +87,4 @@ def deferred_stop() -> Iterator[StopRequest]:
             except ValueError:          # not the main thread: leave the defaults in place
                 break
             restore.callback(signal.signal, signum, previous)
-        yield request
+        yield

@@ -19,7 +19,7 @@ from types import TracebackType
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from npts_ros.errors import InputError
+from npts_ros.errors import InputError, OutputError
 
 #: ``predicted.csv`` header, in this order.
 CSV_COLUMNS = ('time_s', 'floor_z_acc', 'floor_x_acc', 'floor_pitch_rate', 'npts_z_acc',
@@ -59,14 +59,20 @@ class PredictedCsvWriter:
     Rows are flushed to disk with every :meth:`write`, so an interrupted run leaves a
     readable file.
 
-    :param path: file to create (overwritten).
+    :param path: file to create; it must not exist, not even as a dangling symbolic link
+        (the file is created exclusively, so no link is ever followed).
+    :raises OutputError: the path exists.
     """
 
     def __init__(self, path: str | os.PathLike[str]) -> None:
         """Create the file and write the header row."""
         self.path = Path(path)
         self.rows = 0
-        self._file: io.TextIOWrapper | None = self.path.open('w', encoding='ascii')
+        try:
+            self._file: io.TextIOWrapper | None = self.path.open('x', encoding='ascii')
+        except FileExistsError as err:
+            msg = f'{self.path} already exists (or is a symbolic link): not replaced'
+            raise OutputError(msg) from err
         self._file.write(','.join(CSV_COLUMNS) + '\n')
         self._file.flush()
 

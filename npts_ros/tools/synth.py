@@ -1,8 +1,20 @@
-"""``synth``: write a synthetic road bag (ISO 8608 road, half-car ambulance, IMU model)."""
+"""
+``synth``: write a synthetic road bag (ISO 8608 road, half-car ambulance, IMU model).
+
+Every argument is checked before anything is written, and the whole recording is
+synthesised in memory first (:data:`MAX_MEMORY_BYTES` bounds it, about
+:data:`BYTES_PER_SAMPLE` a sample); the bag is written only then, in blocks. A bag that
+cannot be finished (an error, Ctrl-C, SIGTERM, SIGHUP) is removed rather than left half
+written. An existing output is replaced only with ``--overwrite``, and only if it is a bag
+folder (:func:`npts_ros.offline.outputs.check_bag_path`).
+"""
 
 from __future__ import annotations
 
 import argparse
+import math
+import shutil
+from contextlib import suppress
 from pathlib import Path
 
 import numpy as np
@@ -10,13 +22,27 @@ import numpy as np
 from npts_ros.bag.reader import IMU_TYPE
 from npts_ros.bag.writer import BagWriter, imu_cdr
 from npts_ros.errors import ParameterError
+from npts_ros.offline.outputs import check_bag_path, remove_earlier_bag
+from npts_ros.offline.stop import raise_on_stop
 from npts_ros.physics.params import PAPER_PARAMETERS, load_parameters
 from npts_ros.sim.road import ISO8608_GD_N0_M3, SpeedEvent
-from npts_ros.sim.synth import synthesize_recording
+from npts_ros.sim.sensor import ImuRecord
+from npts_ros.sim.synth import RoadRecording, synthesize_recording
 
 #: Topics and frame ids written.
 TOPICS = {'floor': ('floor/imu', 'floor_imu'), 'npts': ('npts/imu', 'npts_imu'),
           'neonate': ('neonate/imu', 'neonate_imu')}
+#: Peak memory of the synthesis per sample, bytes: measured 350-560 floor only and 650-700
+#: with the measured IMUs (1 kHz at 70 km/h, 400 Hz at 30 km/h, 100 Hz at 120 km/h), rounded up.
+BYTES_PER_SAMPLE = 800
+#: Memory synth may plan to use, bytes (4 GiB: 5.4 million samples, 89 min at 1 kHz).
+MAX_MEMORY_BYTES = 4 * 2**30
+#: Samples serialised per write (bounds the memory of the messages).
+WRITE_BLOCK = 50_000
+#: Last second a builtin_interfaces/Time can hold (int32 seconds).
+MAX_STAMP_S = 2**31 - 1
+
+_GIB = 2**30
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -24,14 +50,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('-o', '--output', required=True, metavar='BAG',
                         help='rosbag2 folder to create (mcap storage)')
     parser.add_argument('--duration', type=float, default=60.0, metavar='S',
-                        help='length in seconds (default 60)')
+                        help='length in seconds (default 60; at most '
+                             f'{MAX_MEMORY_BYTES // BYTES_PER_SAMPLE:,} samples, '
+                             f'{MAX_MEMORY_BYTES // _GIB} GiB of memory)')
     parser.add_argument('--rate', type=float, default=400.0, metavar='HZ',
                         help='IMU sample rate in Hz (default 400)')
     parser.add_argument('--road-class', default='C', choices=sorted(ISO8608_GD_N0_M3),
                         help='ISO 8608 road class (default C)')
     parser.add_argument('--speed-kmh', type=float, default=70.0, metavar='V',
                         help='cruise speed in km/h (default 70)')
-    parser.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
+    parser.add_argument('--seed', type=int, default=0, help='random seed >= 0 (default 0)')
     parser.add_argument('--with-measured', action='store_true',
                         help='add npts/imu and neonate/imu simulated from the NPTS model')
     parser.add_argument('--params', metavar='FILE',
@@ -45,34 +73,33 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='write uncompressed mcap chunks (default: zstd, ~6x smaller)')
     parser.add_argument('--start-time', type=float, default=1.7e9, metavar='S',
                         help='header stamp of the first sample, s since epoch (default 1.7e9)')
+    parser.add_argument('--overwrite', action='store_true',
+                        help='replace an earlier bag folder at BAG')
 
 
 def run(args: argparse.Namespace) -> int:
-    """Synthesise and write the bag."""
-    if args.duration <= 0 or args.rate <= 0:
-        raise ParameterError(f'--duration and --rate must be > 0, got {args.duration} s and '
-                             f'{args.rate} Hz')
+    """Check the arguments, synthesise, then write the bag."""
     output = Path(args.output)
+    samples = check_arguments(args)
+    check_bag_path(output, overwrite=args.overwrite)
     params = load_parameters(args.params) if args.params else PAPER_PARAMETERS
     events = tuple(SpeedEvent(start_s=s, duration_s=d, delta_speed_kmh=v)
                    for s, d, v in args.brake)
-    recording = synthesize_recording(
-        duration_s=args.duration, fs=args.rate, road_class=args.road_class,
-        speed_kmh=args.speed_kmh, seed=args.seed, with_measured=args.with_measured,
-        params=params, events=events, stamp_jitter_s=args.stamp_jitter,
-        start_time_s=args.start_time)
-    with BagWriter(output, compress=not args.no_compress) as bag:
-        for name, record in (('floor', recording.floor), ('npts', recording.npts),
-                             ('neonate', recording.neonate)):
-            if record is None:
-                continue
-            topic, frame_id = TOPICS[name]
-            stamps_ns = np.round(record.stamp_s * 1e9).astype(np.int64)
-            bag.add_topic(topic, IMU_TYPE)
-            bag.write_many(topic, stamps_ns, imu_cdr(
-                stamps_ns, record.specific_force, record.angular_velocity, frame_id=frame_id,
-                angular_velocity_covariance=np.diag([record.gyro_variance] * 3).ravel(),
-                linear_acceleration_covariance=np.diag([record.accel_variance] * 3).ravel()))
+    try:
+        recording = synthesize_recording(
+            duration_s=args.duration, fs=args.rate, road_class=args.road_class,
+            speed_kmh=args.speed_kmh, seed=args.seed, with_measured=args.with_measured,
+            params=params, events=events, stamp_jitter_s=args.stamp_jitter,
+            start_time_s=args.start_time)
+        _check_stamps(recording, args.start_time)
+        if args.overwrite:
+            remove_earlier_bag(output)
+        write_bag(output, recording, compress=not args.no_compress)
+    except MemoryError:
+        msg = (f'out of memory synthesising {samples} samples (about '
+               f'{samples * BYTES_PER_SAMPLE / _GIB:.2g} GiB planned): shorten --duration or '
+               'lower --rate')
+        raise ParameterError(msg) from None
     motion = recording.motion
     print(f'wrote {output}: {len(motion.t_s)} samples at {args.rate:g} Hz, '
           f'{args.duration:g} s, ISO 8608 class {args.road_class} at {args.speed_kmh:g} km/h'
@@ -81,3 +108,84 @@ def run(args: argparse.Namespace) -> int:
           f'pitch rate {np.std(motion.floor_pitch_rate):.4f} rad/s, '
           f'surge {np.std(motion.floor_x_acc):.3f} m/s^2')
     return 0
+
+
+def check_arguments(args: argparse.Namespace) -> int:
+    """
+    Refuse, in one line, arguments synth cannot honour; returns the number of samples.
+
+    :raises ParameterError: a non-finite or out-of-range value, stamps past what a ROS time
+        holds, or a recording larger than :data:`MAX_MEMORY_BYTES`.
+    """
+    for name, value in (('--duration', args.duration), ('--rate', args.rate)):
+        if not (math.isfinite(value) and value > 0):
+            raise ParameterError(f'{name} must be a finite number > 0, got {value:g}')
+    samples = args.duration * args.rate
+    if samples * BYTES_PER_SAMPLE > MAX_MEMORY_BYTES:
+        limit = MAX_MEMORY_BYTES // BYTES_PER_SAMPLE
+        raise ParameterError(
+            f'--duration {args.duration:g} s at --rate {args.rate:g} Hz is {samples:.3g} '
+            f'samples, about {samples * BYTES_PER_SAMPLE / _GIB:.3g} GiB in memory '
+            f'({BYTES_PER_SAMPLE} bytes a sample): above synth\'s limit of '
+            f'{MAX_MEMORY_BYTES // _GIB} GiB, {limit:,} samples ({limit / args.rate / 3600:.3g} '
+            'h at this rate); write several shorter bags (different --seed)')
+    if args.seed < 0:
+        raise ParameterError(f'--seed must be >= 0 (numpy seeds are non-negative), got '
+                             f'{args.seed}')
+    if not (math.isfinite(args.start_time) and args.start_time >= 0):
+        raise ParameterError(f'--start-time must be a finite number of seconds >= 0 since the '
+                             f'epoch, got {args.start_time:g}')
+    if args.start_time + args.duration > MAX_STAMP_S:
+        raise ParameterError(f'--start-time {args.start_time:g} s + --duration '
+                             f'{args.duration:g} s ends past {MAX_STAMP_S} s, the last time a '
+                             'ROS stamp (int32 seconds) holds')
+    if not (math.isfinite(args.stamp_jitter) and args.stamp_jitter >= 0):
+        raise ParameterError(f'--stamp-jitter must be a finite number >= 0 s, got '
+                             f'{args.stamp_jitter:g}')
+    return round(samples)
+
+
+def _check_stamps(recording: RoadRecording, start_time_s: float) -> None:
+    """Refuse stamps a bag cannot hold (the jitter can put the first ones before 0)."""
+    first = min(float(r.stamp_s.min()) for r in _records(recording).values())
+    if first < 0:
+        raise ParameterError(f'--start-time {start_time_s:g} s with the stamp jitter puts the '
+                             f'first header stamp at {first:.3g} s, before the epoch: use a '
+                             '--start-time of at least 1 s')
+
+
+def _records(recording: RoadRecording) -> dict[str, ImuRecord]:
+    records = {'floor': recording.floor, 'npts': recording.npts,
+               'neonate': recording.neonate}
+    return {name: record for name, record in records.items() if record is not None}
+
+
+def write_bag(output: Path, recording: RoadRecording, *, compress: bool) -> None:
+    """
+    Write the recording's IMUs as a rosbag2 (mcap) at ``output``, which must not exist.
+
+    Stop signals raise at once here (:func:`~npts_ros.offline.stop.raise_on_stop`) and a bag
+    that cannot be finished is removed, so a half-written bag never blocks the path.
+    """
+    with raise_on_stop():
+        bag = BagWriter(output, compress=compress)      # refuses an existing path
+        try:
+            for name, record in _records(recording).items():
+                topic, frame_id = TOPICS[name]
+                stamps_ns = np.round(record.stamp_s * 1e9).astype(np.int64)
+                gyro_covariance = np.diag([record.gyro_variance] * 3).ravel()
+                accel_covariance = np.diag([record.accel_variance] * 3).ravel()
+                bag.add_topic(topic, IMU_TYPE)
+                for start in range(0, len(stamps_ns), WRITE_BLOCK):
+                    block = slice(start, start + WRITE_BLOCK)
+                    bag.write_many(topic, stamps_ns[block], imu_cdr(
+                        stamps_ns[block], record.specific_force[block],
+                        record.angular_velocity[block], frame_id=frame_id,
+                        angular_velocity_covariance=gyro_covariance,
+                        linear_acceleration_covariance=accel_covariance))
+            bag.close()
+        except BaseException:
+            with suppress(Exception):
+                bag.close()
+            shutil.rmtree(output, ignore_errors=True)   # ours: BagWriter created it
+            raise
