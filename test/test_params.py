@@ -81,6 +81,20 @@ def test_missing_file_and_missing_section(tmp_path):
         load_parameters(path)
 
 
+def test_binary_file_and_odd_yaml_are_one_line_errors(tmp_path):
+    binary = tmp_path / 'blob.yaml'
+    binary.write_bytes(bytes(range(256)) * 8)          # 0x80 at byte 128: not UTF-8
+    with pytest.raises(ParameterError, match=r'blob.yaml: not a params file: not UTF-8 text '
+                                             r'\(byte 128 is 0x80\)'):
+        load_parameters(binary)
+    with pytest.raises(ParameterError, match='cannot read params file'):
+        load_parameters(tmp_path)                      # a folder
+    numbers = tmp_path / 'numbers.yaml'
+    numbers.write_text('1: 2\n3: 4\n')                  # node names that are not strings
+    with pytest.raises(ParameterError, match=r'section \(has: 1, 3\)'):
+        load_parameters(numbers)
+
+
 def test_parameter_error_is_a_value_error():
     with pytest.raises(ValueError):
         NptsParameters(m=0.0)

@@ -155,9 +155,13 @@ def read_ros_parameters(path: str | Path, *, node_name: str = 'estimator') -> di
     """
     path = Path(path)
     try:
-        document = yaml.safe_load(path.read_text())
+        document = yaml.safe_load(path.read_text(encoding='utf-8'))
     except OSError as err:
         raise ParameterError(f'{path}: cannot read params file: {err.strerror}') from None
+    except UnicodeDecodeError as err:
+        msg = (f'{path}: not a params file: not UTF-8 text (byte {err.start} is '
+               f'0x{err.object[err.start]:02x}); expected a ROS 2 params file (YAML)')
+        raise ParameterError(msg) from None
     except yaml.YAMLError as err:
         raise ParameterError(f'{path}: not valid YAML: {str(err).splitlines()[0]}') from None
     if not isinstance(document, dict):
@@ -171,7 +175,8 @@ def read_ros_parameters(path: str | Path, *, node_name: str = 'estimator') -> di
             flat.update(_flatten(section['ros__parameters']))
     if not found:
         raise ParameterError(
-            f'{path}: no "{node_name}: ros__parameters:" section (has: {", ".join(document)})')
+            f'{path}: no "{node_name}: ros__parameters:" section (has: '
+            f'{", ".join(map(str, document))})')
     return flat
 
 
