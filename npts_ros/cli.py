@@ -3,7 +3,8 @@ Command-line dispatcher: ``python -m npts_ros <tool> ...`` and the console scrip
 
 Each tool lives in its own module and exposes ``add_arguments(parser)`` and ``run(args)``;
 this module only wires them up and turns :class:`~npts_ros.errors.NptsError` (a user
-mistake: bad file, bad parameter, bad bag) into one line on stderr and exit status 2, and
+mistake: bad file, bad parameter, bad bag) and a bad command line into one line on stderr
+and exit status 2, and
 Ctrl-C into exit status 130 (a tool stopped by another signal,
 :class:`~npts_ros.errors.Interrupted`: 128 + its number), never a traceback.
 """
@@ -15,6 +16,7 @@ import importlib
 import signal
 import sys
 from collections.abc import Sequence
+from typing import Any, NoReturn
 
 from npts_ros.errors import Interrupted, NptsError
 
@@ -45,13 +47,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     return run_tool(argv[0], argv[1:])
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors are one line, like the tools' own (exit 2).
+
+    :param error_prefix: what the line starts with (``npts_ros <tool>``).
+    """
+
+    def __init__(self, *args: Any, error_prefix: str, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.error_prefix = error_prefix
+
+    def error(self, message: str) -> NoReturn:
+        """Print ``<prefix>: error: <message> (see --help)`` and exit with status 2."""
+        self.exit(2, f'{self.error_prefix}: error: {" ".join(message.split())} (see --help)\n')
+
+
 def run_tool(name: str, argv: Sequence[str]) -> int:
     """Parse ``argv`` for tool ``name`` and run it with the one-line error policy."""
     module_name, help_ = TOOLS[name]
     module = importlib.import_module(module_name)
     if hasattr(module, 'main') and not hasattr(module, 'run'):
         return int(module.main(list(argv)) or 0)
-    parser = argparse.ArgumentParser(prog=f'python -m npts_ros {name}', description=help_)
+    parser = OneLineParser(prog=f'python -m npts_ros {name}', description=help_,
+                           error_prefix=f'npts_ros {name}')
     module.add_arguments(parser)
     args = parser.parse_args(list(argv))
     try:

@@ -118,6 +118,9 @@ def replay_offline(bag: str | Path, out: str | Path, *, imu_topic: str | None = 
     :raises BagError: bad bag (before anything is written).
     :returns: the result; a damaged bag is reported in ``result.error`` after writing.
     """
+    if chunk_size < 1:
+        msg = f'chunk_size (--chunk-size) must be at least 1 sample, got {chunk_size}'
+        raise ParameterError(msg)
     if isinstance(mounting, str) and mounting != 'auto':
         msg = f"mounting must be 'auto' or (roll, pitch, yaw) radians, got {mounting!r}"
         raise ParameterError(msg)
