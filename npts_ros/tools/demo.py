@@ -23,7 +23,7 @@ import sys
 import time
 from pathlib import Path
 
-from npts_ros.errors import InputError
+from npts_ros.errors import InputError, Interrupted
 
 _ROOT = Path(__file__).resolve().parents[2]
 _SHARE = Path(sys.prefix) / 'share' / 'npts_ros'
@@ -64,6 +64,8 @@ def run(args: argparse.Namespace) -> int:
     from npts_ros.tools.replay import summary_text
     result = replay_offline(bag, args.output, overwrite=True, progress=sys.stderr)
     print(summary_text(result))
+    if result.stop_signal is not None:
+        raise Interrupted(result.stop_signal)
     return status
 
 
