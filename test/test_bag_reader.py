@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from external import EXTERNAL
 from imu_truth import (
     T0_NS,
     TS2,
@@ -36,15 +37,14 @@ from npts_ros.bag import (
     BagNotFoundError,
     BagReader,
     BagTopicError,
-    StampCheck,
     read_imu,
 )
+from npts_ros.bag.summary import TopicStamps
 from npts_ros.errors import InputError
 from npts_ros.imu.samples import ImuArrays
 from npts_ros.msgs.cdr import decode_imu_cdr
 from npts_ros.msgs.topics import IMU_TYPE
 
-EXTERNAL = Path(__file__).resolve().parents[2] / 'shared' / 'external-bags'
 TS1 = get_typestore(Stores.ROS1_NOETIC)
 
 
@@ -281,16 +281,16 @@ def test_typestore_fallback_when_a_custom_definition_is_broken(tmp_path):
 
 
 def test_stamp_check():
-    ns = np.arange(0, 10) * 10_000_000 + 5 * 10**9
-    check = StampCheck.from_stamps(ns, ns + 3_000_000)
+    ns = np.arange(0, 100) * 10_000_000 + 5 * 10**9
+    check = TopicStamps.from_stamps(ns, ns + 3_000_000)
     assert (check.header_stamps_zero, check.time_source) == (False, 'header')
     assert check.header_minus_bag_s == pytest.approx(-0.003)
     assert check.rate_hz == pytest.approx(100.0)
-    zero = StampCheck.from_stamps(np.zeros(10, np.int64), ns)
-    assert (zero.header_stamps_zero, zero.time_source) == (True, 'bag')
+    zero = TopicStamps.from_stamps(np.zeros(100, np.int64), ns)
+    assert (zero.header_stamps_zero, zero.time_source) == (True, 'receive')
     assert np.isnan(zero.header_minus_bag_s) and zero.rate_hz == pytest.approx(100.0)
-    stuck = StampCheck.from_stamps(np.repeat(ns[:5], 2), ns)
-    assert stuck.header_nonincreasing_steps == 5 and stuck.time_source == 'bag'
+    stuck = TopicStamps.from_stamps(np.repeat(ns[:50], 2), ns)
+    assert stuck.time_source == 'receive', stuck.time_source_reason
 
 
 # --- damaged bags ----------------------------------------------------------------------------
@@ -472,7 +472,7 @@ def test_cougars_zero_stamps_and_custom_types():
     assert len(imu) == 161
     assert 9.5 < gravity_median(imu) < 10.2
     stamps = summary.topic('/coug2/modem_imu').stamps
-    assert stamps.header_stamps_zero and stamps.time_source == 'bag'
+    assert stamps.header_stamps_zero and stamps.time_source == 'receive'
     assert not np.any(imu.header_stamp_ns)
     assert imu.frame_ids == ('',)
 

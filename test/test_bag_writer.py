@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from external import EXTERNAL
 from imu_truth import arrays
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import QosDurability, QosHistory, QosReliability
@@ -35,7 +36,6 @@ from npts_ros.msgs.topics import (
     IMU_TYPE,
 )
 
-EXTERNAL = Path(__file__).resolve().parents[2] / 'shared' / 'external-bags'
 TS = get_typestore(Stores.ROS2_JAZZY)
 TS1 = get_typestore(Stores.ROS1_NOETIC)
 

@@ -33,7 +33,6 @@ from npts_ros.msgs.cdr import (
 )
 from npts_ros.msgs.topics import ACCEL_STAMPED_TYPE, CLOCK_TYPE, IMU_TYPE
 
-
 # --- decoding: the fast Imu decoder against rosbags' deserialiser ----------------------------
 
 

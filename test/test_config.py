@@ -9,8 +9,14 @@ import numpy as np
 import pytest
 import yaml
 
-from npts_ros.config import (SETTINGS, Settings, load_parameters, load_settings,
-                             read_ros_parameters, settings_table)
+from npts_ros.config import (
+    SETTINGS,
+    Settings,
+    load_parameters,
+    load_settings,
+    read_ros_parameters,
+    settings_table,
+)
 from npts_ros.errors import ParameterError
 from npts_ros.estimator import EstimatorConfig
 from npts_ros.imu.mounting import mounting_rotation
@@ -94,9 +100,9 @@ def test_bad_files_are_one_line_errors(tmp_path):
     broken.write_text('estimator: [unclosed\n')
     other = _write(tmp_path, {'model': {'k': 1.0}}, 'other.yaml')
     other.write_text(other.read_text().replace('estimator', 'someone_else'))
-    cases = [(binary, 'not a params file'), (broken, 'not valid YAML'),
+    cases = [(binary, 'not a params file: not UTF-8 text'), (broken, 'not valid YAML'),
              (tmp_path / 'absent.yaml', 'cannot read params file'),
-             (tmp_path, 'is a directory'), (other, 'no "estimator: ros__parameters:"')]
+             (tmp_path, 'cannot read params file: Is a directory'), (other, 'no "estimator: ros__parameters:"')]
     for path, match in cases:
         with pytest.raises(ParameterError, match=match) as info:
             load_settings(path)

@@ -24,11 +24,16 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from npts_ros.errors import InputError, ParameterError
-from npts_ros.fit import (SpectrumPredictor, check_band, fit_parameters, measured_spectra,
-                          welch_kernels)
-from npts_ros.physics.model import LinearSystem, state_space
 from npts_ros.config import load_parameters
+from npts_ros.errors import InputError, ParameterError
+from npts_ros.fit import (
+    SpectrumPredictor,
+    check_band,
+    fit_parameters,
+    measured_spectra,
+    welch_kernels,
+)
+from npts_ros.physics.model import LinearSystem, state_space
 from npts_ros.physics.params import PAPER_PARAMETERS, STIFFNESS_DAMPING
 from npts_ros.physics.stepper import ModelStepper
 

@@ -19,6 +19,7 @@ import json
 import numpy as np
 import pytest
 import scipy.signal
+from test_fit import TRUE, run_cli
 
 from npts_ros.bag.writer import BagWriter
 from npts_ros.config import load_parameters
@@ -29,7 +30,6 @@ from npts_ros.msgs.cdr import imu_cdr
 from npts_ros.msgs.topics import IMU_TYPE
 from npts_ros.physics.params import PAPER_PARAMETERS, STIFFNESS_DAMPING
 from npts_ros.sim.synth import synthesize_recording
-from test_fit import TRUE, run_cli
 
 T0_S = 1.7e9
 DURATION_S = 40.0

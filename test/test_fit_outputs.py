@@ -10,13 +10,13 @@ import tracemalloc
 
 import numpy as np
 import pytest
+import test_fit
+from test_fit import run_cli
 
+from npts_ros.config import load_parameters
 from npts_ros.errors import ParameterError
 from npts_ros.fit import fit_parameters, measured_spectra
 from npts_ros.fit.predictor import KERNEL_MEMORY_LIMIT_BYTES
-from npts_ros.config import load_parameters
-import test_fit
-from test_fit import run_cli
 
 ADDRESS_SPACE_LIMIT = 3 * 2 ** 30
 small_bag = test_fit.small_bag      # the fixture: bags 'road', 'no_neonate', 'gap'

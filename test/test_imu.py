@@ -4,22 +4,32 @@ import math
 import subprocess
 import sys
 import types
-from pathlib import Path
 
 import numpy as np
 import pytest
 import scipy.signal
+from external import EXTERNAL
 
 from npts_ros.errors import InputError, ParameterError
 from npts_ros.imu import (
-    MODEL_INPUT_NAMES, FloorInputStream, GravityRemover, ImuArrays, ImuSample, analyse_stamps,
-    estimate_mounting, floor_inputs, imu_arrays_from_msgs, imu_sample_from_msg, model_inputs,
-    mounting_rotation, remove_gravity)
+    MODEL_INPUT_NAMES,
+    FloorInputStream,
+    GravityRemover,
+    ImuArrays,
+    ImuSample,
+    analyse_stamps,
+    estimate_mounting,
+    floor_inputs,
+    imu_arrays_from_msgs,
+    imu_sample_from_msg,
+    model_inputs,
+    mounting_rotation,
+    remove_gravity,
+)
 from npts_ros.imu.gravity import _gravity_sos
 
 G = 9.80665
-RL_BAG = (Path(__file__).resolve().parents[2] / 'shared' / 'external-bags'
-          / 'robot_localization' / 'test1.bag')
+RL_BAG = EXTERNAL / 'robot_localization' / 'test1.bag'
 
 
 def fake_imu(*, sec=1_700_000_000, nanosec=123_456_789, frame_id='imu_link',

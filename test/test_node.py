@@ -39,9 +39,9 @@ from rclpy.serialization import deserialize_message  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
-from npts_ros.node import diagnostics, messages  # noqa: E402
-from npts_ros.estimator import Estimator, EstimatorConfig, Predictions  # noqa: E402
 from npts_ros.config import load_parameters  # noqa: E402
+from npts_ros.estimator import Estimator, EstimatorConfig, Predictions  # noqa: E402
+from npts_ros.node import diagnostics, messages  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / 'config' / 'npts_pitch.yaml'

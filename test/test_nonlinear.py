@@ -3,9 +3,18 @@
 import numpy as np
 import pytest
 
-from npts_ros.physics.model import damping_matrix, mass_matrix, state_space, stiffness_matrix
-from npts_ros.physics.nonlinear import (AnalyticFloorMotion, accelerations, neonate_vertical_acc,
-                                simulate_nonlinear)
+from npts_ros.physics.model import (
+    damping_matrix,
+    mass_matrix,
+    state_space,
+    stiffness_matrix,
+)
+from npts_ros.physics.nonlinear import (
+    AnalyticFloorMotion,
+    accelerations,
+    neonate_vertical_acc,
+    simulate_nonlinear,
+)
 from npts_ros.physics.stepper import ModelStepper
 
 

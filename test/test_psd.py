@@ -10,7 +10,7 @@ import pytest
 import scipy.signal
 
 from npts_ros.errors import InputError, ParameterError
-from npts_ros.vibration.psd import band_rms, RollingWelch, welch_psd
+from npts_ros.vibration.psd import RollingWelch, band_rms, welch_psd
 
 
 def _rel_err(a: np.ndarray, b: np.ndarray) -> float:

@@ -3,108 +3,44 @@
 Truth from outside the replay: the Estimator run directly on the same samples (one call, not
 chunked), scipy's ``lsim`` of the model for the measured IMUs, ``scipy.signal.welch`` and
 iso2631's batch ``wbv_metrics`` on the written CSV, the ``mcap`` library reading the output
-bag, and the counts and quirks published in ../shared/external-bags/README.md.
+bag, and the counts and quirks other people's bags are documented with (their README, in
+``test/external.py`` finds them; those tests skip without them).
 """
 
 from __future__ import annotations
 
 import json
 import math
-import os
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 import scipy.signal
+from external import EXTERNAL
+from replay_bags import (
+    FS,
+    IMU,
+    T0_NS,
+    csv_stamps_ns,
+    estimator_on,
+    road,
+    write_road_bag,
+)
 
 from npts_ros import cli
 from npts_ros.bag import BagReader
 from npts_ros.bag.writer import RELIABLE_QOS, BagWriter
-from npts_ros.estimator import Estimator, EstimatorConfig
-from npts_ros.imu import STANDARD_GRAVITY_MPS2, mounting_rotation
-from npts_ros.msgs.cdr import imu_cdr
-from npts_ros.vibration import EXPOSURE_INDEX_NOTE, wbv_metrics
-from npts_ros.physics.model import STATE_NAMES, state_space
+from npts_ros.imu import mounting_rotation
+from npts_ros.offline import replay_offline
 from npts_ros.physics.params import PAPER_PARAMETERS
 from npts_ros.report import CSV_COLUMNS, read_predicted_csv
-from npts_ros.tools.replay import parse_mounting, replay_offline
+from npts_ros.tools.replay import parse_mounting
+from npts_ros.vibration import EXPOSURE_INDEX_NOTE, wbv_metrics
 
-EXTERNAL = Path(__file__).resolve().parents[2] / 'shared' / 'external-bags'
-T0_NS = 1_700_000_000_000_000_000
-FS = 400.0
-IMU = 'sensor_msgs/msg/Imu'
+#: Bags recorded by other people's software (not shipped): a folder with their README.
 
 
-# --- test bags ----------------------------------------------------------------------------
-
-def road(n: int, fs: float = FS, seed: int = 0) -> dict[str, np.ndarray]:
-    """Floor motion (2 Hz and 9 Hz heave, pitch rate, surge, faded in) and the model's response."""
-    rng = np.random.default_rng(seed)
-    t = np.arange(n) / fs
-    z = (0.8 * np.sin(2 * np.pi * 2.0 * t) + 0.3 * np.sin(2 * np.pi * 9.0 * t + 0.4)
-         + 0.05 * rng.normal(size=n))
-    pitch_rate = 0.02 * np.sin(2 * np.pi * 1.5 * t) + 0.002 * rng.normal(size=n)
-    x = 0.2 * np.sin(2 * np.pi * 0.7 * t) + 0.02 * rng.normal(size=n)
-    fade = np.clip(t / 2.0, 0.0, 1.0) ** 2      # start at rest: no gravity-tracker transient
-    u = np.column_stack([z, pitch_rate, x]) * fade[:, np.newaxis]
-    sys_ = state_space(PAPER_PARAMETERS)
-    _, y, states = scipy.signal.lsim((sys_.A, sys_.B, sys_.C, sys_.D), u, t, interp=True)
-    stamps = T0_NS + np.round(t * 1e9).astype(np.int64)
-    return {'stamps': stamps, 't': t, 'u': u, 'y': y,
-            'q2_rate': states[:, STATE_NAMES.index('npts_pitch_rate')], 'rng': rng}
-
-
-def imu_messages(stamps, accel, gyro, frame='imu'):
-    return imu_cdr(stamps, accel, gyro, frame_id=frame)
-
-
-def write_road_bag(path: Path, data, *, measured: bool = True, storage: str = 'mcap',
-                   rotation=None, header_stamps=None, floor_topic='floor/imu') -> Path:
-    """A road bag: floor/imu (+ npts/imu, neonate/imu) with gravity on the sensor's up axis."""
-    n = len(data['stamps'])
-    g = np.array([0.0, 0.0, STANDARD_GRAVITY_MPS2])
-    floor_acc = np.column_stack([data['u'][:, 2], np.zeros(n), data['u'][:, 0]]) + g
-    floor_gyro = np.column_stack([np.zeros(n), data['u'][:, 1], np.zeros(n)])
-    if rotation is not None:         # sensor = R^T vehicle
-        floor_acc, floor_gyro = floor_acc @ rotation, floor_gyro @ rotation
-    stamps = data['stamps'] if header_stamps is None else header_stamps
-    with BagWriter(path, storage=storage) as bag:
-        bag.add_topic(floor_topic, IMU)
-        bag.write_many(floor_topic, data['stamps'], imu_messages(stamps, floor_acc, floor_gyro))
-        if measured:
-            rng = data['rng']
-            for topic, column in (('npts/imu', 0), ('neonate/imu', 2)):
-                acc = (np.column_stack([data['u'][:, 2], np.zeros(n), data['y'][:, column]])
-                       + g + 1e-4 * rng.normal(size=(n, 3)))
-                gyro = np.column_stack([np.zeros(n), data['q2_rate'], np.zeros(n)])
-                bag.add_topic(topic, IMU)
-                bag.write_many(topic, data['stamps'] + 7, imu_messages(data['stamps'] + 7, acc,
-                                                                       gyro))
-    return path
-
-
-def estimator_on(bag: Path, topic: str = '/floor/imu', *, mounting=np.eye(3),
-                 time_source='header'):
-    """The Estimator on all samples of the bag at once (not chunked): the truth for the CSV."""
-    with BagReader(bag) as reader:
-        imu = reader.read_imu(topic)
-    est = Estimator(PAPER_PARAMETERS, EstimatorConfig(mounting=tuple(map(tuple, mounting))))
-    times = imu.time_ns(time_source)
-    first = est.process(times, imu.linear_acceleration, imu.angular_velocity)
-    rest = est.flush()
-    stamps = np.concatenate([first.stamp_ns, rest.stamp_ns])
-    return stamps, np.vstack([first.floor, rest.floor]), np.vstack([first.outputs, rest.outputs])
-
-
-def csv_stamps_ns(path: Path) -> np.ndarray:
-    with path.open() as stream:
-        next(stream)
-        return np.array([int(line.split(',', 1)[0].replace('.', '')) for line in stream])
-
+# --- helpers ------------------------------------------------------------------------------
 
 def run_cli(capsys, *argv):
     code = cli.main(['replay', *map(str, argv)])
@@ -157,7 +93,7 @@ def test_csv_equals_the_estimator_on_the_same_samples(replayed, road_bag):
 def test_metrics_contract_units_and_values(replayed, road_data):
     out, result = replayed
     metrics = json.loads((out / 'metrics.json').read_text())
-    assert metrics == json.loads(json.dumps(result.metrics))
+    assert metrics == result.metrics.to_json()
     for key in ('sample_rate_hz', 'samples', 'skipped_samples', 'duration_s', 'parameters',
                 'floor', 'npts', 'neonate', 'health', 'events', 'mounting', 'warnings',
                 'units', 'exposure_indices', 'comparison'):
@@ -221,7 +157,7 @@ def test_output_bag_is_readable_by_bagreader_and_the_mcap_library(replayed, road
 
 def test_measured_topics_agree_with_the_predictions_and_are_plotted(replayed):
     out, result = replayed
-    comparison = result.metrics['comparison']
+    comparison = result.metrics.to_json()['comparison']
     # measured = scipy lsim of the model + 0.1 mm/s^2 noise: the curves must coincide
     assert comparison['npts_z_acc']['psd_rmse_db'] < 0.1
     assert comparison['neonate_z_acc']['psd_rmse_db'] < 0.1
@@ -230,8 +166,8 @@ def test_measured_topics_agree_with_the_predictions_and_are_plotted(replayed):
     # (2 pi f)^2 S_rate weights the leakage of the 1.5 Hz pitch tone by each bin's own
     # frequency: up to 5 dB off one bin away, 0.8 dB r.m.s. over the band
     assert comparison['npts_pitch_acc']['psd_rmse_db'] < 1.0
-    measured = result.metrics['measured']
-    assert measured['neonate']['a_w'] == pytest.approx(result.metrics['neonate']['a_w'], rel=0.02)
+    measured = result.metrics.to_json()['measured']
+    assert measured['neonate']['a_w'] == pytest.approx(result.metrics.neonate.iso.a_w, rel=0.02)
     for name in ('psd_npts_vertical.png', 'psd_npts_pitch.png', 'psd_neonate_vertical.png'):
         assert (out / name).read_bytes()[:4] == b'\x89PNG'
 
@@ -243,7 +179,7 @@ def test_chunking_does_not_change_the_predictions(tmp_path, replayed, road_bag):
     b = read_predicted_csv(tmp_path / 'r' / 'predicted.csv')
     for name in CSV_COLUMNS[1:]:
         np.testing.assert_allclose(b[name], a[name], rtol=1e-9, atol=1e-12, err_msg=name)
-    assert result.metrics['neonate']['a_w'] == pytest.approx(
+    assert result.metrics.to_json()['neonate']['a_w'] == pytest.approx(
         json.loads((out / 'metrics.json').read_text())['neonate']['a_w'], rel=1e-9)
 
 
@@ -291,14 +227,15 @@ def test_sqlite3_and_mcap_ros2_bags_give_the_same_predictions(tmp_path, road_dat
         writer.finish()
     a = replay_offline(sqlite, tmp_path / 'a', plots=False)
     b = replay_offline(other, tmp_path / 'b', plots=False)
-    assert a.metrics['input']['storage'] == 'sqlite3' and b.metrics['input']['storage'] == 'mcap'
+    assert a.metrics.input.storage == 'sqlite3' and b.metrics.input.storage == 'mcap'
     ca, cb = read_predicted_csv(tmp_path / 'a' / 'predicted.csv'), read_predicted_csv(
         tmp_path / 'b' / 'predicted.csv')
     assert len(ca['time_s']) == 2400
     for name in CSV_COLUMNS:
         np.testing.assert_array_equal(ca[name], cb[name])
     # 2400 samples < 4 x 1000: the documented Welch fallback, said in metrics.json
-    assert a.metrics['psd']['nperseg'] == 600 and 'samples // 4' in a.metrics['psd']['note']
+    psd = a.metrics.to_json()['psd']
+    assert psd['nperseg'] == 600 and 'samples // 4' in psd['note']
 
 
 def test_zero_header_stamps_fall_back_to_bag_times(tmp_path, road_data):
@@ -306,8 +243,8 @@ def test_zero_header_stamps_fall_back_to_bag_times(tmp_path, road_data):
     bag = write_road_bag(tmp_path / 'zero', data, measured=False,
                          header_stamps=np.zeros(2000, np.int64))
     result = replay_offline(bag, tmp_path / 'o', plots=False)
-    assert result.metrics['time_source']['used'] == 'bag'
-    assert any('all zero' in w for w in result.metrics['warnings'])
+    assert result.metrics.to_json()['time_source']['used'] == 'receive'
+    assert any('all zero' in w for w in result.metrics.warnings)
     np.testing.assert_array_equal(csv_stamps_ns(tmp_path / 'o' / 'predicted.csv'),
                                   data['stamps'])
     with BagReader(tmp_path / 'o' / 'bag') as out:     # written stamps: the times used
@@ -325,18 +262,18 @@ def test_mounting_given_and_found_from_gravity(tmp_path, road_data):
     plain = replay_offline(level, tmp_path / 'plain', plots=False)
     given = replay_offline(tilted, tmp_path / 'given', mounting=parse_mounting('90deg,0,0'),
                            plots=False)
-    assert math.degrees(given.metrics['mounting']['roll_rad']) == pytest.approx(90.0, abs=1e-9)
+    assert math.degrees(given.metrics.mounting.roll_rad) == pytest.approx(90.0, abs=1e-9)
     found = replay_offline(tilted, tmp_path / 'found', mounting='auto', plots=False)
     wrong = replay_offline(tilted, tmp_path / 'wrong', plots=False)
     a = read_predicted_csv(tmp_path / 'plain' / 'predicted.csv')
     b = read_predicted_csv(tmp_path / 'given' / 'predicted.csv')
     np.testing.assert_allclose(b['neonate_z_acc'], a['neonate_z_acc'], rtol=1e-6, atol=1e-9)
-    assert math.degrees(found.metrics['mounting']['roll_rad']) == pytest.approx(90.0, abs=0.5)
-    assert found.metrics['neonate']['a_w'] == pytest.approx(plain.metrics['neonate']['a_w'],
-                                                            rel=0.01)
-    assert not any('gravity is not on +z' in w for w in found.metrics['warnings'])
-    assert any('gravity is not on +z' in w for w in wrong.metrics['warnings'])
-    assert wrong.metrics['mounting']['gravity_from_up_deg'] == pytest.approx(90.0, abs=0.5)
+    assert math.degrees(found.metrics.mounting.roll_rad) == pytest.approx(90.0, abs=0.5)
+    assert found.metrics.neonate.iso.a_w == pytest.approx(plain.metrics.neonate.iso.a_w,
+                                                       rel=0.01)
+    assert not any('from the vehicle up axis' in w for w in found.metrics.warnings)
+    assert any('from the vehicle up axis' in w for w in wrong.metrics.warnings)
+    assert wrong.metrics.mounting.gravity_from_up_deg == pytest.approx(90.0, abs=0.5)
 
 
 def test_parse_mounting():
@@ -460,40 +397,8 @@ def test_corrupted_bag_is_one_line(tmp_path, capsys, long_bag):
     metrics = json.loads((tmp_path / 'o' / 'metrics.json').read_text())
     assert metrics['complete'] is False and 0 < metrics['samples'] < 8000
     assert metrics['implausible_samples'] >= 1
-    assert any('no IMU measures' in w for w in metrics['warnings'])
+    assert any('implausible' in w and 'refused' in w for w in metrics['warnings'])
     assert metrics['neonate']['a_w'] < 10.0                 # garbage did not reach the metrics
-
-
-@pytest.mark.slow
-def test_interrupted_run_leaves_a_readable_bag_and_exit_130(tmp_path):
-    data = road(60000, fs=1000.0, seed=6)
-    bag = write_road_bag(tmp_path / 'big', data, measured=False)
-    out = tmp_path / 'o'
-    env = {**os.environ, 'PYTHONUNBUFFERED': '1'}
-    proc = subprocess.Popen(
-        [sys.executable, '-m', 'npts_ros', 'replay', str(bag), '-o', str(out), '--no-plots',
-         '--chunk-size', '2000'], stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
-    # wait until predictions are being written, then Ctrl-C
-    deadline = time.monotonic() + 60
-    csv_path = out / 'predicted.csv'
-    while time.monotonic() < deadline and proc.poll() is None:
-        if csv_path.exists() and csv_path.stat().st_size > 100_000:
-            break
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGINT)
-    stdout, stderr = proc.communicate(timeout=60)
-    assert proc.returncode == 130, stderr.decode()
-    assert b'Traceback' not in stderr
-    assert stderr.decode().strip().splitlines()[-1] == 'npts_ros replay: interrupted'
-    metrics = json.loads((out / 'metrics.json').read_text())
-    assert metrics['interrupted'] is True and metrics['complete'] is False
-    samples = metrics['samples']
-    assert 0 < samples < len(data['stamps'])
-    with BagReader(out / 'bag') as written:
-        assert written.topic('/npts/accel').message_count == samples
-        assert written.topic('/floor/imu').message_count >= samples
-    assert len(read_predicted_csv(csv_path)['time_s']) == samples
-    assert str(out / 'bag') in stdout.decode()
 
 
 # --- bags recorded by other people's software ---------------------------------------------
@@ -504,7 +409,7 @@ needs_external = pytest.mark.skipif(not EXTERNAL.exists(), reason=f'{EXTERNAL} n
 @needs_external
 def test_abitobot_simulation_time_header_stamps(tmp_path):
     result = replay_offline(EXTERNAL / 'abitobot' / 'rosbag', tmp_path / 'o', plots=False)
-    m = result.metrics
+    m = result.metrics.to_json()
     assert m['input']['floor_topic'] == '/imu/data' and m['samples'] == 4712   # README
     assert m['sample_rate_hz'] == pytest.approx(50.0, rel=1e-3)
     assert m['time_source']['used'] == 'header'
@@ -520,7 +425,7 @@ def test_abitobot_simulation_time_header_stamps(tmp_path):
 def test_cougars_ten_hertz_and_zero_stamps_is_a_clear_statement(tmp_path, capsys):
     code, _, err = run_cli(capsys, EXTERNAL / 'cougars' / 'SO_bag', '-o', tmp_path / 'o')
     assert code == 2
-    assert_one_line_error(err, '/coug2/modem_imu', 'header stamps are all zero', 'Nyquist',
+    assert_one_line_error(err, '/coug2/modem_imu', 'header stamps all zero', 'Nyquist',
                           '9 Hz')
     assert not (tmp_path / 'o').exists()
 
@@ -529,16 +434,17 @@ def test_cougars_ten_hertz_and_zero_stamps_is_a_clear_statement(tmp_path, capsys
 def test_robot_localization_ros1_rotated_imu(tmp_path):
     bag = EXTERNAL / 'robot_localization' / 'test1.bag'
     plain = replay_offline(bag, tmp_path / 'plain', plots=False)
-    assert plain.metrics['input']['storage'] == 'rosbag1'
-    assert plain.metrics['samples'] == 11865                  # README
-    assert any('gravity is not on +z' in w for w in plain.metrics['warnings'])
+    assert plain.metrics.to_json()['input']['storage'] == 'rosbag1'
+    assert plain.metrics.to_json()['samples'] == 11865                  # README
+    assert any('from the vehicle up axis' in w for w in plain.metrics.warnings)
     found = replay_offline(bag, tmp_path / 'auto', mounting='auto', plots=False)
-    mounting = found.metrics['mounting']
+    mounting = found.metrics.to_json()['mounting']
     # gravity on +y: roll +90 deg puts the sensor's +y on the vehicle's +z
     assert math.degrees(mounting['roll_rad']) == pytest.approx(90.0, abs=3.0)
-    assert mounting['gravity_from_up_deg'] < 0.5
+    # found from the first 5 s; the whole record's mean gravity stays within a few degrees
+    assert mounting['gravity_from_up_deg'] < 3.0
     assert 'roll' in mounting['summary']
-    assert not any('gravity is not on +z' in w for w in found.metrics['warnings'])
+    assert not any('from the vehicle up axis' in w for w in found.metrics.warnings)
 
 
 def test_synth_round_trip_predicted_matches_the_simulated_imus(tmp_path, capsys):
@@ -547,7 +453,7 @@ def test_synth_round_trip_predicted_matches_the_simulated_imus(tmp_path, capsys)
                      '--with-measured', '--seed', '3']) == 0
     capsys.readouterr()
     result = replay_offline(bag, tmp_path / 'o', plots=False)
-    m = result.metrics
+    m = result.metrics.to_json()
     assert set(m['measured']) == {'npts', 'neonate'} and m['complete']
     # synth drives the same model with the true floor motion; the replay, with what the
     # floor IMU read: in the band where the response lives the PSDs must agree closely

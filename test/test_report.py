@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -19,6 +22,7 @@ from npts_ros.report import (
     contiguous_runs,
     json_ready,
     log_psd_rmse_db,
+    partial_reason,
     pitch_acc_psd_from_rate,
     plot_psd,
     psd_peak_hz,
@@ -26,6 +30,7 @@ from npts_ros.report import (
     record_psd,
     write_json,
 )
+from npts_ros.report.metrics import OMIT_IF_NONE, flat
 
 T0_NS = 1_700_000_000_123_456_789
 
@@ -53,6 +58,20 @@ def test_csv_header_column_order_and_exact_times(tmp_path):
     back = read_predicted_csv(path)
     assert tuple(back) == CSV_COLUMNS
     np.testing.assert_allclose(back['floor_pitch_rate'], floor[:, 1], rtol=1e-9)
+
+
+def test_a_partial_csv_ends_with_its_reason_and_reads_back(tmp_path):
+    path = tmp_path / 'predicted.csv'
+    with PredictedCsvWriter(path) as writer:
+        writer.write(T0_NS + np.arange(3), np.ones((3, 3)), np.zeros((3, 3)))
+        writer.mark_partial('interrupted by SIGTERM\nafter 3 samples')
+    last = path.read_text().splitlines()[-1]
+    assert last == '# incomplete: interrupted by SIGTERM after 3 samples'
+    assert partial_reason(path) == 'interrupted by SIGTERM after 3 samples'
+    assert len(read_predicted_csv(path)['time_s']) == 3
+    with PredictedCsvWriter(tmp_path / 'whole.csv') as writer:
+        writer.write(T0_NS + np.arange(3), np.ones((3, 3)), np.zeros((3, 3)))
+    assert partial_reason(tmp_path / 'whole.csv') is None
 
 
 def test_csv_rejects_foreign_header(tmp_path):
@@ -151,3 +170,39 @@ def test_plot_psd_writes_a_png(tmp_path):
     path = plot_psd(tmp_path / 'p.png', [curve, PsdCurve(f, np.zeros_like(f), 'zeros')],
                     title='t', ylabel='PSD ((m/s$^2$)$^2$/Hz)', f_max_hz=50.0, note='n')
     assert path.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+def test_importing_the_report_does_not_load_matplotlib():
+    code = ('import sys\nimport npts_ros.report\nimport npts_ros.report.plots\n'
+            'print("matplotlib" in sys.modules)')
+    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                            timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == 'False'
+
+
+@dataclasses.dataclass(frozen=True)
+class _Figures:
+    value: float
+    count: int
+    note: str = 'dropped'
+
+
+@dataclasses.dataclass(frozen=True)
+class _Document:
+    name: str
+    figures: _Figures = dataclasses.field(metadata=flat(drop=('note',)))
+    optional: str | None = dataclasses.field(default=None, metadata=OMIT_IF_NONE)
+    nullable: float | None = None
+    series: tuple[float, ...] = ()
+
+
+def test_dataclass_documents_keep_field_order_flatten_and_omit():
+    doc = _Document('x', _Figures(math.nan, np.int64(3)), series=(np.float64(0.5), math.inf))
+    assert json.dumps(json_ready(doc)) == (
+        '{"name": "x", "value": null, "count": 3, "nullable": null, "series": [0.5, null]}')
+    with_optional = dataclasses.replace(doc, optional='here', nullable=2.0)
+    assert list(json_ready(with_optional)) == ['name', 'value', 'count', 'optional',
+                                               'nullable', 'series']
+    with pytest.raises(TypeError, match='no JSON form'):
+        json_ready({'x': object()})

@@ -24,7 +24,7 @@ from npts_ros.bag.reader import (
     open_bag,
     read_imu,
 )
-from npts_ros.bag.summary import BagSummary, StampCheck, TopicSummary
+from npts_ros.bag.summary import BagSummary, TopicStamps, TopicSummary
 from npts_ros.bag.writer import (
     RELIABLE_QOS,
     SENSOR_DATA_QOS,
@@ -46,7 +46,7 @@ __all__ = [
     'BagTopicError',
     'BagWriter',
     'RawMessage',
-    'StampCheck',
+    'TopicStamps',
     'TopicSummary',
     'decode_imu_messages',
     'diagnostic_array',

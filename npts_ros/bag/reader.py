@@ -38,7 +38,7 @@ from npts_ros.bag.errors import (
     describe,
 )
 from npts_ros.bag.sources import BagSource, jazzy_typestore, open_source
-from npts_ros.bag.summary import BagSummary, StampCheck, TopicSummary, summarise
+from npts_ros.bag.summary import BagSummary, TopicStamps, TopicSummary, summarise
 from npts_ros.errors import InputError
 from npts_ros.imu.samples import ImuArrays, imu_arrays_from_msgs
 from npts_ros.msgs.cdr import decode_imu_cdr, receive_times
@@ -169,7 +169,7 @@ class BagReader:
             return False
         return theirs == jazzy_typestore().hash_rihs01(IMU_TYPE)
 
-    def _probe(self, topic: str, limit: int) -> StampCheck | None:
+    def _probe(self, topic: str, limit: int) -> TopicStamps | None:
         """Header-stamp check of the first ``limit`` messages of ``topic``."""
         raws: list[bytes] = []
         times: list[int] = []
@@ -185,7 +185,7 @@ class BagReader:
         finally:
             messages.close()
         arrays, _ = self._decode(topic, raws, times, 0, 'auto')
-        return StampCheck.from_arrays(arrays) if len(arrays) else None
+        return TopicStamps.from_arrays(arrays) if len(arrays) else None
 
     def __enter__(self) -> BagReader:
         """Return self; the bag is already open."""

@@ -1,6 +1,6 @@
 """What a bag holds: :class:`BagSummary`, one :class:`TopicSummary` per topic.
 
-IMU topics also get a :class:`StampCheck` of their first messages: whether the header stamps
+IMU topics also get a :class:`TopicStamps` of their first messages: whether the header stamps
 can serve as sample times or the bag receive times must.
 """
 
@@ -10,7 +10,6 @@ from collections import defaultdict
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -18,70 +17,64 @@ from rosbags.interfaces import Connection, ConnectionExtRosbag2, Qos
 
 from npts_ros.bag.sources import OpenedBag, Storage
 from npts_ros.imu.samples import NS_PER_S, ImuArrays
+from npts_ros.imu.stage import DECIDE_SAMPLES
+from npts_ros.imu.stamps import analyse_stamps, choose_time_source
 from npts_ros.msgs.topics import IMU_TYPE
 
 __all__ = [
     'BagSummary',
-    'StampCheck',
-    'TimeSource',
+    'TopicStamps',
     'TopicSummary',
     'summarise',
 ]
 
-#: Where sample times come from in a bag: header stamps or bag receive times.
-TimeSource = Literal['header', 'bag']
-
-
 @dataclass(frozen=True)
-class StampCheck:
-    """How usable the header stamps of an IMU topic are as sample times.
+class TopicStamps:
+    """The sample times of an IMU topic, from its first messages, by the input stage's rules.
+
+    The choice and the rate are those of :mod:`npts_ros.imu.stage` and
+    :mod:`npts_ros.imu.stamps` (one rule for the node, replay and fit): the header stamps
+    unless they are unusable or far worse than the bag receive times, decided on the first
+    :data:`~npts_ros.imu.stage.DECIDE_SAMPLES` messages; the long-run rate of the chosen
+    times over the messages checked.
 
     :param messages_checked: number of messages the figures come from.
     :param header_stamps_zero: every checked header stamp is exactly 0 (the recorder never set
-        them): use the bag receive times instead.
+        them).
     :param header_minus_bag_s: median of header stamp minus bag receive time, s (NaN when the
         stamps are zero). Large values mean another clock (e.g. simulation time); small
         negative ones are the transport latency.
-    :param header_nonincreasing_steps: count of steps where the header stamp does not increase.
-    :param time_source: the recommended sample-time source: ``'header'`` unless the stamps are
-        all zero or more than 1 % of their steps do not increase.
-    :param rate_hz: sample rate from the median step of the recommended source, Hz (NaN if
-        fewer than two samples).
+    :param time_source: ``'header'`` or ``'receive'`` (the bag receive times).
+    :param time_source_reason: one line: the choice and why.
+    :param rate_hz: long-run sample rate of the chosen times, Hz (NaN if not known).
     """
 
     messages_checked: int
     header_stamps_zero: bool
     header_minus_bag_s: float
-    header_nonincreasing_steps: int
-    time_source: TimeSource
+    time_source: str
+    time_source_reason: str
     rate_hz: float
 
     @classmethod
     def from_stamps(
         cls, header_stamp_ns: npt.NDArray[np.int64], bag_time_ns: npt.NDArray[np.int64],
-    ) -> StampCheck:
+    ) -> TopicStamps:
         """Check header stamps against bag receive times (both int64 ns)."""
         count = len(header_stamp_ns)
         zero = bool(count) and not np.any(header_stamp_ns)
-        steps = np.diff(header_stamp_ns)
-        nonincreasing = int(np.count_nonzero(steps <= 0))
-        source: TimeSource = 'bag' if zero or nonincreasing > 0.01 * len(steps) else 'header'
+        source, reason = choose_time_source(header_stamp_ns[:DECIDE_SAMPLES],
+                                            bag_time_ns[:DECIDE_SAMPLES])
         times = header_stamp_ns if source == 'header' else bag_time_ns
-        median_step = float(np.median(np.diff(times))) if count > 1 else 0.0
+        rate = analyse_stamps(times).rate_hz if count > 2 else float('nan')
         offset = float('nan')
         if count and not zero:
             offset = float(np.median(header_stamp_ns - bag_time_ns)) / NS_PER_S
-        return cls(
-            messages_checked=count,
-            header_stamps_zero=zero,
-            header_minus_bag_s=offset,
-            header_nonincreasing_steps=nonincreasing,
-            time_source=source,
-            rate_hz=NS_PER_S / median_step if median_step > 0 else float('nan'),
-        )
+        return cls(messages_checked=count, header_stamps_zero=zero, header_minus_bag_s=offset,
+                   time_source=source, time_source_reason=reason, rate_hz=float(rate))
 
     @classmethod
-    def from_arrays(cls, imu: ImuArrays) -> StampCheck:
+    def from_arrays(cls, imu: ImuArrays) -> TopicStamps:
         """Check the header stamps of IMU samples read from a bag against their bag times."""
         return cls.from_stamps(imu.header_stamp_ns, imu.receive_time_ns)
 
@@ -101,7 +94,7 @@ class TopicSummary:
     msgtype: str
     message_count: int
     offered_qos: tuple[Qos, ...] = ()
-    stamps: StampCheck | None = None
+    stamps: TopicStamps | None = None
 
 
 @dataclass(frozen=True)
@@ -153,7 +146,7 @@ class BagSummary:
 
 
 def summarise(
-    path: Path, opened: OpenedBag, probe: Callable[[str], StampCheck | None],
+    path: Path, opened: OpenedBag, probe: Callable[[str], TopicStamps | None],
 ) -> BagSummary:
     """The summary of an opened bag; ``probe(topic)`` checks the stamps of an IMU topic."""
     by_topic: dict[str, list[Connection]] = defaultdict(list)

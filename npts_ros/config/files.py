@@ -55,12 +55,12 @@ def read_params_document(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     try:
         text = path.read_bytes().decode('utf-8')
-    except IsADirectoryError:
-        raise ParameterError(f'{path}: is a directory, not a params file') from None
     except OSError as err:
         raise ParameterError(f'{path}: cannot read params file: {err.strerror}') from None
-    except UnicodeDecodeError:
-        raise ParameterError(f'{path}: not a params file (not UTF-8 text)') from None
+    except UnicodeDecodeError as err:
+        msg = (f'{path}: not a params file: not UTF-8 text (byte {err.start} is '
+               f'0x{err.object[err.start]:02x}); expected a ROS 2 params file (YAML)')
+        raise ParameterError(msg) from None
     try:
         document = yaml.safe_load(text)
     except yaml.YAMLError as err:

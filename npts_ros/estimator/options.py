@@ -51,7 +51,7 @@ class EstimatorConfig:
 
     mounting: tuple[tuple[float, float, float], ...] = _IDENTITY
     mounting_mode: str = 'fixed'
-    mounting_auto_s: float = 2.0
+    mounting_auto_s: float = 5.0
     imu_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     tilt_warn_deg: float = 10.0
     time_source: str = 'auto'

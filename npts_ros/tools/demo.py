@@ -23,7 +23,7 @@ import sys
 import time
 from pathlib import Path
 
-from npts_ros.errors import InputError
+from npts_ros.errors import InputError, Interrupted
 
 _ROOT = Path(__file__).resolve().parents[2]
 _SHARE = Path(sys.prefix) / 'share' / 'npts_ros'
@@ -60,9 +60,12 @@ def run(args: argparse.Namespace) -> int:
         status = _live(bag, rate=args.rate, env=env)
     print('\n== offline: python -m npts_ros replay '
           f'{bag} -o {args.output} --overwrite')
-    from npts_ros.tools.replay import replay_offline
+    from npts_ros.offline import replay_offline
+    from npts_ros.tools.replay import summary_text
     result = replay_offline(bag, args.output, overwrite=True, progress=sys.stderr)
-    print(result.summary_text())
+    print(summary_text(result))
+    if result.stop_signal is not None:
+        raise Interrupted(result.stop_signal)
     return status
 
 

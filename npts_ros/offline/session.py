@@ -1,0 +1,507 @@
+"""
+The offline replay: a recorded floor IMU through one Estimator into the report folder.
+
+:func:`replay_offline` streams the bag in chunks through one
+:class:`~npts_ros.estimator.Estimator` (the same pipeline the live node runs), writes
+``predicted.csv`` and the output bag as it goes, and at the end the whole-record spectra,
+the measured-vs-predicted comparison (:mod:`npts_ros.offline.measured`), ``metrics.json``
+(:class:`~npts_ros.report.metrics.ReplayMetrics`) and the plots
+(:mod:`npts_ros.offline.figures`). Its settings are the node's
+(:class:`~npts_ros.config.Settings`, from the same params file); what it accepts from the bag
+is the input stage's rule, as live; the folder's names and safety
+:mod:`npts_ros.offline.outputs`.
+
+A damaged bag gets the report of what was read before the damage, then the error; a stop
+request (:mod:`npts_ros.offline.stop`) ends the run after the chunk in hand with the report
+of what was processed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import signal
+from pathlib import Path
+from typing import TextIO
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+from npts_ros.bag.errors import BagDamagedError
+from npts_ros.bag.reader import BagReader
+from npts_ros.bag.summary import TopicStamps
+from npts_ros.config import Settings
+from npts_ros.errors import BagError, InputError, NptsError, ParameterError
+from npts_ros.estimator import Estimator, Health, Predictions, rate_problem
+from npts_ros.imu.guards import sample_problems
+from npts_ros.imu.samples import NS_PER_S, ImuArrays
+from npts_ros.imu.stamps import analyse_stamps
+from npts_ros.offline.figures import PLOTS, plot_replay_psds
+from npts_ros.offline.measured import MEASURED_KEYS, MeasuredTopic, analyse_measured
+from npts_ros.offline.outbag import OutputBag, measured_out_topic
+from npts_ros.offline.outputs import BAG, METRICS_JSON, PREDICTED_CSV, check_output
+from npts_ros.offline.predicted import predicted_spectra
+from npts_ros.offline.progress import PROGRESS_MIN_MESSAGES, Progress
+from npts_ros.offline.stop import deferred_stop
+from npts_ros.physics.model import modal_analysis
+from npts_ros.physics.params import NptsParameters
+from npts_ros.report.csv import CSV_COLUMNS, PredictedCsvWriter
+from npts_ros.report.metrics import (
+    ChannelMetrics,
+    ExposureIndices,
+    InputInfo,
+    ModelInfo,
+    MountingInfo,
+    OutputInfo,
+    PitchMetrics,
+    ReplayMetrics,
+    TimeSourceInfo,
+    write_json,
+)
+from npts_ros.report.spectra import RecordPsd, psd_peak_hz
+from npts_ros.vibration import EXPOSURE_INDEX_NOTE
+from npts_ros.vibration.guidance import HealthGuidance
+from npts_ros.vibration.weighting import weighting_coverage
+
+#: ``mounting`` of :func:`replay_offline`: ``'auto'`` or (roll, pitch, yaw), rad.
+Mounting = str | tuple[float, float, float]
+
+_EVENTS_KEPT = 100
+_BAG_NOTE = ('IMU header stamps are the sample times used; predicted messages carry the stamp '
+             'of their input sample and its bag time')
+
+
+@dataclasses.dataclass(frozen=True)
+class ReplayResult:
+    """
+    What an offline replay wrote and found.
+
+    ``metrics`` is the metrics.json document; ``paths`` the files written; ``error`` the
+    error to report after writing (a damaged bag); ``stop_signal`` the signal that stopped
+    the run early (:mod:`npts_ros.offline.stop`), None if none did.
+    """
+
+    out: Path
+    metrics: ReplayMetrics
+    paths: tuple[Path, ...]
+    error: NptsError | None = None
+    stop_signal: signal.Signals | None = None
+
+    @property
+    def interrupted(self) -> bool:
+        """A stop signal ended the run before the end of the bag."""
+        return self.stop_signal is not None
+
+
+def replay_offline(bag: str | Path, out: str | Path, *, imu_topic: str | None = None,
+                   settings: Settings | None = None, params: NptsParameters | None = None,
+                   mounting: Mounting | None = None, time_source: str | None = None,
+                   plots: bool = True, overwrite: bool = False, chunk_size: int = 10_000,
+                   progress: TextIO | None = None) -> ReplayResult:
+    """
+    Replay ``bag`` through one :class:`~npts_ros.estimator.Estimator` and write ``out``.
+
+    :param bag: rosbag2 folder, .mcap/.db3 file, or ROS 1 .bag.
+    :param out: output folder (created; :mod:`npts_ros.offline.outputs`).
+    :param imu_topic: floor IMU topic (default: chosen by :meth:`BagReader.find_imu_topic`).
+    :param settings: every setting (the node's params file: :func:`npts_ros.config.load_settings`);
+        default: the node's defaults. ``params``, ``mounting`` and ``time_source`` override it.
+    :param params: model parameters.
+    :param mounting: ``'auto'`` or (roll, pitch, yaw) radians, vehicle_from_sensor.
+    :param time_source: ``'auto'``, ``'header'`` or ``'receive'`` (``'bag'``: the same).
+    :param plots: write the PSD plots.
+    :param overwrite: replace an earlier replay's files in ``out``.
+    :param chunk_size: samples per chunk read.
+    :param progress: stream for the progress bar (None: none).
+    :raises BagError: bad bag (before anything is written).
+    :returns: the result; a damaged bag is reported in ``result.error`` after writing.
+    """
+    if chunk_size < 1:
+        msg = f'chunk_size (--chunk-size) must be at least 1 sample, got {chunk_size}'
+        raise ParameterError(msg)
+    settings = _with_overrides(settings or Settings.from_values(), params=params,
+                               mounting=mounting, time_source=time_source)
+    out = Path(out)
+    with deferred_stop() as stop, BagReader(bag) as reader:
+        floor_topic = reader.find_imu_topic(imu_topic)
+        measured = {name: stored for name, stored in reader.measured_imu_topics().items()
+                    if stored != floor_topic}
+        floor_info = reader.topic(floor_topic)
+        source, time_notes = _time_source(settings.stamp_source, floor_info.stamps,
+                                          floor_topic, reader.path)
+        _check_rate(floor_info.stamps, source, floor_topic, reader.path, settings.params)
+        stop.check()                    # stopped while the bag was opened: nothing written
+        check_output(out, overwrite=overwrite)
+        session = _Session(reader=reader, out=out, settings=settings,
+                           floor_topic=floor_topic, measured=measured, time_source=source)
+        session.warnings.extend(time_notes)
+        session.time_info = TimeSourceInfo(requested=settings.stamp_source, used=source,
+                                           stamp_check=floor_info.stamps)
+        topics = [floor_topic, *measured.values()]
+        total = sum(reader.topic(t).message_count for t in topics)
+        bar = Progress(progress, total) if progress and total >= PROGRESS_MIN_MESSAGES else None
+        damage: BagDamagedError | None = None
+        failure: NptsError | None = None
+        try:
+            for chunk in reader.iter_imu(topics, chunk_size=chunk_size):
+                session.add(chunk)
+                if bar:
+                    bar.update(len(chunk))
+                if stop.signal is not None:
+                    session.stop_signal = stop.signal
+                    break
+        except BagDamagedError as exc:
+            damage = exc
+        except NptsError as exc:        # e.g. a block the estimator could not process
+            failure = exc
+        finally:
+            if bar:
+                bar.close()
+        return session.finish(plots=plots, damage=damage, failure=failure)
+
+
+def _with_overrides(settings: Settings, *, params: NptsParameters | None,
+                    mounting: Mounting | None, time_source: str | None) -> Settings:
+    """``settings`` with the explicit arguments of :func:`replay_offline` applied."""
+    overrides: dict[str, object] = {}
+    if params is not None:
+        overrides.update({f'model.{k}': v for k, v in params.as_dict().items()})
+    if isinstance(mounting, str):
+        if mounting != 'auto':
+            msg = f"mounting must be 'auto' or (roll, pitch, yaw) radians, got {mounting!r}"
+            raise ParameterError(msg)
+        overrides['mounting.mode'] = 'auto'
+    elif mounting is not None:
+        overrides.update({'mounting.mode': 'fixed', 'mounting.roll_rad': mounting[0],
+                          'mounting.pitch_rad': mounting[1], 'mounting.yaw_rad': mounting[2]})
+    if time_source is not None:
+        overrides['input.stamp_source'] = 'receive' if time_source == 'bag' else time_source
+    return settings.replace(overrides) if overrides else settings
+
+
+def _time_source(requested: str, stamps: TopicStamps | None, topic: str,
+                 bag: Path) -> tuple[str, list[str]]:
+    """
+    The sample times the estimator will use (its own rule, on the same first messages),
+    with the note the choice deserves.
+
+    :raises BagError: header stamps forced but all zero.
+    """
+    notes: list[str] = []
+    if stamps is None:
+        return ('header' if requested == 'auto' else requested), notes
+    if requested == 'header' and stamps.header_stamps_zero:
+        msg = (f'header stamps of {topic} in bag {bag} are all zero: use --time-source '
+               'receive (or auto)')
+        raise BagError(msg)
+    source = stamps.time_source if requested == 'auto' else requested
+    if source == 'receive' and requested == 'auto':
+        notes.append(f'{topic}: sample times: {stamps.time_source_reason}')
+    elif source == 'header' and math.isfinite(stamps.header_minus_bag_s) \
+            and abs(stamps.header_minus_bag_s) > 1.0:
+        notes.append(f'header stamps of {topic} run on another clock than the bag receive times '
+                     f'(median header - bag = {stamps.header_minus_bag_s:.3f} s, e.g. '
+                     'simulation time): sample times are the header stamps')
+    return source, notes
+
+
+def _check_rate(stamps: TopicStamps | None, source: str, topic: str, bag: Path,
+                params: NptsParameters) -> None:
+    """Refuse, in one line and before anything is written, a rate the model cannot use."""
+    if stamps is None or not math.isfinite(stamps.rate_hz):
+        return
+    problem = rate_problem(stamps.rate_hz, params)
+    if problem is not None:
+        times = ('header stamps' if source == 'header'
+                 else f'bag receive times; {stamps.time_source_reason}')
+        msg = f'cannot replay {topic} of bag {bag} ({times}): {problem}; nothing written'
+        raise BagError(msg)
+
+
+class _Session:
+    """One offline replay: estimator, writers and the accumulated record."""
+
+    def __init__(self, *, reader: BagReader, out: Path, settings: Settings,
+                 floor_topic: str, measured: dict[str, str], time_source: str) -> None:
+        self.reader, self.out, self.settings = reader, out, settings
+        self.params = settings.params
+        self.floor_topic, self.time_source = floor_topic, time_source
+        self.measured = {stored: MeasuredTopic(MEASURED_KEYS[name], stored)
+                         for name, stored in measured.items()}
+        self.warnings: list[str] = [f'bag: {note}' for note in reader.summary.notes]
+        self.time_info: TimeSourceInfo | None = None
+        self.stop_signal: signal.Signals | None = None
+        self.estimator: Estimator | None = None
+        self.csv: PredictedCsvWriter | None = None
+        self.bag: OutputBag | None = None
+        self.parts: list[Predictions] = []
+        self.events: list[str] = []
+        self.events_total = 0
+        self.floor_read = 0
+        self.pending_measured: list[ImuArrays] = []
+        self.read_counts: dict[str, int] = {}
+        self.implausible: dict[str, int] = {}
+        self._spectra: RecordPsd | None = None
+        self._measured_psd: dict[str, RecordPsd] = {}
+
+    # --- streaming ----------------------------------------------------------------------
+
+    def add(self, chunk: ImuArrays) -> None:
+        """Take one chunk of the floor IMU (predict, write) or of a measured IMU (keep)."""
+        self.read_counts[chunk.topic] = self.read_counts.get(chunk.topic, 0) + len(chunk)
+        if chunk.topic != self.floor_topic:
+            chunk = self._plausible(chunk)
+            item = self.measured[chunk.topic]
+            item.chunks.append(chunk)
+            if self.bag is None:
+                self.pending_measured.append(chunk)
+            else:
+                self.bag.write_imu(measured_out_topic(item.key), chunk)
+            return
+        self.floor_read += len(chunk)
+        if self.estimator is None:
+            self._start()
+        assert self.estimator is not None and self.bag is not None
+        self.bag.write_floor(chunk)
+        # the raw rows, as the node gets them: the input stage refuses what it must
+        self._emit(self.estimator.process(chunk.header_stamp_ns, chunk.linear_acceleration,
+                                          chunk.angular_velocity,
+                                          receive_ns=chunk.receive_time_ns))
+
+    def _plausible(self, chunk: ImuArrays) -> ImuArrays:
+        """A measured IMU without the samples the input stage's guards refuse (counted)."""
+        e = self.settings.estimator
+        problems = sample_problems(chunk.time_ns(self.time_source), chunk.linear_acceleration,
+                                   chunk.angular_velocity, full_scale_m_s2=e.full_scale_m_s2,
+                                   max_specific_force_m_s2=e.max_specific_force_m_s2,
+                                   max_angular_velocity_rad_s=e.max_angular_velocity_rad_s)
+        if not problems:
+            return chunk
+        if chunk.topic not in self.implausible:
+            first = min(problems)
+            self.warnings.append(f'message {chunk.first_index + first} of {chunk.topic} (and '
+                                 f'others, counted in implausible_samples): '
+                                 f'{problems[first]}: skipped')
+        self.implausible[chunk.topic] = self.implausible.get(chunk.topic, 0) + len(problems)
+        keep = np.setdiff1d(np.arange(len(chunk)), list(problems))
+        fields = {f.name: getattr(chunk, f.name)[keep] for f in dataclasses.fields(chunk)
+                  if isinstance(getattr(chunk, f.name), np.ndarray)}
+        return dataclasses.replace(chunk, **fields)
+
+    def _start(self) -> None:
+        """First floor chunk: estimator, output files."""
+        self.estimator = Estimator(self.params, self.settings.estimator)
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.csv = PredictedCsvWriter(self.out / PREDICTED_CSV)
+        self.bag = OutputBag(self.out / BAG, [m.key for m in self.measured.values()],
+                             time_source=self.time_source)
+        for pending in self.pending_measured:
+            self.bag.write_imu(measured_out_topic(self.measured[pending.topic].key), pending)
+        self.pending_measured.clear()
+
+    def _mounting_info(self) -> MountingInfo:
+        """How the floor IMU was mounted, as the estimator found or was told."""
+        assert self.estimator is not None
+        e, health = self.settings.estimator, self.estimator.health()
+        rotation = self.estimator.rotation
+        if rotation is None:
+            rotation = np.asarray(e.mounting)
+        roll, pitch, yaw = Rotation.from_matrix(rotation).as_euler('xyz')
+        applies_to = (self.floor_topic, *self.measured)
+        return MountingInfo(
+            mode='auto' if e.mounting_mode == 'auto' else 'given', roll_rad=float(roll),
+            pitch_rad=float(pitch), yaw_rad=float(yaw), summary=health.mounting,
+            rotation=_rows(rotation), gravity_from_up_deg=health.tilt_deg,
+            position_m=e.imu_position_m, applies_to=applies_to)
+
+    def _emit(self, predictions: Predictions) -> None:
+        assert self.csv is not None and self.bag is not None
+        self.events_total += len(predictions.events)
+        room = _EVENTS_KEPT - len(self.events)
+        self.events.extend(predictions.events[:max(room, 0)])
+        if not len(predictions):
+            return
+        self.parts.append(predictions)
+        self.csv.write(predictions.stamp_ns, predictions.floor, predictions.outputs)
+        self.bag.write_predictions(predictions)
+
+    # --- the end ------------------------------------------------------------------------
+
+    def finish(self, *, plots: bool, damage: BagDamagedError | None,
+               failure: NptsError | None = None) -> ReplayResult:
+        """
+        Flush the estimator, close the files, then write metrics.json and the plots.
+
+        A partial run's CSV ends with its reason and its bag says so in its metadata, before
+        they are closed; metrics.json is written before the plots, so a second stop signal
+        during the plots still leaves it.
+        """
+        missing: str | None = None
+        incomplete: str | None = None
+        try:
+            if self.estimator is None:
+                if failure is not None:
+                    raise failure
+                if damage is not None:
+                    msg = (f'{damage}; no sample of {self.floor_topic} was read before the '
+                           'damage, nothing written')
+                    raise BagError(msg)
+                msg = f'no sample of {self.floor_topic} could be read from bag {self.reader.path}'
+                raise BagError(msg)
+            if failure is None:
+                self._emit(self.estimator.flush())
+            if damage is None and self.stop_signal is None:
+                missing = self._missing_messages()
+            incomplete = self._incomplete(damage, failure, missing)
+            if self.csv is not None and incomplete is not None:
+                self.csv.mark_partial(incomplete)
+            if self.bag is not None:
+                self.bag.mark(incomplete)
+        finally:
+            if self.csv is not None:
+                self.csv.close()
+            if self.bag is not None:
+                self.bag.close()
+        metrics = self._metrics(damage, complete=incomplete is None)
+        write_json(self.out / METRICS_JSON, metrics)
+        paths = [self.out / PREDICTED_CSV, self.out / METRICS_JSON, self.out / BAG]
+        if plots and self._spectra is not None:
+            paths.extend(plot_replay_psds(
+                self.out, self._spectra, self._measured_psd, floor_topic=self.floor_topic,
+                measured_topics={m.key: m.topic for m in self.measured.values()}))
+        return ReplayResult(out=self.out, metrics=metrics, paths=tuple(paths),
+                            error=self._error(metrics, damage, failure, missing),
+                            stop_signal=self.stop_signal)
+
+    def _incomplete(self, damage: BagDamagedError | None, failure: NptsError | None,
+                    missing: str | None) -> str | None:
+        """Note in the warnings why the report covers only part of the bag; the first reason."""
+        reasons = []
+        if self.stop_signal is not None:
+            reasons.append(f'interrupted by {self.stop_signal.name} after {self.floor_read} '
+                           f'samples of {self.floor_topic}: the report covers only those')
+        if damage is not None:
+            reasons.append(f'{damage}: the report covers the {self.floor_read} samples read '
+                           'before the damage')
+        if failure is not None:
+            reasons.append(f'stopped: {failure}')
+        if missing is not None:
+            reasons.append(f'{missing}: the report covers the messages read')
+        self.warnings.extend(reasons)
+        return reasons[0] if reasons else None
+
+    def _error(self, metrics: ReplayMetrics, damage: BagDamagedError | None,
+               failure: NptsError | None, missing: str | None) -> NptsError | None:
+        """The one-line error to report after the outputs were written, if any."""
+        if failure is not None:
+            return BagError(f'{failure}; wrote the report of the samples processed before it '
+                            f'to {self.out}')
+        if damage is not None:       # its reason, not its text: that repeats the counts
+            return BagError(f'bag {damage.path} is damaged: {damage.reason}; wrote the report '
+                            f'of the {self.floor_read} samples read before the damage to '
+                            f'{self.out}')
+        if missing is not None:
+            return BagError(f'{missing}; wrote the report of the {self.floor_read} samples '
+                            f'read to {self.out}')
+        if not metrics.samples:
+            return InputError(f'no prediction from the {self.floor_read} samples of '
+                              f'{self.floor_topic}: see {self.out / METRICS_JSON} (health)')
+        return None
+
+    def _missing_messages(self) -> str | None:
+        """Say so when fewer messages could be read than the bag's index lists."""
+        for topic in [self.floor_topic, *self.measured]:
+            listed = self.reader.topic(topic).message_count
+            read = self.read_counts.get(topic, 0)
+            if read < listed:
+                return (f'bag {self.reader.path} is damaged: its index lists {listed} messages '
+                        f'on {topic} but only {read} could be read')
+        return None
+
+    def _metrics(self, damage: BagDamagedError | None, *, complete: bool) -> ReplayMetrics:
+        est = self.estimator
+        assert est is not None and self.bag is not None
+        assert self.time_info is not None
+        health = est.health()
+        mounting = self._mounting_info()
+        summary = self.reader.summary
+        pred = Predictions.concatenate(self.parts)
+        fs = health.rate_hz if math.isfinite(health.rate_hz) else (
+            analyse_stamps(pred.stamp_ns).rate_hz if len(pred) > 2 else math.nan)
+        duration = (float(pred.stamp_ns[-1] - pred.stamp_ns[0]) / NS_PER_S
+                    if len(pred) > 1 else 0.0)
+        modes = modal_analysis(self.params).natural_frequencies_hz
+        channels = est.metrics()
+        pitch = pred.outputs[:, 1] if len(pred) else np.zeros(0)
+        predicted = predicted_spectra(pred, fs, float(np.max(modes)))
+        self.warnings.extend(predicted.warnings)
+        spectra = self._spectra = predicted.spectra
+
+        def peak(row: int) -> float | None:
+            return psd_peak_hz(spectra.f_hz, spectra.psd[row]) if spectra else None
+
+        analysis = analyse_measured(
+            list(self.measured.values()), pred, spectra, time_source=self.time_source,
+            rotation=(None if self.settings.estimator.mounting_mode == 'auto'
+                      else est.rotation))
+        self._measured_psd = analysis.psds
+        guidance = {k: g for k, g in est.guidance().items() if isinstance(g, HealthGuidance)}
+        coverage = weighting_coverage(fs) if math.isfinite(fs) else None
+        if coverage and coverage.accurate_to_hz < 80.0:
+            self.warnings.append(
+                f'at {fs:.1f} Hz the digital Wk weighting follows ISO 2631-1 Annex A within '
+                f'0.5 dB only up to {coverage.accurate_to_hz:.1f} Hz (Nyquist '
+                f'{coverage.nyquist_hz:.1f} Hz): a_w, MTVV and VDV miss content above that; '
+                'prefer IMU rates >= 500 Hz for ISO figures')
+        return ReplayMetrics(
+            sample_rate_hz=fs, samples=len(pred),
+            skipped_samples=health.skipped,
+            implausible_samples=sum(n for reason, n in health.bad.items()
+                                    if 'implausible' in reason),
+            duration_s=duration, parameters=self.params,
+            floor=ChannelMetrics(channels['floor'], peak(0)),
+            npts=ChannelMetrics(channels['npts'], peak(1)),
+            neonate=ChannelMetrics(channels['neonate'], peak(3)),
+            npts_pitch=PitchMetrics(
+                rms=float(np.sqrt(np.mean(pitch ** 2))) if len(pitch) else None,
+                peak=float(np.max(np.abs(pitch))) if len(pitch) else None,
+                psd_peak_hz=peak(2)),
+            psd=predicted.info,
+            measured=analysis.measured or None,
+            comparison=analysis.comparison if analysis.measured else None,
+            exposure_indices=ExposureIndices(EXPOSURE_INDEX_NOTE, est.config.exposure_s,
+                                             guidance),
+            health=health, events=tuple(self.events), events_total=self.events_total,
+            mounting=mounting, time_source=self.time_info, iso_weighting=coverage,
+            input_stage=health.stamps, settings=self.settings.values(),
+            model=ModelInfo(tuple(modes.tolist()), est.config.gravity_cutoff_hz,
+                            est.config.hold),
+            input=InputInfo(
+                bag=str(self.reader.path), storage=summary.storage,
+                ros_distro=summary.ros_distro, floor_topic=self.floor_topic,
+                floor_messages=self.reader.topic(self.floor_topic).message_count,
+                floor_samples_read=self.floor_read,
+                measured_topics={m.key: m.topic for m in self.measured.values()},
+                damage=str(damage) if damage else summary.damage, notes=tuple(summary.notes)),
+            output=OutputInfo(
+                predicted_csv=PREDICTED_CSV, csv_columns=CSV_COLUMNS, bag=BAG,
+                bag_topics=self.bag.message_counts, bag_note=_BAG_NOTE,
+                plots=tuple(PLOTS.values()) if spectra is not None else ()),
+            complete=complete, interrupted=self.stop_signal is not None,
+            interrupted_by=self.stop_signal.name if self.stop_signal is not None else None,
+            warnings=tuple(self.warnings) + self._input_warnings(health))
+
+    def _input_warnings(self, health: Health) -> tuple[str, ...]:
+        """What the input stage refused or noticed on the floor IMU, one line each."""
+        lines = [e for e in self.events if 'from the vehicle up axis' in e or 'too low' in e]
+        if health.bad:
+            reasons = ', '.join(f'{n} {reason}' for reason, n in sorted(health.bad.items()))
+            lines.append(f'{sum(health.bad.values())} samples of {self.floor_topic} refused by '
+                         f'the input stage ({reasons}): skipped, never in the model')
+        return tuple(lines)
+
+
+def _rows(rotation: NDArray[np.float64]) -> tuple[tuple[float, float, float], ...]:
+    """A (3, 3) rotation as a tuple of row tuples (JSON- and config-ready)."""
+    return tuple((float(x), float(y), float(z)) for x, y, z in rotation.tolist())

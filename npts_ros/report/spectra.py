@@ -1,0 +1,237 @@
+"""
+Whole-record spectra of an offline replay and the comparison of predicted with measured.
+
+* :func:`record_psd` is the whole-record Welch PSD of the paper's Section IV (Hann,
+  1000-point segments, 50 % overlap, through :func:`npts_ros.vibration.psd.welch_psd`, the one
+  PSD of the package), averaged over the contiguous runs of a record (:func:`contiguous_runs`)
+  so that a gap or a restart is never bridged; :func:`choose_nperseg` is the documented
+  fallback for short records;
+* :func:`psd_peak_hz`, :func:`log_psd_rmse_db` (the paper's "root-mean-square error between
+  the curves", in dB of the log PSD) and :func:`pitch_acc_psd_from_rate` (a gyro's pitch-rate
+  PSD as pitch angular acceleration, ``(2 pi f)^2 S``) compare predicted with measured.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from npts_ros.errors import InputError, ParameterError
+from npts_ros.imu.samples import NS_PER_S
+from npts_ros.vibration.psd import welch_psd
+
+#: Paper's Welch segment length, samples (Section IV).
+PAPER_NPERSEG = 1000
+#: Shortest segment :func:`choose_nperseg` accepts, samples.
+MIN_NPERSEG = 32
+#: Band of the predicted-vs-measured PSD error, Hz (0.5 Hz: ISO 2631-1's lower limit).
+COMPARISON_BAND_HZ = (0.5, 30.0)
+#: Lowest frequency considered for a PSD peak, Hz (below it: gravity tracking and drift).
+PEAK_MIN_HZ = 0.5
+
+
+
+@dataclasses.dataclass(frozen=True)
+class PsdChoice:
+    """
+    Welch segmenting for a record (:func:`choose_nperseg`).
+
+    ``nperseg`` None means no PSD can be estimated; ``note`` says why the paper's 1000 was
+    not used (None when it was).
+    """
+
+    nperseg: int | None
+    note: str | None
+
+
+def choose_nperseg(samples: int, *, nperseg: int = PAPER_NPERSEG) -> PsdChoice:
+    """
+    Segment length for a record of ``samples`` contiguous samples.
+
+    The paper's 1000 points whenever the record holds at least four segments' worth
+    (``samples >= 4 nperseg``: seven 50 %-overlapping segments); otherwise the documented
+    fallback ``nperseg = samples // 4`` (seven segments again, coarser resolution
+    ``fs / nperseg``), and no PSD below :data:`MIN_NPERSEG` points.
+    """
+    if int(nperseg) != nperseg or nperseg < MIN_NPERSEG:
+        raise ParameterError(f'nperseg must be an integer >= {MIN_NPERSEG}, got {nperseg}')
+    if samples >= 4 * nperseg:
+        return PsdChoice(int(nperseg), None)
+    fallback = samples // 4
+    if fallback < MIN_NPERSEG:
+        return PsdChoice(None, f'record of {samples} contiguous samples is too short for a '
+                               f'Welch PSD (needs >= {4 * MIN_NPERSEG})')
+    return PsdChoice(fallback, f'record of {samples} contiguous samples < 4 x {nperseg}: '
+                               f'nperseg = samples // 4 = {fallback} instead of the '
+                               f"paper's {nperseg}")
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class PsdSettings:
+    """
+    How a :class:`RecordPsd` was estimated (:meth:`RecordPsd.settings`), for metrics.json.
+
+    Rate ``fs_hz``, Hz; ``nperseg``/``noverlap`` samples; the Welch window, detrend and
+    scaling; bin spacing ``resolution_hz``, Hz; ``segments`` averaged; contiguous runs used
+    and skipped; samples in the runs used.
+    """
+
+    fs_hz: float
+    nperseg: int
+    noverlap: int
+    window: str = 'hann'
+    detrend: str = 'constant'
+    scaling: str = 'density'
+    resolution_hz: float
+    segments: int
+    runs_used: int
+    runs_skipped: int
+    samples_used: int
+
+
+@dataclasses.dataclass(frozen=True)
+class RecordPsd:
+    """
+    Welch PSD of a whole record (:func:`record_psd`).
+
+    ``f_hz`` (nfreq,); ``psd`` (channels, nfreq) one-sided density, (unit)^2/Hz; ``fs`` the
+    rate used, Hz; ``nperseg``/``noverlap`` samples; ``segments`` averaged; ``runs_used`` and
+    ``runs_skipped`` contiguous runs used and left out (too short or at another rate);
+    ``samples_used`` the samples in the runs used.
+    """
+
+    f_hz: NDArray[np.float64]
+    psd: NDArray[np.float64]
+    fs: float
+    nperseg: int
+    noverlap: int
+    segments: int
+    runs_used: int
+    runs_skipped: int
+    samples_used: int
+
+    @property
+    def resolution_hz(self) -> float:
+        """Bin spacing ``fs / nperseg``, Hz."""
+        return self.fs / self.nperseg
+
+    def settings(self) -> PsdSettings:
+        """How the PSD was estimated (for metrics.json; no arrays)."""
+        return PsdSettings(fs_hz=self.fs, nperseg=self.nperseg, noverlap=self.noverlap,
+                           resolution_hz=self.resolution_hz, segments=self.segments,
+                           runs_used=self.runs_used, runs_skipped=self.runs_skipped,
+                           samples_used=self.samples_used)
+
+
+def contiguous_runs(stamp_ns: ArrayLike, *, fs: float,
+                    gap_factor: float = 5.0) -> list[tuple[int, int]]:
+    """
+    ``[start, stop)`` index ranges of a record that contain no restart.
+
+    A run ends where the stamp does not increase (a loop, a restart) or jumps by more than
+    ``gap_factor`` periods ``1/fs`` (a gap: the estimator restarts there too).
+    """
+    stamps = np.asarray(stamp_ns, dtype=np.int64).reshape(-1)
+    if not len(stamps):
+        return []
+    dt = np.diff(stamps)
+    breaks = np.flatnonzero((dt <= 0) | (dt > gap_factor * NS_PER_S / fs)) + 1
+    edges = np.concatenate([[0], breaks, [len(stamps)]])
+    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True)]
+
+
+def record_psd(stamp_ns: ArrayLike, x: ArrayLike, *, fs: float, nperseg: int,
+               rate_tolerance: float = 0.01) -> RecordPsd | None:
+    """
+    Welch PSD of a record, channels along the last axis, averaged over its contiguous runs.
+
+    Each run (:func:`contiguous_runs`) at least ``nperseg`` long whose own median period is
+    within ``rate_tolerance`` of ``1/fs`` is estimated with
+    :func:`npts_ros.vibration.psd.welch_psd` (Hann, 50 % overlap, constant detrend); the run
+    PSDs are averaged weighted by their segment counts, which for one run is exactly
+    ``welch_psd`` of the record.
+
+    :param stamp_ns: (n,) sample times, ns.
+    :param x: (n,) or (n, channels), SI units.
+    :param fs: sample rate, Hz.
+    :param nperseg: segment length (see :func:`choose_nperseg`).
+    :returns: the PSD, or None when no run is long enough.
+    """
+    data = np.asarray(x, dtype=float)
+    data = data.reshape(len(data), -1)
+    stamps = np.asarray(stamp_ns, dtype=np.int64).reshape(-1)
+    if len(stamps) != len(data):
+        raise InputError(f'{len(stamps)} stamps for {len(data)} samples')
+    noverlap = nperseg // 2
+    hop = nperseg - noverlap
+    total: NDArray[np.float64] | None = None
+    f_hz: NDArray[np.float64] | None = None
+    segments = used = skipped = samples = 0
+    for start, stop in contiguous_runs(stamps, fs=fs):
+        length = stop - start
+        period_ns = float(np.median(np.diff(stamps[start:stop]))) if length > 1 else math.nan
+        if length < nperseg or not abs(period_ns * fs / NS_PER_S - 1.0) <= rate_tolerance:
+            skipped += 1
+            continue
+        f_hz, psd = welch_psd(data[start:stop].T, fs, nperseg=nperseg, noverlap=noverlap)
+        count = 1 + (length - nperseg) // hop
+        total = psd * count if total is None else total + psd * count
+        segments += count
+        used += 1
+        samples += length
+    if total is None or f_hz is None:
+        return None
+    return RecordPsd(f_hz=f_hz, psd=total / segments, fs=float(fs), nperseg=int(nperseg),
+                     noverlap=noverlap, segments=segments, runs_used=used,
+                     runs_skipped=skipped, samples_used=samples)
+
+
+def psd_peak_hz(f_hz: ArrayLike, psd: ArrayLike, *, f_min: float = PEAK_MIN_HZ) -> float:
+    """Frequency (Hz) of the PSD maximum above ``f_min`` (NaN if no bin lies above it)."""
+    f = np.asarray(f_hz, dtype=float)
+    p = np.asarray(psd, dtype=float)
+    above = f > f_min
+    if not np.any(above) or not np.any(np.isfinite(p[above])):
+        return math.nan
+    return float(f[above][int(np.nanargmax(p[above]))])
+
+
+def pitch_acc_psd_from_rate(f_hz: ArrayLike, rate_psd: ArrayLike) -> NDArray[np.float64]:
+    """
+    Pitch angular-acceleration PSD from a pitch-rate PSD: ``(2 pi f)^2 S_rate(f)``.
+
+    Differentiation multiplies a spectrum by ``j 2 pi f``, so the density by ``(2 pi f)^2``:
+    (rad/s)^2/Hz in, (rad/s^2)^2/Hz out. This is how a measured gyro is compared with the
+    predicted pitch acceleration (the paper's Fig. 7) without differentiating noisy samples.
+    Window leakage of a strong narrow peak is then weighted by each bin's own frequency
+    instead of the peak's, so within a few bins of such a peak the result differs from the
+    PSD of the differentiated signal (one bin from a pure 1.5 Hz tone at 0.4 Hz resolution:
+    about 5 dB); broadband content is unaffected.
+    """
+    f = np.asarray(f_hz, dtype=float)
+    return (2.0 * np.pi * f) ** 2 * np.asarray(rate_psd, dtype=float)
+
+
+def log_psd_rmse_db(f_a: ArrayLike, psd_a: ArrayLike, f_b: ArrayLike, psd_b: ArrayLike, *,
+                    band_hz: tuple[float, float] = COMPARISON_BAND_HZ) -> float:
+    """
+    R.m.s. difference of two PSD curves in dB, ``10 log10`` of each, over a band.
+
+    Curve ``b`` is interpolated (linearly in dB) onto ``a``'s bins inside ``band_hz`` and
+    within both axes; NaN if no bin remains or a density is not positive there.
+
+    :returns: ``sqrt(mean((10 log10 a - 10 log10 b)^2))``, dB.
+    """
+    fa, pa = np.asarray(f_a, dtype=float), np.asarray(psd_a, dtype=float)
+    fb, pb = np.asarray(f_b, dtype=float), np.asarray(psd_b, dtype=float)
+    lo = max(band_hz[0], fa[0], fb[0])
+    hi = min(band_hz[1], fa[-1], fb[-1])
+    inside = (fa >= lo) & (fa <= hi)
+    if not np.any(inside) or np.any(pa[inside] <= 0) or np.any(pb[(fb >= lo) & (fb <= hi)] <= 0):
+        return math.nan
+    db_a = 10.0 * np.log10(pa[inside])
+    db_b = np.interp(fa[inside], fb, 10.0 * np.log10(np.maximum(pb, np.finfo(float).tiny)))
+    return float(np.sqrt(np.mean((db_a - db_b) ** 2)))
