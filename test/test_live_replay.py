@@ -280,3 +280,117 @@ def test_offline_equals_live_through_the_estimator_node(tmp_path, listener):
                                rtol=1e-8, atol=1e-12)
     np.testing.assert_allclose([m.accel.linear.z for m in neonate], expected['neonate_z_acc'],
                                rtol=1e-8, atol=1e-12)
+
+
+# --- one params file, live and offline ------------------------------------------------------
+
+NON_DEFAULT_PARAMS = '''estimator:
+  ros__parameters:
+    model: {k: 7000.0, c: 70.0}
+    input: {stamp_source: header, full_scale_m_s2: 80.0}
+    mounting: {roll_rad: 3.141592653589793, x_m: 0.4, z_m: 0.03}
+    psd: {nperseg: 512, noverlap: 128, segments: 4, window: hamming, detrend: linear}
+    metrics: {tau_s: 0.5, exposure_s: 3600.0}
+'''
+
+
+def test_node_and_replay_with_one_non_default_params_file_give_the_same_numbers(
+        tmp_path, listener):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import AccelStamped
+    from std_msgs.msg import Float64MultiArray
+
+    from npts_ros.config import load_settings
+    from npts_ros.estimator import PSD_CHANNELS, Estimator
+    from npts_ros.node.diagnostics import status_values
+    from npts_ros.node.messages import psd_from_message
+
+    params_file = tmp_path / 'params.yaml'
+    params_file.write_text(NON_DEFAULT_PARAMS)
+    count, fs = 3000, 400.0
+    rng = np.random.default_rng(11)
+    t = np.arange(count) / fs
+    stamps = T0_NS + np.round(t * 1e9).astype(np.int64)
+    level = rng.normal(0.0, 0.4, (count, 3)) + [0.0, 0.0, STANDARD_GRAVITY_MPS2]
+    level[:, 2] += 0.8 * np.sin(2 * np.pi * 2.0 * t) + 0.5 * np.sin(2 * np.pi * 8.0 * t)
+    level_gyro = rng.normal(0.0, 0.02, (count, 3))
+    level_gyro[:, 1] += 0.05 * np.sin(2 * np.pi * 3.0 * t)
+    upside_down = np.array([1.0, -1.0, -1.0])        # the file's roll of pi undoes this
+    acc, gyro = level * upside_down, level_gyro * upside_down
+    acc[1234, 2] = 500.0                              # beyond the file's 80 m/s^2 full scale
+    bag = tmp_path / 'bag'
+    with BagWriter(bag) as writer:
+        writer.add_topic('floor/imu', IMU, qos=[profile(QosReliability.RELIABLE, depth=1000)])
+        writer.write_many('floor/imu', stamps, imu_cdr(stamps, acc, gyro, frame_id='floor_imu'))
+
+    offline = replay_offline(bag, tmp_path / 'offline', settings=load_settings(params_file),
+                             plots=False)
+    assert offline.error is None
+    expected = read_predicted_csv(tmp_path / 'offline' / 'predicted.csv')
+    metrics = offline.metrics.to_json()
+    assert metrics['settings']['psd.window'] == 'hamming'
+    assert metrics['settings']['mounting.x_m'] == 0.4
+    assert metrics['health']['bad'] == {'clipped': 1}
+    n = len(expected['time_s'])
+    assert n == count - 1
+
+    estimator = start('estimator', '--ros-args', '--params-file', str(params_file), '-p',
+                      'use_sim_time:=true', '-p', 'diagnostics.period_s:=0.2', '-p',
+                      'qos_overrides./floor/imu.subscription.reliability:=reliable')
+    try:
+        def ready() -> bool:
+            return (listener.node.count_subscribers('/floor/imu') > 0
+                    and bool(listener.node.get_publishers_info_by_topic('/npts/accel')))
+
+        assert listener.spin_until(ready, 60.0), 'estimator node never came up'
+        for topic in ('/npts/accel', '/neonate/accel'):
+            listener.listen(AccelStamped, topic, QoSProfile(
+                depth=10000, reliability=ReliabilityPolicy.RELIABLE))
+        listener.listen(Float64MultiArray, '/psd', QoSProfile(
+            depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        listener.listen(DiagnosticArray, '/diagnostics', QoSProfile(
+            depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        listener.spin_until(lambda: False, 1.0)
+        live = start('replay', str(bag), '--live', '--topics', '/floor/imu', '--wait-for',
+                     '/floor/imu')
+
+        def neonate_status():
+            for msg in reversed(listener.received['/diagnostics']):
+                for status in msg.status:
+                    values = status_values(status)
+                    if status.name.endswith('neonate vibration') and \
+                            values.get('samples') == str(n):
+                        return values
+            return None
+
+        listener.spin_until(lambda: len(listener.received['/neonate/accel']) >= n
+                            and neonate_status() is not None, 60.0)
+        out, err = live.communicate(timeout=30)
+        assert live.returncode == 0, err
+    finally:
+        node_out, node_err = stop(estimator)
+    assert 'Traceback' not in node_err, node_err
+    npts, neonate = listener.received['/npts/accel'], listener.received['/neonate/accel']
+    assert len(npts) == len(neonate) == n
+    csv_ns = np.round(expected['time_s'] * 1e9).astype(np.int64)
+    np.testing.assert_allclose([stamp_ns(m) for m in npts], csv_ns, atol=1e3, rtol=0)
+    for got, column in (([m.accel.linear.z for m in npts], 'npts_z_acc'),
+                        ([m.accel.angular.y for m in npts], 'npts_pitch_acc'),
+                        ([m.accel.linear.z for m in neonate], 'neonate_z_acc')):
+        np.testing.assert_allclose(got, expected[column], rtol=1e-9, atol=1e-12)
+    # ISO 2631-1 figures: the node's /diagnostics and metrics.json
+    values = neonate_status()
+    assert values is not None
+    for key in ('a_w', 'vdv', 'mtvv', 'crest_factor'):
+        assert float(values[key]) == pytest.approx(metrics['neonate'][key], rel=1e-9), key
+    assert float(values['exposure_s']) == 3600.0
+    # the rolling PSD: the node's message against the core on the same samples, same settings
+    snapshot = psd_from_message(listener.received['/psd'][-1])
+    assert (snapshot.nperseg, snapshot.noverlap, snapshot.window) == (512, 128, 'hamming')
+    core = Estimator(load_settings(params_file).params, load_settings(params_file).estimator)
+    upto = int(np.searchsorted(stamps, snapshot.stamp_ns, side='right'))
+    core.process(stamps[:upto], acc[:upto], gyro[:upto])
+    f_hz, psd = core.psd()
+    np.testing.assert_allclose(snapshot.f_hz, f_hz, rtol=1e-12)
+    np.testing.assert_allclose(np.vstack([snapshot.psd[c] for c in PSD_CHANNELS]), psd,
+                               rtol=1e-9, atol=1e-15)
