@@ -12,7 +12,6 @@ from external import EXTERNAL
 
 from npts_ros.errors import InputError, ParameterError
 from npts_ros.imu import (
-    MODEL_INPUT_NAMES,
     FloorInputStream,
     GravityRemover,
     ImuArrays,
@@ -350,14 +349,10 @@ def test_model_inputs_order_and_names():
     rate = np.array([[0.1, 0.2, 0.3], [0.4, 0.5, 0.6]])
     np.testing.assert_array_equal(model_inputs(accel, rate), [[3.0, 0.2, 1.0], [6.0, 0.5, 4.0]])
     np.testing.assert_array_equal(model_inputs(accel[0], rate[0]), [3.0, 0.2, 1.0])
-    assert MODEL_INPUT_NAMES == ('floor_z_acc', 'floor_pitch_rate', 'floor_x_acc')
+    from npts_ros.physics.model import INPUT_NAMES
+    assert INPUT_NAMES == ('floor_z_acc', 'floor_pitch_rate', 'floor_x_acc')
     with pytest.raises(InputError, match='expected'):
         model_inputs(accel, rate[0])
-
-
-def test_model_input_names_match_the_model():
-    model = pytest.importorskip('npts_ros.physics.model')
-    assert MODEL_INPUT_NAMES == model.INPUT_NAMES
 
 
 def vehicle_motion(t):

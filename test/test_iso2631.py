@@ -15,7 +15,6 @@ from npts_ros.vibration import (
     WbvMetrics,
     analog_weighting,
     health_guidance,
-    push_meters,
     rms_caution_zone,
     running_rms,
     wbv_metrics,
@@ -200,7 +199,7 @@ def test_meters_pushed_together_equal_meters_pushed_apart() -> None:
     apart = [WbvMeter(fs, skip_s=0.5) for _ in range(3)]
     out, start = [], 0
     for size in (1, 5, 300, 8, 9, 2000, 3677):      # single samples queue between blocks
-        out.append(push_meters(together, x[start:start + size]))
+        out.append(WbvMeter.push_many(together, x[start:start + size]))
         start += size
     for j, meter in enumerate(apart):
         np.testing.assert_allclose(np.vstack(out)[:, j], meter.push(x[:, j]), rtol=1e-12,
@@ -209,7 +208,7 @@ def test_meters_pushed_together_equal_meters_pushed_apart() -> None:
             assert getattr(together[j].metrics(), name) == pytest.approx(
                 getattr(meter.metrics(), name), rel=1e-12), name
     with pytest.raises(ParameterError, match='same filter'):
-        push_meters([WbvMeter(fs), WbvMeter(2 * fs)], x[:100, :2])
+        WbvMeter.push_many([WbvMeter(fs), WbvMeter(2 * fs)], x[:100, :2])
 
 
 def test_metrics_dict_and_empty_record() -> None:

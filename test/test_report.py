@@ -115,7 +115,9 @@ def test_record_psd_averages_runs_and_never_bridges_a_gap():
     na, nb = 1 + (3000 - 500) // 250, 1 + (1500 - 500) // 250
     np.testing.assert_allclose(result.psd[0], (na * pa + nb * pb) / (na + nb), rtol=1e-12)
     assert (result.runs_used, result.runs_skipped, result.segments) == (2, 1, na + nb)
-    assert contiguous_runs(stamps, fs=fs) == [(0, 3000), (3000, 4500), (4500, 4600)]
+    runs = contiguous_runs(stamps)
+    assert [(a, b) for a, b, _ in runs] == [(0, 3000), (3000, 4500), (4500, 4600)]
+    assert runs[0][2] == pytest.approx(fs) and runs[1][2] == pytest.approx(fs)
 
 
 def test_psd_peak_ignores_content_below_half_a_hertz():

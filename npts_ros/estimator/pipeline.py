@@ -32,7 +32,7 @@ from npts_ros.physics.params import NptsParameters
 from npts_ros.physics.stepper import ModelStepper
 from npts_ros.vibration.guidance import health_guidance
 from npts_ros.vibration.psd import RollingWelch
-from npts_ros.vibration.wbv import WbvMeter, WbvMetrics, combine_metrics, push_meters
+from npts_ros.vibration.wbv import WbvMeter, WbvMetrics, combine_metrics
 
 _REBUILD_TOLERANCE = 0.01   # relative rate change that restarts PSD and ISO meters
 
@@ -449,7 +449,7 @@ class Estimator:
         else:
             self._psd.push(np.column_stack([floor[:, 0], outputs[:, 0], outputs[:, 2],
                                             outputs[:, 1]]))
-            push_meters([meters['floor'], meters['npts'], meters['neonate']],
+            WbvMeter.push_many([meters['floor'], meters['npts'], meters['neonate']],
                         np.column_stack([floor[:, 0], outputs[:, 0], outputs[:, 2]]))
         self._counts['used'] += len(stamps)
         return Predictions(stamp_ns=np.asarray(stamps, dtype=np.int64), floor=floor,

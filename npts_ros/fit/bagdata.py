@@ -25,11 +25,9 @@ from npts_ros.bag.reader import open_bag
 from npts_ros.errors import InputError
 from npts_ros.imu import estimate_mounting, floor_inputs, mounting_rotation
 from npts_ros.imu.samples import NS_PER_S
-from npts_ros.imu.stamps import analyse_stamps, choose_time_source
+from npts_ros.imu.mounting import gravity_tilt_deg
+from npts_ros.imu.stamps import SampleClock, analyse_stamps, choose_time_source
 from npts_ros.msgs.topics import NEONATE_IMU_TOPIC, NPTS_IMU_TOPIC
-
-#: A step between samples longer than this many periods is a gap the fit will not bridge.
-GAP_PERIODS = 5.0
 
 @dataclasses.dataclass(frozen=True)
 class FitData:
@@ -122,7 +120,7 @@ def read_fit_data(bag_path: str | Path, *, targets: Sequence[str],
             rotation = mounting_rotation(*mounting)
             mounts[topic] = {'mode': 'given', 'roll_pitch_yaw_rad': list(mounting)}
         mounts[topic]['rotation'] = rotation.tolist()
-        tilt = _tilt_deg(rotation, imu.linear_acceleration)
+        tilt = _tilt_of(rotation, imu.linear_acceleration)
         mounts[topic]['gravity_from_up_deg'] = tilt
         if tilt > tilt_warning_deg:
             warnings.append(f'gravity is {tilt:.1f} deg from +z of the vehicle frame for '
@@ -153,22 +151,23 @@ def _check_times(t_ns: NDArray[np.int64], topic: str) -> NDArray[np.int64]:
         i = int(np.argmax(steps <= 0))
         raise InputError(f'topic {topic}: sample times do not increase at sample {i + 1} '
                          f'({t_ns[i + 1] / NS_PER_S:.6f} s after {t_ns[i] / NS_PER_S:.6f} s)')
-    period = NS_PER_S / _sample_rate_hz(t_ns)
-    gaps = np.flatnonzero(steps > GAP_PERIODS * period)
-    if len(gaps):
-        i = int(gaps[0])
-        raise InputError(f'topic {topic}: {len(gaps)} gap(s) in the samples, the first '
-                         f'{steps[i] / NS_PER_S:.3f} s long at {t_ns[i] / NS_PER_S:.3f} s '
-                         f'(mean period {period / NS_PER_S * 1e3:.3f} ms); a spectral fit '
-                         'needs contiguous data: cut the bag at the gap')
+    clock = SampleClock()
+    report = clock.update_many(t_ns)
+    restarts = np.flatnonzero(report.kind != 'ok')
+    if len(restarts):
+        i = int(restarts[0])
+        found = clock.summary()
+        raise InputError(f'topic {topic}: {len(restarts)} gap(s) or rate change(s) in the '
+                         f'samples, the first {report.dt_s[i]:.3f} s long at '
+                         f'{t_ns[i] / NS_PER_S:.3f} s ({found.gap_time_s:.3f} s of gaps in '
+                         'all); a spectral fit needs contiguous data at one rate: cut the '
+                         'bag there')
     return t_ns
 
 
-def _tilt_deg(rotation: NDArray[np.float64], forces: NDArray[np.float64]) -> float:
+def _tilt_of(rotation: NDArray[np.float64], forces: NDArray[np.float64]) -> float:
     """Angle between the mean specific force after the mounting and the vehicle's +z, deg."""
-    mean = rotation @ np.mean(forces, axis=0)
-    norm = float(np.linalg.norm(mean))
-    return float(np.degrees(np.arccos(np.clip(mean[2] / norm, -1.0, 1.0)))) if norm else 180.0
+    return gravity_tilt_deg(rotation @ np.mean(forces, axis=0))
 
 
 def _interp(grid: NDArray[np.float64], t: NDArray[np.float64],

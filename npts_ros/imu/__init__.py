@@ -44,7 +44,6 @@ from npts_ros.imu.guards import (
 from npts_ros.imu.inputs import (
     FloorInputStream,
     LeverArm,
-    MODEL_INPUT_NAMES,
     floor_inputs,
     model_inputs,
 )
@@ -89,7 +88,6 @@ __all__ = [
     'MAX_ANGULAR_VELOCITY_RAD_S',
     'MAX_FRAME_ID_LENGTH',
     'MAX_SPECIFIC_FORCE_M_S2',
-    'MODEL_INPUT_NAMES',
     'MountingEstimate',
     'NS_PER_S',
     'REASONS',

@@ -15,8 +15,6 @@ from npts_ros.imu.gravity import GRAVITY_CUTOFF_HZ, GravityRemover, remove_gravi
 from npts_ros.imu.mounting import as_rotation
 from npts_ros.imu.samples import as_vectors
 
-#: The model's inputs in order (REP 103): heave acc. (m/s^2), pitch rate (rad/s), surge acc.
-MODEL_INPUT_NAMES = ('floor_z_acc', 'floor_pitch_rate', 'floor_x_acc')
 
 
 # --- model inputs ---------------------------------------------------------------------------
@@ -26,9 +24,9 @@ def model_inputs(floor_accel_vehicle: ArrayLike,
     """
     Arrange vehicle-frame floor motion as the model's inputs, REP 103 axes.
 
-    Columns :data:`MODEL_INPUT_NAMES`: ``floor_z_acc`` (m/s^2, up +), ``floor_pitch_rate``
+    Columns :data:`npts_ros.physics.model.INPUT_NAMES`: ``floor_z_acc`` (m/s^2, up +), ``floor_pitch_rate``
     (rad/s about +y, which points left, so positive is nose down), ``floor_x_acc`` (m/s^2,
-    forward +) - the inputs ``u = [z'', theta', x'']`` of MODEL.md in REP 103.
+    forward +) - the inputs ``u = [z'', theta', x'']`` of the model (docs/model.md), REP 103.
 
     :param floor_accel_vehicle: (3,) or (n, 3) specific force with gravity removed, m/s^2.
     :param angular_velocity_vehicle: same shape, gyro in the vehicle frame, rad/s.
@@ -146,7 +144,7 @@ def floor_inputs(specific_force: ArrayLike, angular_velocity: ArrayLike, *,
     """
     Batch twin of :class:`FloorInputStream`: (n, 3) sensor-frame arrays to (n, 3) inputs.
 
-    Columns :data:`MODEL_INPUT_NAMES`; options as for :class:`FloorInputStream`.
+    Columns :data:`npts_ros.physics.model.INPUT_NAMES`; options as for :class:`FloorInputStream`.
     """
     rotation_t = as_rotation(rotation).T
     forces = as_vectors('specific_force', specific_force) @ rotation_t

@@ -140,7 +140,7 @@ def analyse_measured(topics: Sequence[MeasuredTopic], pred: Predictions,
 def _measured_psd(times: NDArray[np.int64], series: NDArray[np.float64], fs: float,
                   spectra: RecordPsd) -> RecordPsd | None:
     """The measured record PSD, with the predicted one's segment length at the same rate."""
-    longest = max(b - a for a, b in contiguous_runs(times, fs=fs))
+    longest = max(b - a for a, b, _ in contiguous_runs(times))
     same_rate = abs(fs / spectra.fs - 1.0) <= 0.01
     nperseg = spectra.nperseg if same_rate else choose_nperseg(longest).nperseg
     if nperseg is None or longest < nperseg:

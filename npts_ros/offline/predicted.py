@@ -58,7 +58,7 @@ def predicted_spectra(pred: Predictions, fs: float, top_mode_hz: float) -> Predi
             'no spectrum or PSD peak is given rather than a misleading one')
         return PredictedSpectra(dataclasses.replace(info, reason=reason), None, (reason,))
     warnings: tuple[str, ...] = ()
-    longest = max(b - a for a, b in contiguous_runs(pred.stamp_ns, fs=fs))
+    longest = max(b - a for a, b, _ in contiguous_runs(pred.stamp_ns))
     choice = choose_nperseg(longest)
     if choice.note:
         info = dataclasses.replace(info, note=choice.note)

@@ -394,9 +394,9 @@ class _Session:
     def _error(self, metrics: ReplayMetrics, damage: BagDamagedError | None,
                failure: NptsError | None, missing: str | None) -> NptsError | None:
         """The one-line error to report after the outputs were written, if any."""
-        if failure is not None:
-            return BagError(f'{failure}; wrote the report of the samples processed before it '
-                            f'to {self.out}')
+        if failure is not None:       # not the bag's fault: the failure's own kind
+            return type(failure)(f'{failure}; wrote the report of the samples processed '
+                                 f'before it to {self.out}')
         if damage is not None:       # its reason, not its text: that repeats the counts
             return BagError(f'bag {damage.path} is damaged: {damage.reason}; wrote the report '
                             f'of the {self.floor_read} samples read before the damage to '

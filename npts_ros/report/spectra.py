@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from npts_ros.errors import InputError, ParameterError
-from npts_ros.imu.samples import NS_PER_S
+from npts_ros.imu.stamps import SampleClock
 from npts_ros.vibration.psd import welch_psd
 
 #: Paper's Welch segment length, samples (Section IV).
@@ -126,21 +126,25 @@ class RecordPsd:
                            samples_used=self.samples_used)
 
 
-def contiguous_runs(stamp_ns: ArrayLike, *, fs: float,
-                    gap_factor: float = 5.0) -> list[tuple[int, int]]:
+def contiguous_runs(stamp_ns: ArrayLike) -> list[tuple[int, int, float]]:
     """
-    ``[start, stop)`` index ranges of a record that contain no restart.
+    ``[start, stop)`` index ranges of a record with no restart, each with its rate (Hz).
 
-    A run ends where the stamp does not increase (a loop, a restart) or jumps by more than
-    ``gap_factor`` periods ``1/fs`` (a gap: the estimator restarts there too).
+    A run ends where the input stage's sample clock (:class:`~npts_ros.imu.stamps.SampleClock`)
+    restarts: a gap, a stamp going back, a rate change; the estimator restarts there too.
+    The rate is the clock's long-run rate of the run (NaN if the run is too short).
     """
     stamps = np.asarray(stamp_ns, dtype=np.int64).reshape(-1)
     if not len(stamps):
         return []
-    dt = np.diff(stamps)
-    breaks = np.flatnonzero((dt <= 0) | (dt > gap_factor * NS_PER_S / fs)) + 1
-    edges = np.concatenate([[0], breaks, [len(stamps)]])
-    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True)]
+    report = SampleClock().update_many(stamps)
+    edges = [0, *np.flatnonzero(report.kind != 'ok').tolist(), len(stamps)]
+    runs = []
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        if b > a:
+            period = float(report.period_s[b - 1])
+            runs.append((int(a), int(b), 1.0 / period if period > 0 else math.nan))
+    return runs
 
 
 def record_psd(stamp_ns: ArrayLike, x: ArrayLike, *, fs: float, nperseg: int,
@@ -148,8 +152,8 @@ def record_psd(stamp_ns: ArrayLike, x: ArrayLike, *, fs: float, nperseg: int,
     """
     Welch PSD of a record, channels along the last axis, averaged over its contiguous runs.
 
-    Each run (:func:`contiguous_runs`) at least ``nperseg`` long whose own median period is
-    within ``rate_tolerance`` of ``1/fs`` is estimated with
+    Each run (:func:`contiguous_runs`) at least ``nperseg`` long whose own long-run rate is
+    within ``rate_tolerance`` of ``fs`` is estimated with
     :func:`npts_ros.vibration.psd.welch_psd` (Hann, 50 % overlap, constant detrend); the run
     PSDs are averaged weighted by their segment counts, which for one run is exactly
     ``welch_psd`` of the record.
@@ -170,10 +174,9 @@ def record_psd(stamp_ns: ArrayLike, x: ArrayLike, *, fs: float, nperseg: int,
     total: NDArray[np.float64] | None = None
     f_hz: NDArray[np.float64] | None = None
     segments = used = skipped = samples = 0
-    for start, stop in contiguous_runs(stamps, fs=fs):
+    for start, stop, run_fs in contiguous_runs(stamps):
         length = stop - start
-        period_ns = float(np.median(np.diff(stamps[start:stop]))) if length > 1 else math.nan
-        if length < nperseg or not abs(period_ns * fs / NS_PER_S - 1.0) <= rate_tolerance:
+        if length < nperseg or not abs(run_fs / fs - 1.0) <= rate_tolerance:
             skipped += 1
             continue
         f_hz, psd = welch_psd(data[start:stop].T, fs, nperseg=nperseg, noverlap=noverlap)

@@ -32,7 +32,6 @@ from npts_ros.vibration.wbv import (
     TAU_S,
     WbvMeter,
     WbvMetrics,
-    push_meters,
     running_rms,
     wbv_metrics,
 )
@@ -73,7 +72,6 @@ __all__ = [
     'analog_weighting',
     'band_rms',
     'health_guidance',
-    'push_meters',
     'rms_caution_zone',
     'running_rms',
     'wbv_metrics',

@@ -322,40 +322,41 @@ class WbvMeter:
         self._tail = buf[max(0, buf.size - (self._m - 1)):].copy() if self._m > 1 else buf[:0]
 
 
-def push_meters(meters: Sequence[WbvMeter], samples: ArrayLike) -> NDArray[np.float64]:
-    """
-    Push a block ``(n, c)`` to ``c`` meters of the same weighting and rate at once.
+    @staticmethod
+    def push_many(meters: Sequence[WbvMeter], samples: ArrayLike) -> NDArray[np.float64]:
+        """
+        Push a block ``(n, c)`` to ``c`` meters of the same weighting and rate at once.
 
-    The same as ``meters[j].push(samples[:, j])`` for every ``j`` (the same numbers), with
-    one ``scipy.signal.sosfilt`` call for all channels instead of one per channel.
+        The same as ``meters[j].push(samples[:, j])`` for every ``j`` (the same numbers), with
+        one ``scipy.signal.sosfilt`` call for all channels instead of one per channel.
 
-    :param meters: the meters, one per column, all with the same filter.
-    :param samples: ``(n, c)`` accelerations, m/s^2, contiguous with what each meter has.
-    :returns: ``(n, c)`` weighted samples, m/s^2.
-    :raises InputError: on a shape mismatch or non-finite samples.
-    :raises ParameterError: if the meters' filters differ.
-    """
-    data = np.asarray(samples, dtype=float)
-    if data.ndim != 2 or data.shape[1] != len(meters):
-        raise InputError(f'samples must have shape (n, {len(meters)}), one column per meter, '
-                         f'got {data.shape}')
-    sos = meters[0].filter.sos if meters else None
-    if any(m.filter.sos is not sos and not np.array_equal(m.filter.sos, sos) for m in meters):
-        raise ParameterError('push_meters needs meters with the same filter (weighting, fs)')
-    if data.shape[0] <= _DIRECT_SAMPLES or not meters:
-        return np.column_stack([m.push(data[:, j]) for j, m in enumerate(meters)]
-                               ) if meters else data.copy()
-    if not np.all(np.isfinite(data)):
-        raise InputError('samples contain NaN or infinite values')
-    for meter in meters:
-        meter._flush()
-    # sosfilt state for (c, n) data along the last axis: (sections, c, 2).
-    zi = np.array([m._zi for m in meters]).transpose(1, 0, 2)
-    columns = np.ascontiguousarray(data.T)
-    aw, zf = scipy.signal.sosfilt(sos, columns, axis=-1, zi=zi)
-    for j, meter in enumerate(meters):
-        meter._add_filtered(columns[j], aw[j], zf[:, j, :].tolist())
-    return aw.T
+        :param meters: the meters, one per column, all with the same filter.
+        :param samples: ``(n, c)`` accelerations, m/s^2, contiguous with what each meter has.
+        :returns: ``(n, c)`` weighted samples, m/s^2.
+        :raises InputError: on a shape mismatch or non-finite samples.
+        :raises ParameterError: if the meters' filters differ.
+        """
+        data = np.asarray(samples, dtype=float)
+        if data.ndim != 2 or data.shape[1] != len(meters):
+            raise InputError(f'samples must have shape (n, {len(meters)}), one column per meter, '
+                             f'got {data.shape}')
+        sos = meters[0].filter.sos if meters else None
+        if any(m.filter.sos is not sos and not np.array_equal(m.filter.sos, sos) for m in meters):
+            raise ParameterError('push_many needs meters with the same filter (weighting, fs)')
+        if data.shape[0] <= _DIRECT_SAMPLES or not meters:
+            return np.column_stack([m.push(data[:, j]) for j, m in enumerate(meters)]
+                                   ) if meters else data.copy()
+        if not np.all(np.isfinite(data)):
+            raise InputError('samples contain NaN or infinite values')
+        for meter in meters:
+            meter._flush()
+        # sosfilt state for (c, n) data along the last axis: (sections, c, 2).
+        zi = np.array([m._zi for m in meters]).transpose(1, 0, 2)
+        columns = np.ascontiguousarray(data.T)
+        aw, zf = scipy.signal.sosfilt(sos, columns, axis=-1, zi=zi)
+        for j, meter in enumerate(meters):
+            meter._add_filtered(columns[j], aw[j], zf[:, j, :].tolist())
+        return aw.T
 
 
 def combine_metrics(parts: list[WbvMetrics]) -> WbvMetrics:
