@@ -411,3 +411,27 @@ def test_mounting_rotation_is_checked():
         FloorInputStream(rotation=np.diag([1.0, 1.0, -1.0]), fs=100.0)
     with pytest.raises(ParameterError, match='finite'):
         mounting_rotation(math.nan, 0.0, 0.0)
+
+
+def test_lever_arm_removes_the_roll_and_surge_levers_of_an_offset_imu():
+    """
+    Rigid floor: an IMU at p = (0, 0.5, 0.1) m reads a_ref + alpha x p + omega x (omega x p).
+    LeverArm (the pitch lever -alpha_y x aside, which the model takes) must give back a_ref,
+    up to the half-sample delay of its slope-of-the-rate angular acceleration.
+    """
+    from npts_ros.imu.inputs import LeverArm
+
+    fs, p = 400.0, np.array([0.0, 0.5, 0.1])
+    t = np.arange(4000) / fs
+    wr, wp = 2 * np.pi * 3.0, 2 * np.pi * 2.0
+    rates = np.column_stack([0.3 * np.cos(wr * t), 0.2 * np.cos(wp * t), np.full_like(t, 0.1)])
+    alpha = np.column_stack([-0.3 * wr * np.sin(wr * t), -0.2 * wp * np.sin(wp * t),
+                             np.zeros_like(t)])
+    a_ref = np.column_stack([0.2 * np.sin(5.0 * t), 0.1 * np.cos(4.0 * t),
+                             9.81 + np.sin(7.0 * t)])
+    lever = np.cross(alpha, p) + np.cross(rates, np.cross(rates, p))
+    corrected = LeverArm(tuple(p), fs=fs).update(a_ref + lever, rates)
+    error = corrected[10:] - a_ref[10:]
+    size = np.sqrt(np.mean(lever[10:] ** 2, axis=0))
+    assert np.all(np.sqrt(np.mean(error ** 2, axis=0)) < 0.05 * size), (error, size)
+    assert size[2] > 0.1 and size[0] > 0.01           # the levers were not negligible

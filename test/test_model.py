@@ -126,3 +126,36 @@ def test_modes_are_labelled_by_dominant_coordinate(paper_params):
     mattress = modes.dominant_coordinates.index('neonate on mattress (q3)')
     alone = np.sqrt(paper_params.k / paper_params.m) / (2 * np.pi)
     assert modes.natural_frequencies_hz[mattress] == pytest.approx(alone, rel=0.05)
+
+
+def test_an_imu_ahead_of_the_reference_point_is_taken_exactly():
+    """
+    A floor IMU x = 0.8 m ahead of the reference point reads z''_imu = z'' - x theta''. The
+    model built for that position, fed what the IMU reads, must give what the centred model
+    gives fed the reference point's motion (scipy lsim, independent of our stepper).
+    """
+    import scipy.signal
+
+    from npts_ros.physics.params import PAPER_PARAMETERS
+    from npts_ros.physics.stepper import ModelStepper
+
+    fs, x = 1000.0, 0.8
+    t = np.arange(8000) / fs
+    w1, w2 = 2 * np.pi * 6.0, 2 * np.pi * 9.0
+    z_acc = 0.8 * np.sin(w1 * t)
+    theta_rate = 0.02 * np.cos(w2 * t)                   # theta = 0.02/w2 sin(w2 t)
+    theta_acc = -0.02 * w2 * np.sin(w2 * t)
+    u_ref = np.column_stack([z_acc, theta_rate, np.zeros_like(t)])
+    u_imu = np.column_stack([z_acc - x * theta_acc, theta_rate, np.zeros_like(t)])
+    centred = state_space(PAPER_PARAMETERS)
+    lti = scipy.signal.StateSpace(centred.A, centred.B, centred.C, centred.D)
+    x0 = -np.linalg.solve(centred.A, centred.B @ u_ref[0])
+    _, truth, _ = scipy.signal.lsim(lti, u_ref, t, X0=x0)
+    offset = ModelStepper(state_space(PAPER_PARAMETERS, imu_x_m=x)).run(u_imu, 1 / fs)
+    settled = t > 3.0
+    error = np.sqrt(np.mean((offset[settled] - truth[settled]) ** 2, axis=0))
+    scale = np.sqrt(np.mean(truth[settled] ** 2, axis=0))
+    assert np.all(error < 2e-3 * scale), error / scale
+    ignored = ModelStepper(centred).run(u_imu, 1 / fs)   # the offset ignored: clearly wrong
+    wrong = np.sqrt(np.mean((ignored[settled] - truth[settled]) ** 2, axis=0))
+    assert wrong[0] > 0.1 * scale[0] and wrong[2] > 0.1 * scale[2]
