@@ -78,7 +78,6 @@ class Estimator:
         self._lost: Counter[str] = Counter()
         self._newest_stamp_ns: int | None = None
         self._unusable: str | None = None    # why the current sample rate is refused
-        self._force_sum = np.zeros(3)        # sensor-frame specific force of the used samples
 
     # --- configuration ------------------------------------------------------------------
 
@@ -206,8 +205,9 @@ class Estimator:
         bad = dict(self._gate.bad)
         bad.update(self._lost)
         tilt = self._tilt_deg
-        if self._rotation is not None and self._counts['used']:
-            tilt = gravity_tilt_deg(self._rotation @ self._force_sum)   # the whole run's mean
+        if self._floor_stream is not None and self._floor_stream.gravity_remover.gravity \
+                is not None:                 # where gravity is now (the tracker's estimate)
+            tilt = gravity_tilt_deg(self._floor_stream.gravity_remover.gravity)
         return Health(
             received=self._gate.received, used=self._counts['used'], bad=bad,
             duplicate=self._gate.duplicate, backwards=stamps.backwards, gap=stamps.gaps,
@@ -425,7 +425,8 @@ class Estimator:
             self._lost['sample rate unusable'] += len(rows)
             return empty_predictions()
         assert self._floor_stream is not None and self._psd is not None
-        floor = self._floor_stream.update(rows.specific_force, rows.angular_velocity)
+        floor = self._floor_stream.update(rows.specific_force, rows.angular_velocity,
+                                          periods=rows.periods)
         outputs = self._stepper.run(floor, self._period_in_use, periods=rows.periods)
         stamps = rows.stamp_ns
         if not np.isfinite(outputs).all():
@@ -439,7 +440,6 @@ class Estimator:
         if not len(stamps):
             return empty_predictions()
         meters = self._meters
-        self._force_sum += rows.specific_force[:len(stamps)].sum(axis=0)
         if len(stamps) == 1:                    # the live path: no block machinery
             floor_z, npts_z, npts_pitch, neonate_z = (floor[0, 0], *outputs[0].tolist())
             self._psd.push(np.array([floor_z, npts_z, neonate_z, npts_pitch]))

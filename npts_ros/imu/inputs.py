@@ -100,13 +100,15 @@ class FloorInputStream:
         self._rotation_t = as_rotation(rotation).T
         self._rotation_rows = self._rotation_t.T.tolist()
 
-    def update(self, specific_force: ArrayLike,
-               angular_velocity: ArrayLike) -> NDArray[np.float64]:
+    def update(self, specific_force: ArrayLike, angular_velocity: ArrayLike, *,
+               periods: ArrayLike | None = None) -> NDArray[np.float64]:
         """
         Model inputs for one sample (3,) -> (3,) or a block (n, 3) -> (n, 3).
 
         :param specific_force: sensor frame, m/s^2, gravity included.
         :param angular_velocity: sensor frame, rad/s.
+        :param periods: (n,) sample periods since the previous sample (after drops), for the
+            lever arm's angular accelerations; None: 1 each.
         """
         forces = np.asarray(specific_force, dtype=float)
         rates = np.asarray(angular_velocity, dtype=float)
@@ -120,7 +122,7 @@ class FloorInputStream:
             raise InputError(f'angular_velocity has shape {rates.shape}, expected '
                              f'{forces.shape} like specific_force')
         if self._lever is not None:
-            forces = self._lever.update(forces, rates)
+            forces = self._lever.update(forces, rates, periods=periods)
         out = _arranged(self._gravity.update(forces), rates)
         return out.reshape(shape) if len(shape) == 1 else out
 
@@ -184,13 +186,20 @@ class LeverArm:
         """Forget the previous rate (a new run)."""
         self._previous_rate = None
 
-    def update(self, forces: NDArray[np.float64],
-               rates: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Corrected (n, 3) vehicle-frame specific force from (n, 3) forces and rates."""
+    def update(self, forces: NDArray[np.float64], rates: NDArray[np.float64], *,
+               periods: ArrayLike | None = None) -> NDArray[np.float64]:
+        """
+        Corrected (n, 3) vehicle-frame specific force from (n, 3) forces and rates.
+
+        :param periods: (n,) sample periods since the previous sample (``m + 1`` after ``m``
+            dropped ones), so a slope across a hole is not taken as ``m + 1`` times steeper.
+        """
         if not len(rates):
             return forces
         before = rates[:1] if self._previous_rate is None else self._previous_rate[None]
         alpha = np.diff(rates, axis=0, prepend=before) * self.fs
+        if periods is not None:
+            alpha /= np.asarray(periods, dtype=float).reshape(-1, 1)
         self._previous_rate = rates[-1].copy()
         tangential = np.cross(alpha, self._p)
         tangential[:, 2] += alpha[:, 1] * self._p[0]     # -alpha_y x: taken by the model

@@ -204,7 +204,7 @@ class ModalAnalysis:
 
     def as_json_dict(self) -> dict[str, object]:
         """
-        Return the ``modes --json`` contract of ARCHITECTURE.md.
+        Return the ``modes --json`` contract (docs/architecture.md).
 
         The four contract lists are each sorted ascending, as the contract says; since the
         sorted damping ratios no longer line up with the frequencies, ``modes`` repeats them

@@ -86,7 +86,8 @@ def _live(bag: Path, *, rate: float, env: dict[str, str]) -> int:
 
     from npts_ros.msgs.topics import (DIAGNOSTICS_TOPIC, FLOOR_IMU_TOPIC, PSD_TOPIC,
                                       absolute_name)
-    from npts_ros.node.messages import psd_from_message, status_values
+    from npts_ros.node.diagnostics import status_values
+    from npts_ros.node.messages import psd_from_message
 
     python = [sys.executable, '-m', 'npts_ros']
     node_cmd = python + ['estimator', '--ros-args', '--params-file',

@@ -18,7 +18,7 @@ frequency pre-warped (``2 fs tan(pi f / fs)``), mapped by :func:`scipy.signal.bi
 and cascaded as second-order sections. The bilinear map compresses the frequency axis near
 Nyquist, so the digital weighting follows the analog one to 0.5 dB only up to roughly
 fs/8 to fs/6 (Wk: 18 Hz at fs = 100 Hz, 29 Hz at 200 Hz, 36 Hz at 250 Hz, 79 Hz at
-500 Hz, 113 Hz at 1 kHz) and is too low above; :func:`npts_ros.quality.weighting_coverage`
+500 Hz, 113 Hz at 1 kHz) and is too low above; :func:`weighting_coverage`
 reports the figure for a rate. For a flat acceleration spectrum from 0.5 Hz to
 min(80 Hz, Nyquist) the Wk a_w comes out 7 % low at 100 Hz, 3 % at 200 Hz, 1.7 % at
 250 Hz and under 0.4 % from 500 Hz: prefer IMU rates of 500 Hz or more for ISO figures.
