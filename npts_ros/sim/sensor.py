@@ -206,7 +206,7 @@ def simulate_imu(
         truth = interpolate.make_interp_spline(t, truth, k=3, axis=0)(instants)
     acc, gyro, roll, pitch = truth[:, :3], truth[:, 3:6], truth[:, 6], truth[:, 7]
 
-    fs = (len(t) - 1) / float(t[-1] - t[0])      # t is the simulation's own uniform grid
+    fs = 1.0 / float(np.median(np.diff(t)))   # the simulation's own uniform grid, not stamps
     accel_variance = accel_density ** 2 * fs / 2.0
     gyro_variance = gyro_density ** 2 * fs / 2.0
     specific_force_vehicle = acc - gravity_in_vehicle_frame(roll, pitch,
