@@ -3,38 +3,45 @@ Sample period and stamp faults from header stamps: the long-run rate of each run
 
 Real drivers stamp samples through a clock of their own: quantised (a 1 ms clock stamps a
 400 Hz IMU 2 or 3 ms apart), jittered, in batches (bursts of equal or nearly equal stamps),
-rounded through float seconds, with dropped samples, gaps, clock steps and rate changes. The
-differences of such stamps, and any median of them, are biased by the pattern (a 1 ms clock
-turns 400 Hz into 500 Hz); the sample count is not. :class:`SampleClock` therefore fits a
-straight line, stamp against sample index, to each **run** (the samples between restarts) and
-takes its least-squares slope as the period:
+rounded through float seconds, late after a stall, with dropped samples, gaps, clock steps
+and rate changes. Stamp differences, and any median of them, are biased by the pattern (a
+1 ms clock turns 400 Hz into 500 Hz); the sample count is not. :class:`SampleClock`
+therefore fits a straight line, stamp against sample index, to each **run** (the samples
+between restarts) and takes its least-squares slope as the period:
 
-1. **Line.** The index advances by ``1 + missed`` at each sample. The slope is unbiased by any
-   zero-mean stamp pattern and its standard error falls as ``n^-1.5``: a few hundred samples
-   give the rate to 0.05 % or better, ppm for stamps rounded through float seconds.
-2. **Band.** Each new stamp's residual ``e`` from the line's prediction is compared with the
-   band ``H = 4 s sqrt(1 + 1/n + (j - mean index)^2 / Sxx) + T / 1024``: four times the
-   prediction error of the residual r.m.s. ``s`` (which holds the quantisation, jitter and
-   bursts the stream shows) plus 1/1024 of the period ``T``. ``|e| <= H`` is an ordinary
-   sample; this is the only case :meth:`SampleClock.update_many` handles vectorised.
-3. **Drops.** ``e > H``: the smallest ``m`` with ``e - m T <= H`` counts ``m`` missed
-   samples and advances the index, if ``e - m T`` then lies in the band (otherwise the stamp
-   is an outlier between lattice points, ``m = 0``). Drops hidden by a coarse pattern are
-   found later, once the index lags by more than the band, so they never bias the rate. A
-   drop followed by a stamp early by about the same amount was a late sample (a stall, its
-   queue released at once): the judgement is withdrawn and the queued samples are not fitted.
-4. **Gaps** (``e > gap_factor T + H``), **backward steps** (a stamp below the previous one)
-   and **rate changes** restart the run at that sample. A rate change is a persistent
-   departure from the line: a CUSUM of out-of-band residuals (+2 for a residual outside the
-   band on one side, -1 otherwise, alarm at 8) on either side, 5 consecutive samples with
-   drops, or 16 drops within the last 32 samples; the drops judged in those samples are
-   withdrawn. A gap (or rate change) is confirmed when the new run is warm: a period within
-   1 % of the old one makes it a gap (a clock step), otherwise a rate change.
-5. **Warm.** The period is given once the run has ``warmup_samples`` samples and a relative
-   standard error of at most 0.5 %, or ``16 * warmup_samples`` samples whatever the error.
-   Stamps are classified (steps 3 and 4) once the run has 8 samples and an error of at most
-   10 %; before that, the run is checked once for a leading stray part (a stale first stamp
-   followed by a gap), which is dropped from the fit and counted as a gap.
+1. **Line.** The index advances by ``1 + missed`` at each sample. The slope is unbiased by
+   any zero-mean stamp pattern and its standard error falls as ``n^-1.5``: a few hundred
+   samples give the rate to 0.05 % or better, ppm for stamps rounded through float seconds.
+2. **Band.** Each new stamp's residual ``e`` from the line's prediction is compared with a
+   band: on each side four prediction standard errors, ``4 s sqrt(1 + 1/n + (j - mean
+   index)^2 / Sxx)`` (``s`` the residual r.m.s.), plus 1/1024 of the period ``T``. If the
+   run's stamps show a *bounded* pattern (a clock quantum of at least ``T / 4`` or mostly
+   bursts, and residuals within 4.5 ``s``), a side is at most the residual envelope of the
+   last two blocks of 64 samples plus ``0.4 T``: quantisation and bursts never leave their
+   envelope unless an index is wrong. A residual in the band is an ordinary sample; runs of
+   ordinary samples and plain drops are what :meth:`SampleClock.update_many` vectorises.
+3. **Drops.** Above the band, the smallest ``m`` that brings ``e - m T`` back into the band
+   counts ``m`` missed samples and advances the index, where a step of one period can be
+   told from the pattern (band below ``T / 2``, or a bounded pattern); otherwise (jitter of
+   a period or more) the stamp is an outlier and nothing is counted. A drop followed by a
+   stamp early by about as much was a late sample (a stall, its queue released at once):
+   the judgement is withdrawn and the queue is not fitted. Drops the rough early line could
+   not see are found in hindsight, where both residual envelopes step up by a period: on
+   fine stamps when classifying starts, on all when the run gets warm; the fewest drops
+   that explain the stamps are kept.
+4. **Restarts.** A gap (``e`` above the band by more than ``gap_factor T``), a backward
+   step (a stamp below the previous one) or a rate change restarts the run at that sample.
+   A rate change is a persistent departure from the line: a CUSUM of out-of-band residuals
+   on either side (+2 outside, -1 inside, alarm at 8), 5 consecutive samples with drops, or
+   16 drops within 32 samples; the drops judged just before it are withdrawn. A gap or rate
+   change is confirmed once the new run is warm: a period within 1 % of the old one makes
+   it a gap (or clock step), otherwise a rate change.
+5. **Warm-up.** Stamps are classified once the run has 8 samples and a relative standard
+   error of at most 10 %; before that, a stray leading part (a stale first stamp, a gap in
+   the first samples) is dropped and counted as a gap. The period is given once the run has
+   ``warmup_samples`` samples and a relative standard error of at most 0.5 %, or
+   ``16 * warmup_samples`` samples whatever the error. A gap-like step in a run not yet warm
+   is taken as the end of a first burst: the run goes on learning its pattern.
 
 Stamps are integer nanoseconds. Each run is fitted in local coordinates (index and stamp
 relative to a recent sample, minus a whole-nanosecond reference line), with exact integer
@@ -57,7 +64,7 @@ from collections.abc import Callable
 from typing import TypeVar
 
 import numpy as np
-import scipy.optimize
+from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import ArrayLike, NDArray
 
 from npts_ros.errors import InputError, ParameterError
@@ -71,7 +78,9 @@ _NS = 1e-9                      # s per ns
 
 _BAND_SIGMAS = 4.0              # band half-width in prediction standard errors
 _BAND_FLOOR = 1.0 / 1024.0      # ... plus this fraction of the period
-_EXTENT_MARGIN = 0.25           # periods beyond the residual extent seen that are ordinary
+_EXTENT_MARGIN = 0.4            # periods beyond a bounded envelope that are still ordinary
+_ENVELOPE_BLOCK = 64            # fitted samples over which the residual envelope is taken
+_BOUNDED_WIDTH = 4.5            # residual envelope width (r.m.s.) of a bounded pattern
 _CLASSIFY_SAMPLES = 8           # a run's stamps are classified from this many samples
 _CLASSIFY_REL = 0.1             # ... and this relative standard error on
 _WARM_REL = 0.005               # relative standard error at which the period is given
@@ -83,9 +92,10 @@ _DROP_WINDOW, _DROP_ALARM = 32, 16
 _BURST_FRACTION = 0.25          # differences below this fraction of the period are bursts
 _FIRST_FOLD, _FOLD_EVERY = 8, 65536
 _EARLY_LIMIT = 1024             # samples kept for the checks of a run's early part
-_REINDEX_ROUNDS = 4             # refits when counting the drops of a run's early part
-_REINDEX_GAIN = 0.1             # periods the residual envelope must narrow by for them
-_MIN_PASS, _MAX_PASS = 16, 65536
+_REINDEX_ROUNDS = 12            # drops (steps) looked for in a run's early part
+_REINDEX_WINDOW = 32            # samples each side of a step whose envelopes are compared
+_REINDEX_GAIN = 0.1             # periods of envelope width a drop found in hindsight costs
+_MIN_PASS, _MAX_PASS = 16, 8192
 _QUANTUM_VALUES = 64            # distinct stamp differences counted for the quantum
 _QUANTUM_COMMON = 1000          # a difference value is common above 1 / this of all
 _QUANTUM_UNEXPLAINED = 100      # at most 1 / this of all differences may be uncommon
@@ -157,11 +167,16 @@ class StampSummary:
     :param bursts: runs of at least 2 samples less than ``0.25 * period`` apart.
     :param burst_fraction: fraction of the classified stamp differences below
         ``0.25 * period`` (NaN before any).
-    :param missed: dropped samples found inside runs (withdrawn judgements not counted).
+    :param missed: dropped samples found inside runs: the judgements that stood (a late
+        sample or the first samples at a new rate are withdrawn) plus the drops found in
+        hindsight among a run's first samples, so it may differ from the reports' sum.
     :param gaps: restarts confirmed as gaps or clock steps (same rate after).
     :param gap_time_s: total time the stamps jumped ahead of their line at those gaps (s).
     :param rate_changes: restarts at which the rate changed by more than 1 %.
     :param backwards: stamps below the previous one.
+    :param resyncs: suspected rate changes that the new run showed to be the same rate with
+        no time skipped (a false alarm of the detector on a coarse stamp pattern; the
+        estimator kept the model state and only re-estimated the period).
     """
 
     samples: int
@@ -176,6 +191,7 @@ class StampSummary:
     gap_time_s: float
     rate_changes: int
     backwards: int
+    resyncs: int = 0
 
     def as_dict(self) -> dict[str, object]:
         """The fields as a JSON-friendly dict (NaN becomes None)."""
@@ -208,6 +224,7 @@ class SampleClock:
         self._missed = 0
         self._backwards = 0
         self._gaps = 0
+        self._resyncs = 0
         self._gap_time_ns = 0.0
         self._rate_changes = 0
         self._judged = 0                  # stamp differences compared with a period
@@ -217,7 +234,8 @@ class SampleClock:
         self._pooled_dof = 0
         self._last_period_ns = _NAN       # of the last warm run
         self._differences = _DifferenceCounts()
-        self._pending: tuple[int, float, float] | None = None   # kind, old period, lateness
+        # a restart to confirm: kind, old period (ns), lateness (ns), drops judged just before
+        self._pending: tuple[int, float, float, int] | None = None
         self._last: int | None = None
         self._begin_run(0)
 
@@ -261,8 +279,7 @@ class SampleClock:
             raise InputError(f'stamp_ns must be an integer (nanoseconds), got '
                              f'{type(stamp_ns).__name__}') from err
         code, period_s, rel, dt_s, missed = self._step(stamp)
-        return StampCheck(kind=STAMP_KINDS[code], period_s=period_s, rel_stderr=rel,
-                          dt_s=dt_s, missed=missed)
+        return StampCheck(STAMP_KINDS[code], period_s, rel, dt_s, missed)    # positional: faster
 
     def update_many(self, stamp_ns: ArrayLike) -> StampReport:
         """
@@ -272,8 +289,8 @@ class SampleClock:
         """
         stamps = _as_stamps(stamp_ns)
         n = len(stamps)
-        code = np.zeros(n, dtype=np.int8)
-        rows = _Rows(code=code, period_s=np.full(n, _NAN), rel_stderr=np.full(n, _NAN),
+        code = np.zeros(n, dtype=np.int8)              # _OK unless set
+        rows = _Rows(period_s=np.full(n, _NAN), rel_stderr=np.full(n, _NAN),
                      dt_s=np.full(n, _NAN), missed=np.zeros(n, dtype=np.int64))
         k = 0
         reach = _MIN_PASS
@@ -297,14 +314,15 @@ class SampleClock:
         """What the stamps showed since construction (:meth:`reset` keeps the counters)."""
         gaps, gap_time_ns, changes = self._gaps, self._gap_time_ns, self._rate_changes
         if self._pending is not None:             # not confirmed yet: taken as it was seen
-            kind, _, lateness = self._pending
+            kind, _, lateness, _ = self._pending
             gaps += kind == _GAP
             gap_time_ns += lateness if kind == _GAP else 0.0
             changes += kind == _RATE_CHANGE
         period_ns = self._f_period if self._warm else self._last_period_ns
         ssr, dof = self._pooled_ssr, self._pooled_dof
-        if self._last is not None and self._snap_dof > 0:
-            ssr, dof = ssr + self._snap_ssr, dof + self._snap_dof
+        _, _, run_ssr, run_dof = self._snap
+        if self._last is not None and run_dof > 0:
+            ssr, dof = ssr + run_ssr, dof + run_dof
         quantum = self._differences.quantum_ns()
         if quantum is not None and quantum < 0.01 * period_ns:
             quantum = None
@@ -317,7 +335,7 @@ class SampleClock:
             bursts=self._bursts,
             burst_fraction=self._short / self._judged if self._judged else _NAN,
             missed=self._missed, gaps=gaps, gap_time_s=gap_time_ns * _NS,
-            rate_changes=changes, backwards=self._backwards)
+            rate_changes=changes, backwards=self._backwards, resyncs=self._resyncs)
 
     # --- one sample -------------------------------------------------------------------------
 
@@ -344,16 +362,17 @@ class SampleClock:
         period = self._f_period
         dj = local - self._f_mi
         e = offset - (self._f_my + self._f_slope * dj)
-        band = _band(self._f_var, self._f_n, dj, self._f_cxx, period,
-                     max(self._extent_prev, self._extent), math.sqrt, min)
-        link = float(diff * 4) < period
+        lower, upper = _bounds(self._f_var, self._f_n, dj, self._f_cxx, period,
+                               max(self._high_prev, self._high_prev2),
+                               min(self._low_prev, self._low_prev2), math.sqrt, min)
+        link = diff < _BURST_FRACTION * period
         self._judged += 1
         self._short += link
         self._bursts += link and not self._prev_link
         self._prev_link = link
-        if -band <= e <= band:                   # the ordinary sample
-            if abs(e) > self._extent:
-                self._extent = abs(e)
+        if lower <= e <= upper:                  # the ordinary sample
+            if self._bounded:
+                self._widen(e)
             if self._cusum_hi:
                 self._cusum_hi -= 1
             if self._cusum_lo:
@@ -361,13 +380,13 @@ class SampleClock:
             self._drop_run = self._m_prev = 0
             self._catchup = False
             return (_OK, *self._fit_sample(stamp, local, offset, True), dt_s, 0)
-        return self._judge(stamp, local, offset, e, band, dt_s)
+        return self._judge(stamp, local, offset, e, lower, upper, dt_s)
 
-    def _judge(self, stamp: int, local: int, offset: int, e: float, band: float,
-               dt_s: float) -> tuple[int, float, float, float, int]:
+    def _judge(self, stamp: int, local: int, offset: int, e: float, lower: float,
+               upper: float, dt_s: float) -> tuple[int, float, float, float, int]:
         """A stamp outside the band: gap, drops, late, outlier or rate change."""
         period = self._f_period
-        if e > self._gap_factor * period + band:
+        if e > self._gap_factor * period + upper:
             if not self._warm:          # or the end of a first burst: look at more samples
                 self._usable = False
                 return (_OK, *self._boot_sample(stamp, local, offset), dt_s, 0)
@@ -375,29 +394,29 @@ class SampleClock:
             return _GAP, _NAN, _NAN, dt_s, 0
         m_prev, self._m_prev = self._m_prev, 0
         missed, high, low, fitted = 0, False, False, True
-        if self._catchup and band < e <= self._catchup_bound + band:
+        if self._catchup and upper < e <= self._catchup_bound + upper:
             self._catchup_bound, fitted = e, False          # still releasing a queue
         else:
             self._catchup = False
-            if e < -band and m_prev and e + m_prev * period >= -band:
+            if e < lower and m_prev and e + m_prev * period >= lower:
                 self._withdraw_last(m_prev)                  # that "drop" was a late sample
                 local -= m_prev
                 offset += self._q * m_prev
                 e += m_prev * period
-                if e > band:
+                if e > upper:
                     self._catchup, self._catchup_bound, fitted = True, e, False
                 else:
-                    self._extent = max(self._extent, abs(e))
-            elif e < -band:
+                    self._widen(e)
+            elif e < lower:
                 low = True
             else:
-                missed = math.ceil((e - band) / period)
-                if e - missed * period < -band:
-                    missed, high = 0, True
+                missed = math.ceil((e - upper) / period) if self._resolvable(upper) else 0
+                if not missed or e - missed * period < lower:
+                    missed, high = 0, True                   # an outlier, no lattice step
                 else:
                     local += missed
                     offset -= self._q * missed
-                    self._extent = max(self._extent, abs(e - missed * period))
+                    self._widen(e - missed * period)
                     self._record_drop(missed)
         self._cusum_hi = self._cusum_hi + _CUSUM_STEP if high else max(0, self._cusum_hi - 1)
         self._cusum_lo = self._cusum_lo + _CUSUM_STEP if low else max(0, self._cusum_lo - 1)
@@ -413,6 +432,17 @@ class SampleClock:
                     missed)
         self._index = self._ck_index + local
         return _OK, self.period_s, self.rel_stderr, dt_s, missed
+
+    def _resolvable(self, upper: float) -> bool:
+        """Whether a drop (a stamp a period late) can be told from the stamp pattern."""
+        return self._bounded or upper < 0.5 * self._f_period
+
+    def _widen(self, residual: float) -> None:
+        """Extend this block's residual envelope (ns) to a lattice sample's."""
+        if residual > self._high:
+            self._high = residual
+        if residual < self._low:
+            self._low = residual
 
     def _record_drop(self, missed: int) -> None:
         """Count ``missed`` samples dropped before the current one."""
@@ -457,45 +487,52 @@ class SampleClock:
         """
         Start classifying once the line is good, after two checks of the early samples.
 
-        A stray leading part (a stale first stamp, a gap in the first samples) is dropped.
+        A stray leading part (a stale first stamp, a gap in the first samples) is dropped and
+        counted as a gap; on stamps without a bounded pattern, drops the early samples show
+        are counted and their indices corrected (:func:`_reindexed`; bursts and coarse clocks
+        need the longer look they get when the run is warm).
         """
         while self._fit_count >= _CLASSIFY_SAMPLES and self._f_rel <= _CLASSIFY_REL:
             early, index, at = self._early, self._early_index, self._early_at
             if early is not None and self._early_max > self._gap_factor * self._f_period:
-                if len(early) - at < _CLASSIFY_SAMPLES:
+                if len(early) - at < max(_CLASSIFY_SAMPLES, 2 * at):
                     return                               # too few samples after it to tell
                 lateness = _lateness_after(early, index, at, self._gap_factor)
                 if lateness is not None:
                     self._settle_pending()
-                    self._pending = (_GAP, _NAN, lateness)
+                    self._pending = (_GAP, _NAN, lateness, 0)
                     self._refit_early(early[at:], [i - index[at] for i in index[at:]])
                     continue
-            self._classify(math.inf)
+            if early is not None and not _bounded_pattern(early, self._f_period):
+                self._reindex_early()                    # fine stamps: drops already show
+            self._classify()
             return
 
-    def _reindex_early(self) -> float:
-        """Refit the early samples at the indices their drops imply: their extent (ns)."""
-        early = self._early
-        if early is None:
-            return math.inf
-        index, extent = _reindexed(early, self._early_index)
+    def _reindex_early(self) -> None:
+        """Refit the early samples at the indices the drops they show imply, if any."""
+        index = _reindexed(self._early, self._early_index) if self._early is not None else None
         if index is not None:
             self._missed += index[-1] - self._early_index[-1]
-            self._refit_early(early, index)
-        return extent
+            self._refit_early(self._early, index)
+            self._classify()
 
-    def _classify(self, extent: float) -> None:
-        """Classify stamps from now on; ``extent`` (ns) bounds the residuals seen so far."""
+    def _classify(self) -> None:
+        """Classify stamps from now on, with no past judgement and no envelope yet."""
         self._usable = True
         self._cusum_hi = self._cusum_lo = self._drop_run = self._m_prev = 0
-        self._catchup = False
-        self._extent_prev, self._extent = extent, -1.0
+        self._catchup, self._catchup_bound = False, 0.0
+        self._window: collections.deque[tuple[int, int]] = collections.deque()
+        self._window_sum = 0
+        self._bounded = False                              # decided when warm
+        self._low_prev = self._low_prev2 = -math.inf      # none: the band from the spread
+        self._high_prev = self._high_prev2 = math.inf
+        self._low, self._high = math.inf, -math.inf
 
     def _refit_early(self, stamps: list[int], index: list[int]) -> None:
         """Fit the run afresh to these of its early stamps, at these indices from 0."""
         run_count = self._run_count
         self._begin_run(stamps[0])
-        for stamp, at in zip(stamps[1:], index[1:]):
+        for stamp, at in zip(stamps[1:], index[1:], strict=True):
             local = at - self._ck_index
             self._add(local, stamp - self._ck_stamp - self._q * local)
             self._keep_early(stamp)
@@ -508,7 +545,8 @@ class SampleClock:
                     in_band: bool) -> tuple[float, float]:
         """Add a classified sample to the line: (period_s, rel_stderr) after it."""
         self._add(local, offset)
-        self._keep_early(stamp)
+        if self._early is not None:
+            self._keep_early(stamp)
         return self._after_add(in_band)
 
     def _add(self, local: int, offset: int) -> None:
@@ -528,18 +566,42 @@ class SampleClock:
     def _after_add(self, in_band: bool) -> tuple[float, float]:
         """Warm-up, snapshot and fold after a sample was added: (period_s, rel_stderr)."""
         if self._usable and not self._warm and self._warm_now():
-            self._classify(self._reindex_early())       # hindsight on the early samples
+            self._reindex_early()                       # hindsight on the early samples
             if self._warm_now():
                 self._warm = True
+                self._bound_pattern()
                 self._early = None
                 self._confirm_pending(self._f_period)
         if in_band:
-            self._snap_period, self._snap_warm = self._f_period, self._warm
-            self._snap_ssr, self._snap_dof = self._f_ssr, self._fit_count - 2
+            self._snap = (self._f_period, self._warm, self._f_ssr, self._fit_count - 2)
         result = ((self._f_period * _NS, self._f_rel) if self._warm else (_NAN, _NAN))
+        if self._bounded and not self._fit_count % _ENVELOPE_BLOCK and self._high >= self._low:
+            self._low_prev2, self._high_prev2 = self._low_prev, self._high_prev
+            self._low_prev, self._high_prev = self._low, self._high
+            self._low, self._high = math.inf, -math.inf
         if self._fit_count == self._next_fold:
             self._fold()
         return result
+
+    def _bound_pattern(self) -> None:
+        """
+        If the early stamps show a bounded pattern, take its typical residual envelope.
+
+        Bounded: so by their differences (:func:`_bounded_pattern`), and their residuals
+        within :data:`_BOUNDED_WIDTH` r.m.s. (uniform quantisation: 3.5, bursts: about 3;
+        a latency tail stamped in queues is wider).
+        """
+        early = self._early
+        if early is None or not _bounded_pattern(early, self._f_period):
+            return
+        residual = _least_squares(np.array(self._early_index, dtype=float),
+                                  (np.array(early, dtype=np.int64) - early[0]).astype(float))[4]
+        rms = math.sqrt(float(residual @ residual) / (len(residual) - 2))
+        self._bounded = float(residual.max() - residual.min()) <= _BOUNDED_WIDTH * rms
+        if self._bounded:
+            windows = sliding_window_view(residual, min(_REINDEX_WINDOW, len(residual)))
+            self._low_prev = self._low_prev2 = float(np.median(windows.min(axis=1)))
+            self._high_prev = self._high_prev2 = float(np.median(windows.max(axis=1)))
 
     def _warm_now(self) -> bool:
         """Whether the current line is good enough to give its period."""
@@ -584,8 +646,6 @@ class SampleClock:
         self._nb = self._bi = self._by = self._bii = 0
         self._biy = self._byy = 0.0
         self._ck_index, self._ck_stamp, self._q = self._index, self._ck_stamp + moved, q
-        if self._extent >= 0.0:
-            self._extent_prev, self._extent = self._extent, -1.0
         self._next_fold = (2 * self._next_fold if self._next_fold < _FOLD_EVERY
                            else self._next_fold + _FOLD_EVERY)
         self._refit()
@@ -602,40 +662,40 @@ class SampleClock:
         self._index = self._last_offset = 0
         self._fit_count = self._run_count = 1
         self._next_fold = _FIRST_FOLD
-        self._usable = self._warm = False
-        self._cusum_hi = self._cusum_lo = self._drop_run = self._m_prev = 0
-        self._window: collections.deque[tuple[int, int]] = collections.deque()
-        self._window_sum = 0
-        self._catchup, self._catchup_bound = False, 0.0
-        self._extent_prev, self._extent = math.inf, -1.0     # none seen: band from spread
+        self._classify()
+        self._usable = self._warm = False                 # until the line is good
         self._prev_link = False
         self._early: list[int] | None = [stamp]        # fitted stamps until warm
         self._early_index = [0]
         self._early_max, self._early_at = -1, 0
-        self._snap_period, self._snap_warm, self._snap_ssr, self._snap_dof = _NAN, False, 0.0, 0
+        # after the last sample in the band: period (ns), warm, residual sum of squares, dof
+        self._snap: tuple[float, bool, float, int] = (_NAN, False, 0.0, 0)
         self._refit()
 
     def _restart(self, stamp: int, kind: int, lateness: float) -> None:
         """Close the run and start a new one at ``stamp`` (a gap, backward step, rate change)."""
-        old_period = self._snap_period if self._usable else _NAN
+        old_period = self._snap[0] if self._usable else _NAN
+        self._prune_window()
+        recent = self._window_sum if kind == _GAP else 0   # a rate change withdrew its own
         self._close_run()
         self._settle_pending()
         if kind != _BACKWARDS:
-            self._pending = (kind, old_period, lateness)
+            self._pending = (kind, old_period, lateness, recent)
         self._begin_run(stamp)
 
     def _close_run(self) -> None:
         """Pool the closing run's residuals; keep its period if it was warm."""
-        if self._snap_dof > 0:
-            self._pooled_ssr += self._snap_ssr
-            self._pooled_dof += self._snap_dof
-        if self._snap_warm:
-            self._last_period_ns = self._snap_period
+        period, warm, ssr, dof = self._snap
+        if dof > 0:
+            self._pooled_ssr += ssr
+            self._pooled_dof += dof
+        if warm:
+            self._last_period_ns = period
 
     def _settle_pending(self) -> None:
         """A restart whose new run never got warm counts as what it looked like."""
         if self._pending is not None:
-            kind, _, lateness = self._pending
+            kind, _, lateness, _ = self._pending
             self._pending = None
             if kind == _GAP:
                 self._gaps += 1
@@ -647,35 +707,46 @@ class SampleClock:
         """The run after a restart is warm: same period (gap) or not (rate change)."""
         if self._pending is None:
             return
-        _, old_period, lateness = self._pending
+        kind, old_period, lateness, recent = self._pending
         if math.isnan(old_period):                    # nothing to compare with
             self._settle_pending()
             return
         if abs(period / old_period - 1.0) <= _SAME_RATE:
-            self._gaps += 1
-            self._gap_time_ns += lateness
+            if kind == _RATE_CHANGE and lateness < old_period:
+                self._resyncs += 1                    # the same rate, no time skipped
+            else:
+                self._gaps += 1
+                self._gap_time_ns += lateness
         else:
             self._rate_changes += 1
+            self._missed -= recent                    # the first samples at the new rate
         self._pending = None
 
     # --- ordinary samples, vectorised -------------------------------------------------------
 
     def _pass(self, x: NDArray[np.int64], lo: int, rows: _Rows) -> int:
         """
-        Take the leading ordinary samples of ``x`` (rows from ``lo``), vectorised: how many.
+        Take the leading simple samples of ``x`` (rows from ``lo``), vectorised: how many.
 
-        Only for a warm run. Every sample is first assumed ordinary (no drop, in the band): the sums and the line
-        after each one are cumulative, so the residual of each against the line before it
-        follows directly. The samples before the first that is not ordinary are taken, with
-        the floating-point operations of :meth:`_step`. ``x`` must end at the next fold.
+        Only for a warm run; ``x`` must end at the next fold. Simple: ordinary, or a drop
+        that raises no alarm. The drops are first guessed from the line before the pass; with
+        them, the sums and the line after each sample are cumulative, so each sample's
+        residual against the line before it follows directly, and with it the judgement of
+        :meth:`_step` (the same floating-point operations). The samples before the first
+        judged otherwise than guessed are taken.
         """
         span = len(x)
         diff = np.empty(span, dtype=np.int64)
         diff[0] = x[0] - self._last
         np.subtract(x[1:], x[:-1], out=diff[1:])
-        first = self._index + 1 - self._ck_index
-        local = np.arange(first, first + span, dtype=np.int64)
-        offset = (x - self._ck_stamp) - self._q * local
+        plain = np.arange(self._index + 1 - self._ck_index,
+                          self._index + 1 - self._ck_index + span, dtype=np.int64)
+        raw = (x - self._ck_stamp) - self._q * plain            # local stamps, no drops
+        drops = self._guess_drops(plain, raw)                   # cumulative
+        earlier = np.concatenate(([0], drops[:-1]))
+        guess = drops - earlier                                 # missed before each sample
+        local = plain + drops
+        offset = raw - self._q * drops
         jf, yf = local.astype(float), offset.astype(float)
         bi = self._bi + np.cumsum(local)
         by = self._by + np.cumsum(offset)
@@ -689,15 +760,33 @@ class SampleClock:
         with np.errstate(divide='ignore', invalid='ignore'):
             slope, ssr, var, period, se = _line(n, cxx, cxy, cyy, float(self._q), np.sqrt)
             rel = np.where(period > 0.0, se / period, np.inf)
-        n_b, mi_b, my_b = _before(self._f_n, n), _before(self._f_mi, mi), _before(self._f_my, my)
+        mi_b, my_b = _before(self._f_mi, mi), _before(self._f_my, my)
         slope_b, period_b = _before(self._f_slope, slope), _before(self._f_period, period)
-        dj = jf - mi_b
-        e = yf - (my_b + slope_b * dj)
-        extent = np.maximum.accumulate(np.concatenate(([self._extent], np.abs(e))))
-        band = _band(_before(self._f_var, var), n_b, dj, _before(self._f_cxx, cxx), period_b,
-                     np.maximum(self._extent_prev, extent[:-1]), np.sqrt, np.minimum)
-        ordinary = (e >= -band) & (e <= band) & (diff >= 0)
-        used = span if ordinary.all() else int(np.argmin(ordinary))
+        dj = (plain + earlier).astype(float) - mi_b             # as _step sees each sample
+        e = (raw - self._q * earlier).astype(float) - (my_b + slope_b * dj)
+        lattice = e - guess * period_b                          # the residual after drops
+        into = self._fit_count % _ENVELOPE_BLOCK
+        starts = _block_starts(into, span)
+        high, low = math.inf, -math.inf                # not bounded: the band from the spread
+        if self._bounded:
+            block = (into + np.arange(span)) // _ENVELOPE_BLOCK
+            high = _envelope(np.maximum.reduceat(lattice, starts), self._high, self._high_prev,
+                             self._high_prev2, np.maximum)[block]
+            low = _envelope(np.minimum.reduceat(lattice, starts), self._low, self._low_prev,
+                            self._low_prev2, np.minimum)[block]
+        lower, upper = _bounds(_before(self._f_var, var), _before(self._f_n, n), dj,
+                               _before(self._f_cxx, cxx), period_b, high, low, np.sqrt,
+                               np.minimum)
+        dropped = guess > 0
+        with np.errstate(invalid='ignore'):
+            judged = np.ceil((e - upper) / period_b)
+        drop = (dropped & (e > upper) & (e <= self._gap_factor * period_b + upper)
+                & (self._bounded | (upper < 0.5 * period_b)) & (judged == guess)
+                & (lattice >= lower) & ~self._drop_alarm(dropped, guess))
+        simple = (drop | (~dropped & (e >= lower) & (e <= upper))) & (diff >= 0)
+        if self._catchup and e[0] > upper[0]:
+            simple[0] = False                           # the queue after a stall goes on
+        used = span if simple.all() else int(np.argmin(simple))
         if not used:
             return 0
         last = used - 1
@@ -705,43 +794,93 @@ class SampleClock:
         rows.dt_s[out] = diff[:used] * _NS
         rows.period_s[out] = period[:used] * _NS
         rows.rel_stderr[out] = rel[:used]
-        link = (diff[:used] * 4).astype(float) < period_b[:used]
+        rows.missed[out] = guess[:used]
+        link = diff[:used] < _BURST_FRACTION * period_b[:used]
         self._judged += used
         self._short += int(np.count_nonzero(link))
         self._bursts += (int(np.count_nonzero(link[1:] & ~link[:-1]))
                          + (bool(link[0]) and not self._prev_link))
         self._prev_link = bool(link[last])
         self._differences.add_many(diff[:used])
+        self._record_drops(guess[:used])
         self._samples += used
         self._run_count += used
-        self._cusum_hi, self._cusum_lo = max(0, self._cusum_hi - used), max(0, self._cusum_lo - used)
-        self._drop_run = self._m_prev = 0
+        self._prune_window()
+        self._cusum_hi = max(0, self._cusum_hi - used)
+        self._cusum_lo = max(0, self._cusum_lo - used)
         self._catchup = False
-        self._extent = float(extent[used])
+        if self._bounded:
+            starts = starts[starts < used]
+            self._high, self._high_prev, self._high_prev2 = _envelope_after(
+                np.maximum.reduceat(lattice[:used], starts), self._high, self._high_prev,
+                self._high_prev2, into + used, np.maximum, -math.inf)
+            self._low, self._low_prev, self._low_prev2 = _envelope_after(
+                np.minimum.reduceat(lattice[:used], starts), self._low, self._low_prev,
+                self._low_prev2, into + used, np.minimum, math.inf)
         self._last = int(x[last])
-        self._index += used
+        self._index = self._ck_index + int(local[last])
         self._last_offset = int(offset[last])
         self._nb += used
         self._bi, self._by, self._bii = int(bi[last]), int(by[last]), int(bii[last])
         self._biy, self._byy = float(biy[last]), float(byy[last])
         self._fit_count += used
         self._f_n, self._f_mi, self._f_my = float(n[last]), float(mi[last]), float(my[last])
-        self._f_cxx, self._f_cxy, self._f_cyy = float(cxx[last]), float(cxy[last]), float(cyy[last])
+        self._f_cxx, self._f_cxy = float(cxx[last]), float(cxy[last])
+        self._f_cyy = float(cyy[last])
         self._f_slope, self._f_var = float(slope[last]), float(var[last])
         self._f_period, self._f_rel = float(period[last]), float(rel[last])
         self._f_ssr = float(ssr[last])
-        self._snap_period, self._snap_warm = self._f_period, True
-        self._snap_ssr, self._snap_dof = self._f_ssr, self._fit_count - 2
+        self._snap = (self._f_period, True, self._f_ssr, self._fit_count - 2)
         if self._fit_count == self._next_fold:
             self._fold()
         return used
 
+    def _guess_drops(self, plain: NDArray[np.int64],
+                     raw: NDArray[np.int64]) -> NDArray[np.int64]:
+        """
+        Cumulative drops before each sample of a pass, as the line before the pass sees them.
+
+        ``plain`` are the local indices without drops, ``raw`` the local stamps (ns) there.
+        """
+        dj = plain.astype(float) - self._f_mi
+        e = raw.astype(float) - (self._f_my + self._f_slope * dj)
+        upper = _bounds(self._f_var, self._f_n, dj, self._f_cxx, self._f_period,
+                        max(self._high_prev, self._high_prev2),
+                        min(self._low_prev, self._low_prev2), np.sqrt, np.minimum)[1]
+        steps = np.maximum(np.ceil((e - upper) / self._f_period), 0.0)
+        return np.maximum.accumulate(steps).astype(np.int64)
+
+    def _drop_alarm(self, dropped: NDArray[np.bool_],
+                    guess: NDArray[np.int64]) -> NDArray[np.bool_]:
+        """Whether drops at a pass's samples (``guess`` each) would call a rate change."""
+        count = np.arange(len(guess))
+        plain = np.maximum.accumulate(np.where(dropped, -1, count))   # last without drops
+        run = np.where(plain >= 0, count - plain, self._drop_run + count + 1)
+        total = np.cumsum(guess)
+        window = total - np.concatenate((np.zeros(_DROP_WINDOW, dtype=np.int64),
+                                         total))[:len(guess)]
+        for received, missed in self._window:           # drops judged before the pass
+            window[:max(0, received - self._run_count + _DROP_WINDOW - 1)] += missed
+        return (run >= _DROP_RUN) | (window >= _DROP_ALARM)
+
+    def _record_drops(self, guess: NDArray[np.int64]) -> None:
+        """Count the drops of a pass's taken samples, as :meth:`_record_drop` on each."""
+        at = np.flatnonzero(guess)
+        for k, missed in zip(at.tolist(), guess[at].tolist(), strict=True):
+            self._window.append((self._run_count + k + 1, missed))
+        total = int(guess.sum())
+        self._missed += total
+        self._window_sum += total
+        self._m_prev = int(guess[-1])
+        plain = np.flatnonzero(guess == 0)
+        self._drop_run = (len(guess) - 1 - int(plain[-1]) if len(plain)
+                          else self._drop_run + len(guess))
+
 
 @dataclasses.dataclass(frozen=True, slots=True)
 class _Rows:
-    """Output arrays of :meth:`SampleClock.update_many`, filled in place."""
+    """Output arrays of :meth:`SampleClock.update_many` filled by its passes, in place."""
 
-    code: NDArray[np.int8]
     period_s: NDArray[np.float64]
     rel_stderr: NDArray[np.float64]
     dt_s: NDArray[np.float64]
@@ -826,13 +965,14 @@ def choose_time_source(header_ns: ArrayLike, receive_ns: ArrayLike) -> tuple[str
 class _DifferenceCounts:
     """How often each non-negative stamp difference occurred (the first 64 distinct values)."""
 
-    __slots__ = ('counts', 'other', 'total')
+    __slots__ = ('_keys', 'counts', 'other', 'total')
 
     def __init__(self) -> None:
         """No difference counted."""
         self.counts: dict[int, int] = {}
         self.other = 0
         self.total = 0
+        self._keys = np.empty(0, dtype=np.int64)        # the counted values, sorted
 
     def add(self, diff: int) -> None:
         """Count one difference (ns)."""
@@ -842,25 +982,36 @@ class _DifferenceCounts:
             counts[diff] += 1
         elif len(counts) < _QUANTUM_VALUES:
             counts[diff] = 1
+            self._keys = np.empty(0, dtype=np.int64)    # to be sorted again
         else:
             self.other += 1
 
     def add_many(self, diffs: NDArray[np.int64]) -> None:
         """Count differences (ns) in order, as :meth:`add` on each would."""
-        if not len(diffs):
-            return
         self.total += len(diffs)
-        values, first, freq = np.unique(diffs, return_index=True, return_counts=True)
         counts = self.counts
-        known = np.isin(values, np.fromiter(counts, dtype=np.int64, count=len(counts)))
-        for value, count in zip(values[known].tolist(), freq[known].tolist()):
-            counts[value] += count
-        new = np.flatnonzero(~known)
-        new = new[np.argsort(first[new], kind='stable')]
+        unknown = len(diffs)
+        if counts and unknown:
+            if len(self._keys) != len(counts):
+                self._keys = np.array(sorted(counts), dtype=np.int64)
+            keys = self._keys
+            ordered = np.sort(diffs)
+            found = np.searchsorted(ordered, keys, side='right') - np.searchsorted(ordered, keys)
+            hits = np.flatnonzero(found)
+            for key, count in zip(keys[hits].tolist(), found[hits].tolist(), strict=True):
+                counts[key] += count
+            unknown -= int(found.sum())
         room = _QUANTUM_VALUES - len(counts)
-        for value, count in zip(values[new[:room]].tolist(), freq[new[:room]].tolist()):
-            counts[value] = count
-        self.other += int(freq[new[room:]].sum())
+        if not unknown or not room:
+            self.other += unknown
+            return
+        if counts:
+            diffs = diffs[~np.isin(diffs, keys)]
+        values, first, freq = np.unique(diffs, return_index=True, return_counts=True)
+        order = np.argsort(first, kind='stable')
+        counts.update(zip(values[order[:room]].tolist(), freq[order[:room]].tolist(),
+                          strict=True))
+        self.other += int(freq[order[room:]].sum())
 
     def quantum_ns(self) -> int | None:
         """The rule of :func:`stamp_quantum_ns` on the counts."""
@@ -907,22 +1058,65 @@ def _line(n: _Value, cxx: _Value, cxy: _Value, cyy: _Value, q: float,
     return slope, ssr, var, q + slope, sqrt(var / cxx)
 
 
-def _band(var: _Value, n: _Value, dj: _Value, cxx: _Value, period: _Value, extent: _Value,
-          sqrt: Callable[[_Value], _Value],
-          minimum: Callable[[_Value, _Value], _Value]) -> _Value:
+def _bounds(var: _Value, n: _Value, dj: _Value, cxx: _Value, period: _Value, high: _Value,
+            low: _Value, sqrt: Callable[[_Value], _Value],
+            minimum: Callable[[_Value, _Value], _Value]) -> tuple[_Value, _Value]:
     """
-    Half-width (ns) of the band a new residual is expected in, ``dj`` from the mean index.
+    Lower and upper bound (ns) of the band a new residual is expected in.
 
-    Four prediction standard errors, or the residual ``extent`` seen plus half a period if
-    less (a bounded pattern: quantisation, bursts), plus the floor.
+    On each side, four prediction standard errors (``dj`` from the mean index), or the
+    residual envelope of a bounded pattern (``low``, ``high``; infinite if none) plus a
+    quarter period if nearer; plus the floor. The sides are separate so that a line tilted
+    by drops it missed keeps a tight band on the side the next drops show on.
     """
     spread = _BAND_SIGMAS * sqrt(var * (1.0 + 1.0 / n + dj * dj / cxx))
-    return minimum(spread, extent + _EXTENT_MARGIN * period) + period * _BAND_FLOOR
+    margin = _EXTENT_MARGIN * period
+    floor = period * _BAND_FLOOR
+    return (-(minimum(spread, margin - low) + floor), minimum(spread, high + margin) + floor)
 
 
 def _warm_condition(n: _Value, rel: _Value, period: _Value, warmup: int, cap: int) -> _Value:
     """Whether a run of ``n`` samples with this relative error gives its period."""
     return (n >= warmup) & ((rel <= _WARM_REL) | ((n >= cap) & (period > 0.0)))
+
+
+def _block_starts(into: int, span: int) -> NDArray[np.int64]:
+    """Where envelope blocks start among ``span`` samples, the first ``into`` its block."""
+    starts = np.arange(_ENVELOPE_BLOCK - into, span, _ENVELOPE_BLOCK)
+    return np.concatenate(([0], starts))
+
+
+def _envelope(values: NDArray[np.float64], current: float, previous: float, before: float,
+              combine: np.ufunc) -> NDArray[np.float64]:
+    """
+    One side of the residual envelope (ns) in each block a pass touches.
+
+    ``values`` are the blocks' own values (max or min of their residuals), the first block's
+    without its samples before the pass (``current``); a block's envelope is ``combine`` of
+    the two blocks before it (``previous``, ``before``: those before the pass).
+    """
+    blocks = values.copy()
+    blocks[0] = combine(blocks[0], current)
+    last = np.concatenate(([previous], blocks[:-1]))
+    second = np.concatenate(([before, previous], blocks[:-2]))[:len(blocks)]
+    return combine(last, second)
+
+
+def _envelope_after(values: NDArray[np.float64], current: float, previous: float,
+                    before: float, position: int, combine: np.ufunc, empty: float,
+                    ) -> tuple[float, float, float]:
+    """
+    One side of the envelope state after a pass: current block, the two before (ns).
+
+    ``values`` as for :func:`_envelope`, of the samples taken; ``position`` is where the
+    pass ended in the first block's count (a multiple of the block: a block just ended).
+    """
+    blocks = [float(v) for v in values]
+    blocks[0] = float(combine(blocks[0], current))
+    done = [before, previous, *blocks[:-1]]
+    if position % _ENVELOPE_BLOCK == 0:
+        return empty, blocks[-1], done[-1]
+    return blocks[-1], done[-1], done[-2]
 
 
 def _running_sum(start: float, values: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -933,6 +1127,20 @@ def _running_sum(start: float, values: NDArray[np.float64]) -> NDArray[np.float6
 def _before(value: float, after: NDArray[np.float64]) -> NDArray[np.float64]:
     """The values before each sample: ``value``, then ``after`` shifted by one."""
     return np.concatenate(([value], after[:-1]))
+
+
+def _bounded_pattern(stamps: list[int], period: float) -> bool:
+    """
+    Whether stamps show a bounded residual pattern: a clock quantum of at least a quarter
+    period, or most differences below a quarter period (bursts). Such residuals never leave
+    their envelope unless an index is wrong, so the band may hug it; jitter is not bounded.
+    """
+    diffs = np.diff(np.array(stamps, dtype=np.int64))
+    counts = _DifferenceCounts()
+    counts.add_many(diffs)
+    quantum = counts.quantum_ns()
+    return bool((quantum is not None and 4 * quantum >= period)
+                or 2 * np.count_nonzero(diffs < _BURST_FRACTION * period) >= len(diffs))
 
 
 def _lateness_after(stamps: list[int], index: list[int], at: int,
@@ -950,42 +1158,81 @@ def _lateness_after(stamps: list[int], index: list[int], at: int,
     var = float(residual @ residual) / (len(x) - 2.0)
     dj = (index[at - 1] - index[at]) - mi
     before = (stamps[at - 1] - stamps[at]) - (my + slope * dj)
-    band = _band(var, float(len(x)), dj, cxx, slope, math.inf, math.sqrt, min)
-    return -before if before < -(gap_factor * slope + band) else None
+    lower = _bounds(var, float(len(x)), dj, cxx, slope, math.inf, -math.inf, math.sqrt, min)[0]
+    return -before if before < lower - gap_factor * slope else None
 
 
-def _reindexed(stamps: list[int], index: list[int]) -> tuple[list[int] | None, float]:
+def _reindexed(stamps: list[int], index: list[int]) -> list[int] | None:
     """
-    Indices of a run's early samples corrected for the drops their stamps show.
+    Indices of a run's early samples corrected for the drops their residuals show, or None.
 
-    A drop raises the lag (stamp in periods minus samples received) by one for good; the
-    stamp pattern only makes it oscillate. The fewest drops that explain the lag are the
-    non-decreasing fit of it (isotonic regression) rounded to whole periods, refitted a few
-    times. They replace the indices if the residual envelope (max - min) narrows by
-    :data:`_REINDEX_GAIN` periods. Returns the new indices (None if unchanged) and the
-    largest residual of the final fit (ns).
+    A drop the classification missed (the early line was rough) lifts all later residuals
+    by a period. Greedy, up to :data:`_REINDEX_ROUNDS` times: shift the tail of the samples
+    by one index (forward: a drop; back, where an index was skipped: a drop judged wrongly)
+    at the better of two candidates, where the refit's residual sum of squares falls most
+    and where both residual envelopes step most (whatever the stamp pattern, a drop lifts
+    both). Of these indexings, keep the one whose residual envelope is narrowest (max - min,
+    in periods, averaged over windows of :data:`_REINDEX_WINDOW` samples, so that each drop
+    found narrows it; :data:`_REINDEX_GAIN` periods counted against each shift: the fewest
+    drops that explain the stamps), if that beats the indices given.
     """
     y = (np.array(stamps, dtype=np.int64) - stamps[0]).astype(float)
-    count = np.arange(len(y), dtype=float)
     x = np.array(index, dtype=float)
     slope, residual = _least_squares(x, y)[3:]
-    trial = x
-    for _ in range(_REINDEX_ROUNDS):
-        level = scipy.optimize.isotonic_regression(y / _least_squares(trial, y)[3] - count).x
-        turn = 2.0 * np.pi * level
-        offset = math.atan2(float(np.sin(turn).sum()), float(np.cos(turn).sum())) / (2.0 * np.pi)
-        drops = np.rint(level - offset)
-        update = count + drops - drops[0]
-        if np.array_equal(update, trial):
+    best, best_score = None, _envelope_width(slope, residual)
+    skipped = np.diff(x) > 1.0
+    for shifts in range(1, _REINDEX_ROUNDS + 1):
+        up, down = _envelope_steps(residual / slope)
+        candidates = []
+        for step, ssr, lift in ((1.0, _tail_shift_ssr(x, y, 1.0), np.minimum(up, down)),
+                                (-1.0, _tail_shift_ssr(x, y, -1.0), np.minimum(-up, -down))):
+            if step < 0.0:                               # only where an index was skipped
+                ssr, lift = np.where(skipped, ssr, np.inf), np.where(skipped, lift, -np.inf)
+            candidates += [(step, int(np.argmin(ssr))), (step, int(np.argmax(lift)))]
+        fits = []
+        for step, at in candidates:
+            trial = x.copy()
+            trial[at + 1:] += step
+            if np.all(np.diff(trial) >= 1.0):
+                fits.append((_envelope_width(*_least_squares(trial, y)[3:]), trial))
+        if not fits:
             break
-        trial = update
-    if np.array_equal(trial, x):
-        return None, float(np.abs(residual).max())
-    trial_slope, trial_residual = _least_squares(trial, y)[3:]
-    if (float(trial_residual.max() - trial_residual.min()) / trial_slope
-            > float(residual.max() - residual.min()) / slope - _REINDEX_GAIN):
-        return None, float(np.abs(residual).max())
-    return trial.astype(np.int64).tolist(), float(np.abs(trial_residual).max())
+        score, x = min(fits, key=lambda fit: fit[0])
+        skipped = np.diff(x) > 1.0
+        slope, residual = _least_squares(x, y)[3:]
+        if score + _REINDEX_GAIN * shifts < best_score:
+            best, best_score = x, score + _REINDEX_GAIN * shifts
+    return None if best is None else best.astype(np.int64).tolist()
+
+
+def _envelope_width(slope: float, residual: NDArray[np.float64]) -> float:
+    """Mean width (max - min, in periods) of the residuals over windows of the samples."""
+    size = min(_REINDEX_WINDOW, len(residual))
+    windows = sliding_window_view(residual, size)
+    return float(np.mean(windows.max(axis=1) - windows.min(axis=1))) / slope
+
+
+def _envelope_steps(residual: NDArray[np.float64],
+                    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """How much the upper and the lower envelope rise from before to after k = 1 .. n-1."""
+    size = _REINDEX_WINDOW
+    padding = np.full(size, np.inf)
+    highs = sliding_window_view(np.concatenate((-padding, residual, -padding)), size).max(axis=1)
+    lows = sliding_window_view(np.concatenate((padding, residual, padding)), size).min(axis=1)
+    split = np.arange(1, len(residual))              # before: [k - size, k); after: [k, k + size)
+    return highs[split + size] - highs[split], lows[split + size] - lows[split]
+
+
+def _tail_shift_ssr(x: NDArray[np.float64], y: NDArray[np.float64],
+                    step: float) -> NDArray[np.float64]:
+    """Residual sums of squares of the refits with ``x[k:] += step``, for k = 1 .. n-1."""
+    n = len(x)
+    tail = np.arange(n - 1, 0, -1, dtype=float)
+    sx, sy = np.cumsum(x[::-1])[::-1][1:], np.cumsum(y[::-1])[::-1][1:]   # sums over x[k:]
+    mean_x, mean_y = (float(x.sum()) + step * tail) / n, float(y.mean())
+    sxx = float(x @ x) + 2.0 * step * sx + step * step * tail - n * mean_x * mean_x
+    sxy = float(x @ y) + step * sy - n * mean_x * mean_y
+    return float(y @ y) - n * mean_y * mean_y - sxy * sxy / sxx
 
 
 def _least_squares(x: NDArray[np.float64], y: NDArray[np.float64],
@@ -1033,17 +1280,18 @@ if __name__ == '__main__':
         rng = np.random.default_rng(1)
         stamps = (1_700_000_000 * 10**9 + np.arange(n) * 1_000_000
                   + np.rint(rng.normal(0.0, 20_000.0, n))).astype(np.int64)
-        clock = SampleClock()
-        start = time.perf_counter()
-        clock.update_many(stamps)
-        many = time.perf_counter() - start
+        for label, record in (('', stamps), (', 1 % dropped', stamps[rng.random(n) >= 0.01])):
+            start = time.perf_counter()
+            SampleClock().update_many(record)
+            many = time.perf_counter() - start
+            print(f'update_many: {many / len(record) * 1e6:.3f} us/sample ({len(record)} '
+                  f'samples in {many:.3f} s{label})')
         clock = SampleClock()
         values = stamps.tolist()
         start = time.perf_counter()
         for value in values:
             clock.update(value)
         single = time.perf_counter() - start
-        print(f'{n} samples: update() {single / n * 1e6:.2f} us/sample, update_many '
-              f'{many / n * 1e6:.3f} us/sample ({many:.3f} s)')
+        print(f'update:      {single / n * 1e6:.2f} us/sample ({n} samples)')
 
     _benchmark()
