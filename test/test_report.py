@@ -47,12 +47,15 @@ def test_csv_header_column_order_and_exact_times(tmp_path):
     with path.open() as stream:
         rows = list(csv.reader(stream))
     assert tuple(rows[0]) == ('time_s', 'floor_z_acc', 'floor_x_acc', 'floor_pitch_rate',
-                              'npts_z_acc', 'npts_pitch_acc', 'neonate_z_acc')
+                              'npts_z_acc', 'npts_pitch_acc', 'neonate_z_acc',
+                              'time_from_start_s')
     assert len(rows) == 51
     for row, stamp, f, o in zip(rows[1:], stamps, floor, outputs):
         sec, frac = row[0].split('.')
         assert int(sec) * 1_000_000_000 + int(frac) == stamp      # exact, 9 decimals
-        values = np.array(row[1:], dtype=float)
+        sec, frac = row[7].split('.')                              # from the first row's
+        assert int(sec) * 1_000_000_000 + int(frac) == stamp - stamps[0]
+        values = np.array(row[1:7], dtype=float)
         expected = [f[0], f[2], f[1], o[0], o[1], o[2]]
         np.testing.assert_allclose(values, expected, rtol=1e-9, atol=0)
     back = read_predicted_csv(path)

@@ -34,6 +34,7 @@ from npts_ros.bag.summary import TopicStamps
 from npts_ros.config import Settings
 from npts_ros.errors import BagError, InputError, NptsError, ParameterError
 from npts_ros.estimator import Estimator, Health, Predictions, rate_problem
+from npts_ros.estimator.events import EVENT_CHANNELS, PredictionEvents
 from npts_ros.imu.guards import sample_problems
 from npts_ros.imu.samples import NS_PER_S, ImuArrays
 from npts_ros.imu.stamps import analyse_stamps
@@ -49,6 +50,7 @@ from npts_ros.physics.params import NptsParameters
 from npts_ros.report.csv import CSV_COLUMNS, PredictedCsvWriter
 from npts_ros.report.metrics import (
     ChannelMetrics,
+    DiscreteEvents,
     ExposureIndices,
     InputInfo,
     ModelInfo,
@@ -68,6 +70,9 @@ from npts_ros.vibration.weighting import weighting_coverage
 Mounting = str | tuple[float, float, float]
 
 _EVENTS_KEPT = 100
+_DISCRETE_NOTE = ('shocks: |a| over peak_factor x the background r.m.s.; transients: the 1 s '
+                  'running r.m.s. (Wk) over mtvv_ratio x a_w so far; the latest kept; times '
+                  'from the first prediction (predicted.csv time_from_start_s)')
 _BAG_NOTE = ('IMU header stamps are the sample times used; predicted messages carry the stamp '
              'of their input sample and its bag time')
 
@@ -238,6 +243,7 @@ class _Session:
         self.parts: list[Predictions] = []
         self.events: list[str] = []
         self.events_total = 0
+        self.discrete = PredictionEvents(keep=_EVENTS_KEPT)
         self.floor_read = 0
         self.pending_measured: list[ImuArrays] = []
         self.read_counts: dict[str, int] = {}
@@ -323,6 +329,7 @@ class _Session:
         if not len(predictions):
             return
         self.parts.append(predictions)
+        self.discrete.push(predictions, self.estimator.period_s if self.estimator else math.nan)
         self.csv.write(predictions.stamp_ns, predictions.floor, predictions.outputs)
         self.bag.write_predictions(predictions)
 
@@ -351,6 +358,7 @@ class _Session:
                 raise BagError(msg)
             if failure is None:
                 self._emit(self.estimator.flush())
+            self.discrete.close()
             if damage is None and self.stop_signal is None:
                 missing = self._missing_messages()
             incomplete = self._incomplete(damage, failure, missing)
@@ -473,6 +481,10 @@ class _Session:
             exposure_indices=ExposureIndices(EXPOSURE_INDEX_NOTE, est.config.exposure_s,
                                              guidance),
             health=health, events=tuple(self.events), events_total=self.events_total,
+            discrete_events=DiscreteEvents(
+                note=_DISCRETE_NOTE, channels=EVENT_CHANNELS, settings=self.discrete.settings,
+                total=self.discrete.total, kept_max=_EVENTS_KEPT,
+                events=tuple(self.discrete.events)),
             mounting=mounting, time_source=self.time_info, iso_weighting=coverage,
             input_stage=health.stamps, settings=self.settings.values(),
             model=ModelInfo(tuple(modes.tolist()), est.config.gravity_cutoff_hz,

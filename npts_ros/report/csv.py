@@ -23,10 +23,12 @@ from npts_ros.errors import InputError, OutputError
 from npts_ros.imu.samples import NS_PER_S
 
 #: ``predicted.csv`` header, in this order.
+#: ``time_s`` is the sample's stamp (epoch or bag time); ``time_from_start_s`` the same time
+#: counted from the first prediction of the run (the report's and the events' time axis).
 CSV_COLUMNS = ('time_s', 'floor_z_acc', 'floor_x_acc', 'floor_pitch_rate', 'npts_z_acc',
-               'npts_pitch_acc', 'neonate_z_acc')
+               'npts_pitch_acc', 'neonate_z_acc', 'time_from_start_s')
 #: SI unit of each CSV column.
-CSV_UNITS = ('s', 'm/s^2', 'm/s^2', 'rad/s', 'm/s^2', 'rad/s^2', 'm/s^2')
+CSV_UNITS = ('s', 'm/s^2', 'm/s^2', 'rad/s', 'm/s^2', 'rad/s^2', 'm/s^2', 's')
 #: Start of the last line of a partial file.
 PARTIAL_PREFIX = '# incomplete: '
 
@@ -41,7 +43,7 @@ def prediction_table(floor: ArrayLike, outputs: ArrayLike) -> NDArray[np.float64
 
     :param floor: (n, 3) ``[floor_z_acc, floor_pitch_rate, floor_x_acc]`` (estimator order).
     :param outputs: (n, 3) ``[npts_z_acc, npts_pitch_acc, neonate_z_acc]``.
-    :returns: (n, 6) in :data:`CSV_COLUMNS` order without ``time_s``.
+    :returns: (n, 6) in :data:`CSV_COLUMNS` order without the time columns.
     """
     floor = np.asarray(floor, dtype=float).reshape(-1, 3)
     outputs = np.asarray(outputs, dtype=float).reshape(-1, 3)
@@ -54,7 +56,8 @@ class PredictedCsvWriter:
     """
     Write ``predicted.csv`` incrementally: header once, then one row per prediction.
 
-    ``time_s`` is printed from the integer stamp as ``sec.nanosec`` (exact, 9 decimals);
+    ``time_s`` is printed from the integer stamp as ``sec.nanosec`` (exact, 9 decimals), and
+    ``time_from_start_s`` from the stamp minus the first row's, the same way;
     values with 10 significant digits (relative rounding 5e-11, far below any IMU's noise).
     Rows are flushed to disk with every :meth:`write`, so an interrupted run leaves a
     readable file.
@@ -68,6 +71,7 @@ class PredictedCsvWriter:
         """Create the file and write the header row."""
         self.path = Path(path)
         self.rows = 0
+        self._first_ns: int | None = None
         try:
             self._file: io.TextIOWrapper | None = self.path.open('x', encoding='ascii')
         except FileExistsError as err:
@@ -103,9 +107,14 @@ class PredictedCsvWriter:
             return 0
         if np.any(stamps < 0):
             raise InputError('predicted.csv needs stamps >= 0 ns')
+        if self._first_ns is None:
+            self._first_ns = int(stamps[0])
         sec, nsec = np.divmod(stamps, NS_PER_S)
-        table = np.column_stack([sec.astype(float), nsec.astype(float), values])
-        fmt = '%d.%09d,' + ','.join([_VALUE_FORMAT] * values.shape[1])
+        rel_sec, rel_nsec = np.divmod(stamps - self._first_ns, NS_PER_S)
+        table = np.column_stack([sec.astype(float), nsec.astype(float), values,
+                                 rel_sec.astype(float), rel_nsec.astype(float)])
+        fmt = ('%d.%09d,' + ','.join([_VALUE_FORMAT] * values.shape[1])
+               + ',%d.%09d')
         np.savetxt(self._file, table, fmt=fmt)
         self._file.flush()
         self.rows += len(stamps)

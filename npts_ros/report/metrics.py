@@ -38,6 +38,7 @@ from npts_ros.imu.stamps import StampSummary
 from npts_ros.physics.params import PARAMETER_INFO, NptsParameters
 from npts_ros.report.csv import CSV_COLUMNS, CSV_UNITS
 from npts_ros.report.spectra import PsdSettings
+from npts_ros.vibration.events import EventSettings, VibrationEvent
 from npts_ros.vibration.guidance import HealthGuidance
 from npts_ros.vibration.wbv import WbvMetrics
 from npts_ros.vibration.weighting import WeightingCoverage
@@ -261,6 +262,24 @@ class ExposureIndices:
 
 
 @dataclasses.dataclass(frozen=True)
+class DiscreteEvents:
+    """
+    Shocks and transients (:mod:`npts_ros.vibration.events`) in the predicted channels.
+
+    ``time_s``/``peak_time_s`` of each event count from the first prediction (the CSV's
+    ``time_from_start_s``); ``total`` events found, ``events`` the latest kept (at most
+    ``kept_max``); ``settings`` how they were found.
+    """
+
+    note: str
+    channels: tuple[str, ...]
+    settings: EventSettings
+    total: int
+    kept_max: int
+    events: tuple[VibrationEvent, ...]
+
+
+@dataclasses.dataclass(frozen=True)
 class MountingInfo:
     """
     The floor IMU's mounting: ``'given'`` angles or ``'auto'`` (from gravity, with its fit).
@@ -339,7 +358,8 @@ UNITS: Mapping[str, str | Mapping[str, str]] = {
     'psd': '(m/s^2)^2/Hz, pitch (rad/s^2)^2/Hz', 'resolution_hz': 'Hz',
     'exposure_s': 's', 'rms_bounds': 'm/s^2', 'vdv_daily': 'm/s^1.75',
     'vdv_bounds': 'm/s^1.75', 'roll_rad': 'rad', 'pitch_rad': 'rad', 'yaw_rad': 'rad',
-    'gravity_from_up_deg': 'deg', 'header_minus_bag_s': 's',
+    'gravity_from_up_deg': 'deg', 'header_minus_bag_s': 's', 'time_s': 's',
+    'peak_time_s': 's', 'threshold': 'm/s^2',
     'parameters': {name: unit for name, (unit, _) in PARAMETER_INFO.items()},
     'csv': dict(zip(CSV_COLUMNS, CSV_UNITS, strict=True)),
 }
@@ -355,7 +375,8 @@ class ReplayMetrics:
     bursts, drops, gaps, rate changes); ``settings`` every setting used (params-file names);
     ``skipped_samples`` floor samples without a prediction (bad, duplicate, implausible);
     ``duration_s`` first to last prediction, s; ``measured`` and ``comparison`` only when
-    the bag has measured IMUs; ``complete`` False when the report covers only part of the
+    the bag has measured IMUs; ``events`` the estimator's notes (time source, mounting,
+    rate changes), ``discrete_events`` the shocks and transients found; ``complete`` False when the report covers only part of the
     bag (stopped, damaged, failed); ``interrupted_by`` the stop signal (``'SIGTERM'``) of an
     interrupted run.
     """
@@ -379,6 +400,8 @@ class ReplayMetrics:
     health: Health
     events: tuple[str, ...]
     events_total: int
+    discrete_events: DiscreteEvents | None = dataclasses.field(default=None,
+                                                               metadata=OMIT_IF_NONE)
     mounting: MountingInfo
     time_source: TimeSourceInfo
     input_stage: StampSummary
