@@ -25,6 +25,7 @@ from npts_ros.imu.samples import NS_PER_S
 from npts_ros.imu.samples import ImuArrays
 from npts_ros.node.messages import PsdSnapshot
 from npts_ros.vibration import EXPOSURE_INDEX_NOTE, HealthGuidance, WbvMetrics
+from npts_ros.vibration.events import EventSettings, VibrationEvent
 
 #: DiagnosticStatus levels (diagnostic_msgs/msg/DiagnosticStatus bytes).
 OK, WARN, ERROR, STALE = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR,
@@ -294,6 +295,25 @@ def vibration_statuses(node_name: str, estimator: Estimator, *,
         running_rms=running[channel],
         psd_peak_hz=psd.peak_hz(peaks[channel]) if psd is not None else math.nan,
         thresholds=thresholds) for channel in METRIC_CHANNELS]
+
+
+def events_status(name: str, *, events: Sequence[VibrationEvent], total: int,
+                  origin_ns: int | None, settings: EventSettings,
+                  latest: int = 5) -> DiagnosticStatus:
+    """
+    The latest shocks and transients (:mod:`npts_ros.vibration.events`), newest first.
+
+    Level OK (events are facts, not faults). Values: ``total``, ``time_origin_ns`` (the first
+    prediction's stamp: event times count from it, s), the settings, and ``event 1`` ...
+    one line each (:meth:`~npts_ros.vibration.events.VibrationEvent.summary`).
+    """
+    shown = list(events)[-latest:][::-1]
+    values: dict[str, object] = {'total': total, 'time_origin_ns': origin_ns}
+    values.update({f'events.{k}': v for k, v in dataclasses.asdict(settings).items()})
+    values.update({f'event {i}': e.summary() for i, e in enumerate(shown, 1)})
+    message = (f'{total} events; latest: {shown[0].summary()}' if shown
+               else 'no shock or transient yet')
+    return _status(OK, name, message, 'events', values)
 
 
 def diagnostic_array(stamp_ns: int, statuses: Sequence[DiagnosticStatus]) -> DiagnosticArray:

@@ -67,6 +67,7 @@ from std_msgs.msg import Float64MultiArray
 from npts_ros.config import NODE_NAME, Settings, read_params_document, settings_table
 from npts_ros.errors import NptsError, ParameterError
 from npts_ros.estimator import Estimator
+from npts_ros.estimator.events import PredictionEvents
 from npts_ros.msgs.topics import (DIAGNOSTICS_TOPIC, FLOOR_IMU_TOPIC as IMU_TOPIC,
                                   NEONATE_ACCEL_TOPIC as NEONATE_TOPIC,
                                   NPTS_ACCEL_TOPIC as NPTS_TOPIC, PSD_TOPIC)
@@ -114,6 +115,7 @@ class EstimatorNode(Node):
         self._last_psd_stamp: int | None = None
         self._last_event_log = -math.inf
         self._unlogged_events = 0
+        self._discrete = PredictionEvents()
 
         overrides = QoSOverridingOptions(_QOS_OVERRIDES)
         self._npts_pub = self.create_publisher(AccelStamped, NPTS_TOPIC, copy.copy(ACCEL_QOS),
@@ -251,6 +253,7 @@ class EstimatorNode(Node):
             return
         self._log_events(predictions.events)
         self._counters.add_events(predictions.events)
+        self._discrete.push(predictions, self._estimator.period_s)
         if len(predictions):
             npts, neonate = messages.accel_stamped_raw(predictions, frame_id=settings.frame_id)
             for data in npts:
@@ -312,6 +315,9 @@ class EstimatorNode(Node):
         statuses.append(diagnostics.model_status(
             f'{name}: model', params=self._estimator.params.as_dict(),
             period_s=self._estimator.period_s, hold=settings.estimator.hold))
+        statuses.append(diagnostics.events_status(
+            f'{name}: events', events=self._discrete.events, total=self._discrete.total,
+            origin_ns=self._discrete.origin_ns, settings=self._discrete.settings))
         self._previous = (health, self._counters.snapshot())
         self._diagnostics_pub.publish(diagnostics.diagnostic_array(
             self.get_clock().now().nanoseconds, statuses))
