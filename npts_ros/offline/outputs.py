@@ -24,13 +24,14 @@ from pathlib import Path
 
 from npts_ros.errors import OutputError
 from npts_ros.offline.figures import PLOTS
+from npts_ros.report.html import REPORT_HTML
 
 #: File names inside OUT.
 PREDICTED_CSV = 'predicted.csv'
 METRICS_JSON = 'metrics.json'
 BAG = 'bag'
 #: Every name a replay writes in OUT.
-OUTPUT_NAMES = (BAG, PREDICTED_CSV, METRICS_JSON, *PLOTS.values())
+OUTPUT_NAMES = (BAG, PREDICTED_CSV, METRICS_JSON, *PLOTS.values(), REPORT_HTML)
 #: What a rosbag2 folder written by the tools holds.
 _BAG_FILE_SUFFIXES = ('.mcap', '.db3', '.zstd')
 

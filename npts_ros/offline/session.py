@@ -43,6 +43,7 @@ from npts_ros.offline.measured import MEASURED_KEYS, MeasuredTopic, analyse_meas
 from npts_ros.offline.outbag import OutputBag, measured_out_topic
 from npts_ros.offline.outputs import BAG, METRICS_JSON, PREDICTED_CSV, check_output
 from npts_ros.offline.predicted import predicted_spectra
+from npts_ros.offline.report import write_replay_report
 from npts_ros.offline.progress import PROGRESS_MIN_MESSAGES, Progress
 from npts_ros.offline.stop import deferred_stop
 from npts_ros.physics.model import modal_analysis
@@ -378,6 +379,9 @@ class _Session:
             paths.extend(plot_replay_psds(
                 self.out, self._spectra, self._measured_psd, floor_topic=self.floor_topic,
                 measured_topics={m.key: m.topic for m in self.measured.values()}))
+        if plots:
+            paths.append(write_replay_report(self.out, metrics,
+                                             Predictions.concatenate(self.parts), paths[3:]))
         return ReplayResult(out=self.out, metrics=metrics, paths=tuple(paths),
                             error=self._error(metrics, damage, failure, missing),
                             stop_signal=self.stop_signal)

@@ -1,0 +1,166 @@
+"""
+``report.html`` rendered by a real headless browser (Debian's ``chromium``): every figure
+shown equals metrics.json, every image decodes, and nothing outside the file is fetched.
+
+The browser runs with networking disabled (an unreachable proxy, no name resolution); a
+copy of the report gets a small script that writes, after the page loaded, each image's
+decoded width and every resource the page fetched into the DOM, which ``--dump-dom`` prints.
+Skipped, with the reason, where no chromium is installed (``.ci/run`` installs it on CI).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import shutil
+import subprocess
+from html.parser import HTMLParser
+from pathlib import Path
+
+import pytest
+
+from npts_ros.offline import replay_offline
+
+REPO = Path(__file__).resolve().parents[1]
+BROWSER = shutil.which('chromium') or shutil.which('chromium-browser')
+_PROBE = """<script>
+window.addEventListener('load', () => {
+  for (const img of document.images) img.setAttribute('data-natural-width', img.naturalWidth);
+  const names = performance.getEntriesByType('resource').map(e => e.name);
+  document.body.setAttribute('data-fetched', JSON.stringify(names));
+  document.body.setAttribute('data-probed', 'yes');
+});
+</script></body>"""
+
+
+class _Cells(HTMLParser):
+    """data-key elements (key -> (data-value, text)), images and the body's attributes."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.cells: dict[str, tuple[str, str]] = {}
+        self.images: list[dict[str, str | None]] = []
+        self.body: dict[str, str | None] = {}
+        self._open: list[str] = []
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        a = dict(attrs)
+        if tag == 'img':
+            self.images.append(a)
+        if tag == 'body':
+            self.body = a
+        if 'data-key' in a:
+            self._open.append(str(a['data-key']))
+            self.cells[str(a['data-key'])] = (str(a['data-value']), '')
+
+    def handle_data(self, data: str) -> None:
+        if self._open:
+            key = self._open[-1]
+            value, text = self.cells[key]
+            self.cells[key] = (value, text + data)
+
+    def handle_endtag(self, tag: str) -> None:
+        if tag in ('td', 'span') and self._open:
+            self._open.pop()
+
+
+def _lookup(document: dict, key: str) -> object:
+    """A dotted path into metrics.json; a key may itself hold dots (``model.K1``)."""
+    value: object = document
+    parts = key.split('.')
+    while parts:
+        if isinstance(value, list):
+            value = value[int(parts.pop(0))]
+            continue
+        assert isinstance(value, dict), key
+        whole = '.'.join(parts)
+        if whole in value:
+            return value[whole]
+        value = value[parts.pop(0)]
+    return value
+
+
+@pytest.fixture(scope='module')
+def report(tmp_path_factory):
+    out = tmp_path_factory.mktemp('report') / 'out'
+    result = replay_offline(REPO / 'bags' / 'arterial_b70', out)
+    assert result.error is None
+    return out
+
+
+def _render(report: Path, tmp: Path) -> _Cells:
+    if BROWSER is None:
+        pytest.skip('no chromium on this machine (apt-get install chromium)')
+    page = tmp / 'probed.html'
+    page.write_text((report / 'report.html').read_text().replace('</body>', _PROBE))
+    run = subprocess.run(
+        [BROWSER, '--headless', '--no-sandbox', '--disable-gpu', '--no-first-run',
+         '--proxy-server=127.0.0.1:9', '--host-resolver-rules=MAP * ~NOTFOUND',
+         f'--user-data-dir={tmp / "profile"}', '--virtual-time-budget=10000', '--dump-dom',
+         page.as_uri()], capture_output=True, text=True, timeout=180)
+    assert run.returncode == 0, run.stderr[-2000:]
+    cells = _Cells()
+    cells.feed(run.stdout)
+    assert cells.body.get('data-probed') == 'yes', run.stdout[-2000:]
+    return cells
+
+
+def test_report_is_one_file_with_nothing_to_fetch(report):
+    text = (report / 'report.html').read_text()
+    assert not re.search(r'https?:', text)
+    assert '<script' not in text and '<link' not in text
+    sources = re.findall(r'src="([^"]*)"', text)
+    assert len(sources) == 6 and all(s.startswith('data:image/png;base64,') for s in sources)
+
+
+def test_browser_shows_the_metrics_json_figures(report, tmp_path):
+    cells = _render(report, tmp_path)
+    document = json.loads((report / 'metrics.json').read_text())
+    # every image decoded, nothing fetched
+    assert len(cells.images) == 6
+    assert all(int(str(img['data-natural-width'])) > 100 for img in cells.images)
+    assert json.loads(str(cells.body['data-fetched'])) == []
+    # the figures a reader must find, each equal to metrics.json
+    required = [f'{c}.{k}' for c in ('floor', 'npts', 'neonate')
+                for k in ('a_w', 'mtvv', 'vdv', 'crest_factor')]
+    required += [f'exposure_indices.{c}.{k}' for c in ('floor', 'npts', 'neonate')
+                 for k in ('rms_zone', 'vdv_daily', 'vdv_zone')]
+    required += ['duration_s', 'sample_rate_hz', 'input.bag', 'input.floor_topic',
+                 'input_stage.rate_hz', 'input_stage.jitter_s', 'input_stage.gaps',
+                 'health.missed', 'discrete_events.total']
+    required += [f'settings.{k}' for k in document['settings']]
+    required += [f'parameters.{k}' for k in document['parameters']]
+    required += [f'discrete_events.events.{i}.{k}'
+                 for i in range(len(document['discrete_events']['events']))
+                 for k in ('time_s', 'peak', 'duration_s')]
+    assert document['discrete_events']['events'], 'the sample bag has events'
+    missing = [k for k in required if k not in cells.cells]
+    assert not missing
+    checked = 0
+    for key, (value, text) in cells.cells.items():
+        if key.startswith('iso.'):
+            continue
+        truth = _lookup(document, key)
+        if isinstance(truth, float):
+            assert float(value) == truth, key                     # full precision
+            assert float(text) == pytest.approx(truth, rel=5e-4), key    # as displayed
+            checked += 1
+        elif truth is None:
+            assert text == '—', key
+        elif isinstance(truth, bool):
+            assert text == ('yes' if truth else 'no'), key
+        elif isinstance(truth, dict):
+            assert text == ', '.join(f'{k}: {v}' for k, v in truth.items()), key
+        elif not isinstance(truth, list):
+            assert text == str(truth), key
+    assert checked >= 60
+    # the ISO 2631-1 6.3 checks, from metrics.json
+    for channel in ('floor', 'npts', 'neonate'):
+        m = document[channel]
+        ratios = {'crest_factor_check': m['crest_factor'], 'mtvv_ratio': m['mtvv'] / m['a_w'],
+                  'vdv_ratio': m['vdv'] / (m['a_w'] * m['duration_s'] ** 0.25)}
+        for name, truth in ratios.items():
+            value, text = cells.cells[f'iso.{channel}.{name}']
+            assert float(value) == pytest.approx(truth, rel=1e-12) and math.isfinite(truth)
+            assert float(text) == pytest.approx(truth, rel=5e-4)
