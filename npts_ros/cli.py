@@ -30,6 +30,7 @@ TOOLS: dict[str, tuple[str, str]] = {
     'synth': ('npts_ros.tools.synth', 'synthesise a road bag (ISO 8608 road, half-car, IMU)'),
     'fit': ('npts_ros.tools.fit', 'fit stiffness and damping to measured PSDs'),
     'demo': ('npts_ros.tools.demo', 'the main job on the bundled sample bag'),
+    'watch': ('npts_ros.tools.watch', "a terminal view of a running node's diagnostics and PSD"),
 }
 
 

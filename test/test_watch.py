@@ -1,0 +1,144 @@
+"""
+``python -m npts_ros watch`` against a running estimator node (processes as a user runs them).
+
+A 14 s floor record at 200 Hz with one shock at 12 s goes through the node
+(test_node's NodeProcess and Publisher); ``watch`` runs as a subprocess while it does and is
+stopped with Ctrl-C (SIGINT) after the whole record: its last view must show the offline
+core's figures on the same samples, the PSD peaks of the core's rolling PSD, and the event
+the core's predictions give; Ctrl-C must end it with status 0 and no traceback.
+"""
+
+from __future__ import annotations
+
+import re
+import signal
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip('rclpy')
+
+from test_node import (  # noqa: E402
+    CONFIG, RELIABLE_INPUT, NodeProcess, Probe, Publisher, _domain, _env, _floor_record,
+    _offline, _wait)
+
+from npts_ros.config import load_parameters  # noqa: E402
+from npts_ros.estimator import Estimator, EstimatorConfig  # noqa: E402
+from npts_ros.estimator.events import PredictionEvents  # noqa: E402
+from npts_ros.node import messages  # noqa: E402
+
+FS = 200.0
+N = int(14 * FS)
+
+
+def _record() -> dict:
+    record = _floor_record(N, FS, seed=11)
+    t = np.arange(N) / FS
+    inside = (t >= 12.0) & (t < 12.1)
+    record['accel'][inside, 2] += 8.0 * np.sin(np.pi * (t[inside] - 12.0) / 0.1)
+    return record
+
+
+@pytest.fixture(scope='module')
+def watched(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp('watch')
+    domain = _domain()
+    record = _record()
+    node = NodeProcess(tmp, domain, *RELIABLE_INPUT)
+    publisher = Publisher(tmp, domain, record, rate=1000.0)
+    probe = Probe(domain)
+    log = (tmp / 'watch.log').open('w+')
+    watch = subprocess.Popen([sys.executable, '-m', 'npts_ros', 'watch'], env=_env(domain),
+                             stdout=log, stderr=subprocess.STDOUT, text=True)
+    try:
+        _wait(probe.connected, 'the estimator on the graph', log=node)
+        _wait(lambda: 'neonate' in (tmp / 'watch.log').read_text(), 'a first view', log=node)
+        publisher.go()
+        last = int(record['stamp_ns'][-1])
+        _wait(lambda: any(messages.psd_from_message(m).stamp_ns == last for m in probe.psd),
+              'the PSD of the whole record', log=node)
+        _wait(lambda: probe.last_status(': events', lambda v: v['total'] != '0'),
+              'an event on /diagnostics', log=node)
+        _wait(lambda: probe.last_status(': input', lambda v: v['received'] == str(N)),
+              'diagnostics of the whole record', log=node)
+        views = lambda: (tmp / 'watch.log').read_text().count('npts_ros watch:')  # noqa: E731
+        seen = views()
+        _wait(lambda: views() >= seen + 2, 'two more views', log=node)
+        once = subprocess.run([sys.executable, '-m', 'npts_ros', 'watch', '--once'],
+                              env=_env(domain), capture_output=True, text=True, timeout=60)
+        watch.send_signal(signal.SIGINT)
+        code = watch.wait(timeout=30)
+        assert publisher.finished()
+        yield {'record': record, 'code': code, 'output': (tmp / 'watch.log').read_text(),
+               'once': once}
+    finally:
+        if watch.poll() is None:
+            watch.kill()
+        publisher.kill()
+        node.kill()
+        probe.close()
+        log.close()
+
+
+def _last_view(output: str) -> str:
+    return 'npts_ros watch:' + output.split('npts_ros watch:')[-1]
+
+
+@pytest.mark.ros
+def test_ctrl_c_ends_watch_cleanly(watched):
+    assert watched['code'] == 0, watched['output'][-2000:]
+    assert 'Traceback' not in watched['output']
+
+
+@pytest.mark.ros
+def test_watch_shows_the_cores_figures_psd_peaks_and_events(watched):
+    record = watched['record']
+    offline = _offline(record)
+    metrics, guidance = offline.metrics(), offline.guidance()
+    view = _last_view(watched['output'])
+    for channel in ('neonate', 'npts', 'floor'):
+        line = next(ln for ln in view.splitlines() if ln.startswith(f'{channel} '))
+        a_w = float(re.search(r'a_w (\S+) m/s\^2', line).group(1))
+        assert a_w == float(f'{metrics[channel].a_w:.4g}'), line
+        mtvv = float(re.search(r'MTVV (\S+) m/s\^2', line).group(1))
+        assert mtvv == float(f'{metrics[channel].mtvv:.4g}'), line
+        assert f'zone {guidance[channel].rms_zone}' in line
+    assert 'exposure index, not a health verdict' in view
+    psd_line = next(ln for ln in view.splitlines() if ln.startswith('PSD '))
+    snapshot_f, psd = offline.psd()
+    for row, name in enumerate(('floor_z_acc', 'npts_z_acc', 'neonate_z_acc')):
+        band = snapshot_f >= 0.5
+        peak = snapshot_f[band][np.argmax(psd[row][band])]
+        assert f'{name} {peak:.4g} Hz' in psd_line, psd_line
+    assert f'received {N}, used {N}, bad 0, missed 0' in view
+    # the events line: the latest event the core's own predictions give
+    predictions = Estimator(load_parameters(CONFIG), EstimatorConfig()).process(
+        record['stamp_ns'], record['accel'], record['gyro'])
+    events = PredictionEvents()
+    events.push(predictions, offline.period_s)
+    events.close()
+    floor = [e for e in events.events if e.kind == 'shock' and e.channel == 'floor']
+    assert len(floor) == 1 and abs(floor[0].time_s - 12.0) < 0.05
+    events_line = next(ln for ln in view.splitlines() if ln.startswith('events '))
+    assert events_line.startswith(f'events   {events.total} events; latest: ')
+
+
+@pytest.mark.ros
+def test_watch_once_prints_one_view_and_exits(watched):
+    once = watched['once']
+    assert once.returncode == 0, once.stdout + once.stderr
+    assert once.stdout.count('npts_ros watch:') == 1
+    assert 'neonate  a_w' in once.stdout
+
+
+@pytest.mark.ros
+def test_watch_without_a_node_says_so_in_one_line():
+    run = subprocess.run([sys.executable, '-m', 'npts_ros', 'watch', '--once', '--timeout',
+                          '2'], env=_env(_domain()), capture_output=True, text=True,
+                         timeout=60)
+    assert run.returncode == 1
+    assert run.stderr.strip().splitlines() == [
+        "npts_ros watch: error: no /diagnostics from node 'estimator' in 2 s (is it "
+        'running, on this ROS_DOMAIN_ID?)']
