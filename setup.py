@@ -13,7 +13,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/config', glob('config/*.yaml') + glob('config/*.json')),
         ('share/' + package_name + '/bags', glob('bags/*.md')),
         ('share/' + package_name + '/bags/arterial_b70', glob('bags/arterial_b70/*')),
         # What `ros2 run npts_ros <tool>` finds (lib/<package>/<executable>); kept off the
