@@ -40,3 +40,25 @@ def test_every_tool_named_in_the_readme_answers_help():
         result = subprocess.run([sys.executable, '-m', 'npts_ros', tool, '--help'],
                                 capture_output=True, text=True, timeout=60)
         assert result.returncode == 0, (tool, result.stderr)
+
+
+def test_readme_first_hour_commands_and_references():
+    assert 'make demo' in README and 'make test' in README
+    assert 'python -m npts_ros watch' in README
+    root = Path(__file__).resolve().parents[1]
+    for layout in re.findall(r'config/(foxglove_\w+\.json)', README):
+        assert (root / 'config' / layout).is_file(), layout
+    for doc in ('README.md', 'architecture.md', 'model.md', 'input_stage.md', 'iso2631.md'):
+        assert f'](docs/{doc})' in README
+
+
+def test_readme_own_imu_replay_command_runs(tmp_path):
+    line = re.search(r'`\.venv/bin/python -m npts_ros replay my_drive -o my_report\s+'
+                     r'(--imu-topic \S+ --exposure \d+)`', README).group(1)
+    args = line.replace('/imu/data', '/floor/imu').split()
+    bag = Path(__file__).resolve().parents[1] / 'bags' / 'arterial_b70'
+    result = subprocess.run([sys.executable, '-m', 'npts_ros', 'replay', str(bag), '-o',
+                             str(tmp_path / 'my_report'), *args], capture_output=True,
+                            text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / 'my_report' / 'report.html').is_file()
