@@ -34,6 +34,7 @@ from npts_ros.bag.summary import TopicStamps
 from npts_ros.config import Settings
 from npts_ros.errors import BagError, InputError, NptsError, ParameterError
 from npts_ros.estimator import Estimator, Health, Predictions, rate_problem
+from npts_ros.estimator.events import EVENT_CHANNELS, PredictionEvents
 from npts_ros.imu.guards import sample_problems
 from npts_ros.imu.samples import NS_PER_S, ImuArrays
 from npts_ros.imu.stamps import analyse_stamps
@@ -42,6 +43,7 @@ from npts_ros.offline.measured import MEASURED_KEYS, MeasuredTopic, analyse_meas
 from npts_ros.offline.outbag import OutputBag, measured_out_topic
 from npts_ros.offline.outputs import BAG, METRICS_JSON, PREDICTED_CSV, check_output
 from npts_ros.offline.predicted import predicted_spectra
+from npts_ros.offline.report import write_replay_report
 from npts_ros.offline.progress import PROGRESS_MIN_MESSAGES, Progress
 from npts_ros.offline.stop import deferred_stop
 from npts_ros.physics.model import modal_analysis
@@ -49,6 +51,7 @@ from npts_ros.physics.params import NptsParameters
 from npts_ros.report.csv import CSV_COLUMNS, PredictedCsvWriter
 from npts_ros.report.metrics import (
     ChannelMetrics,
+    DiscreteEvents,
     ExposureIndices,
     InputInfo,
     ModelInfo,
@@ -68,6 +71,9 @@ from npts_ros.vibration.weighting import weighting_coverage
 Mounting = str | tuple[float, float, float]
 
 _EVENTS_KEPT = 100
+_DISCRETE_NOTE = ('shocks: |a| over peak_factor x the background r.m.s.; transients: the 1 s '
+                  'running r.m.s. (Wk) over mtvv_ratio x a_w so far; the latest kept; times '
+                  'from the first prediction (predicted.csv time_from_start_s)')
 _BAG_NOTE = ('IMU header stamps are the sample times used; predicted messages carry the stamp '
              'of their input sample and its bag time')
 
@@ -238,6 +244,7 @@ class _Session:
         self.parts: list[Predictions] = []
         self.events: list[str] = []
         self.events_total = 0
+        self.discrete = PredictionEvents(keep=_EVENTS_KEPT)
         self.floor_read = 0
         self.pending_measured: list[ImuArrays] = []
         self.read_counts: dict[str, int] = {}
@@ -323,6 +330,7 @@ class _Session:
         if not len(predictions):
             return
         self.parts.append(predictions)
+        self.discrete.push(predictions, self.estimator.period_s if self.estimator else math.nan)
         self.csv.write(predictions.stamp_ns, predictions.floor, predictions.outputs)
         self.bag.write_predictions(predictions)
 
@@ -351,6 +359,7 @@ class _Session:
                 raise BagError(msg)
             if failure is None:
                 self._emit(self.estimator.flush())
+            self.discrete.close()
             if damage is None and self.stop_signal is None:
                 missing = self._missing_messages()
             incomplete = self._incomplete(damage, failure, missing)
@@ -370,6 +379,9 @@ class _Session:
             paths.extend(plot_replay_psds(
                 self.out, self._spectra, self._measured_psd, floor_topic=self.floor_topic,
                 measured_topics={m.key: m.topic for m in self.measured.values()}))
+        if plots:
+            paths.append(write_replay_report(self.out, metrics,
+                                             Predictions.concatenate(self.parts), paths[3:]))
         return ReplayResult(out=self.out, metrics=metrics, paths=tuple(paths),
                             error=self._error(metrics, damage, failure, missing),
                             stop_signal=self.stop_signal)
@@ -473,6 +485,10 @@ class _Session:
             exposure_indices=ExposureIndices(EXPOSURE_INDEX_NOTE, est.config.exposure_s,
                                              guidance),
             health=health, events=tuple(self.events), events_total=self.events_total,
+            discrete_events=DiscreteEvents(
+                note=_DISCRETE_NOTE, channels=EVENT_CHANNELS, settings=self.discrete.settings,
+                total=self.discrete.total, kept_max=_EVENTS_KEPT,
+                events=tuple(self.discrete.events)),
             mounting=mounting, time_source=self.time_info, iso_weighting=coverage,
             input_stage=health.stamps, settings=self.settings.values(),
             model=ModelInfo(tuple(modes.tolist()), est.config.gravity_cutoff_hz,
