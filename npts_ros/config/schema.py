@@ -259,6 +259,38 @@ def _settings() -> tuple[Setting, ...]:
         Setting('metrics.exposure_s', cfg.exposure_s,
                 'daily exposure duration for the ISO 2631-1 Annex B caution zones [s]',
                 range=(1.0, 7 * 86400.0)),
+        Setting('estimation.mode', 'open_loop',
+                'open_loop: the model driven by the floor IMU alone; kalman: its state '
+                'corrected by the NPTS IMU (estimation.npts_topic) with a steady-state Kalman '
+                'filter (docs/kalman_and_options.md); falls back to open loop while that '
+                'IMU is silent', choices=('open_loop', 'kalman')),
+        Setting('estimation.npts_topic', 'npts/imu',
+                'sensor_msgs/Imu topic of the IMU at the NPTS centre of mass'),
+        Setting('estimation.npts_x_m', 0.0,
+                'NPTS IMU position ahead of the NPTS centre of mass, REP 103 x [m]',
+                range=(-5.0, 5.0)),
+        Setting('estimation.floor_accel_noise', 0.0,
+                'floor accelerometer noise density, one-sided [(m/s^2)/sqrt(Hz)] (0: from '
+                'the messages\' linear_acceleration_covariance, else a typical MEMS IMU\'s)',
+                range=(0.0, 10.0)),
+        Setting('estimation.floor_gyro_noise', 0.0,
+                'floor gyro noise density [(rad/s)/sqrt(Hz)] (0: from the covariance, else '
+                'typical)', range=(0.0, 10.0)),
+        Setting('estimation.npts_accel_noise', 0.0,
+                'NPTS accelerometer noise density [(m/s^2)/sqrt(Hz)] (0: from the covariance, '
+                'else typical)', range=(0.0, 10.0)),
+        Setting('estimation.npts_gyro_noise', 0.0,
+                'NPTS gyro noise density [(rad/s)/sqrt(Hz)] (0: from the covariance, else '
+                'typical)', range=(0.0, 10.0)),
+        Setting('estimation.model_heave_noise', 0.003,
+                'model error as white NPTS heave acceleration [(m/s^2)/sqrt(Hz)]',
+                range=(0.0, 100.0)),
+        Setting('estimation.model_pitch_noise', 0.2,
+                'model error as white NPTS pitch acceleration [(rad/s^2)/sqrt(Hz)]',
+                range=(0.0, 100.0)),
+        Setting('estimation.max_wait_s', 0.25,
+                'longest wait of a floor sample for the NPTS IMU, sample time [s]; then it '
+                'goes uncorrected (counted)', range=(0.001, 10.0)),
         Setting('diagnostics.period_s', 1.0,
                 'period of /diagnostics, node clock [s]', range=(0.01, 3600.0)),
         Setting('diagnostics.stale_timeout_s', thr.stale_timeout_s,

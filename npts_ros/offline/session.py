@@ -244,6 +244,9 @@ class _Session:
         self.implausible: dict[str, int] = {}
         self._spectra: RecordPsd | None = None
         self._measured_psd: dict[str, RecordPsd] = {}
+        # estimation.mode kalman: predictions are filtered at the end, CSV and bag then
+        self.kalman = settings.values()['estimation.mode'] == 'kalman'
+        self.estimation: dict[str, object] | None = None
 
     # --- streaming ----------------------------------------------------------------------
 
@@ -293,7 +296,7 @@ class _Session:
         """First floor chunk: estimator, output files."""
         self.estimator = Estimator(self.params, self.settings.estimator)
         self.out.mkdir(parents=True, exist_ok=True)
-        self.csv = PredictedCsvWriter(self.out / PREDICTED_CSV)
+        self.csv = None if self.kalman else PredictedCsvWriter(self.out / PREDICTED_CSV)
         self.bag = OutputBag(self.out / BAG, [m.key for m in self.measured.values()],
                              time_source=self.time_source)
         for pending in self.pending_measured:
@@ -316,15 +319,37 @@ class _Session:
             position_m=e.imu_position_m, applies_to=applies_to)
 
     def _emit(self, predictions: Predictions) -> None:
-        assert self.csv is not None and self.bag is not None
+        assert self.bag is not None
         self.events_total += len(predictions.events)
         room = _EVENTS_KEPT - len(self.events)
         self.events.extend(predictions.events[:max(room, 0)])
         if not len(predictions):
             return
         self.parts.append(predictions)
+        if self.kalman:
+            return
+        assert self.csv is not None
         self.csv.write(predictions.stamp_ns, predictions.floor, predictions.outputs)
         self.bag.write_predictions(predictions)
+
+    def _filter(self) -> None:
+        """estimation.mode kalman: filter the record's predictions, write CSV and bag."""
+        from npts_ros.estimation.offline import OPEN_LOOP_COLUMN, kalman_replay
+        assert self.estimator is not None and self.bag is not None
+        topic = str(self.settings.values()['estimation.npts_topic'])
+        chunks = [c for stored, m in self.measured.items() if stored.lstrip('/') ==
+                  topic.lstrip('/') for c in m.chunks]
+        npts = ImuArrays.concatenate(chunks) if chunks else None
+        result = kalman_replay(Predictions.concatenate(self.parts), npts, self.settings,
+                               period_s=self.estimator.period_s, time_source=self.time_source)
+        self.parts = [result.predictions] if len(result.predictions) else []
+        self.estimation = result.summary
+        self.csv = PredictedCsvWriter(self.out / PREDICTED_CSV,
+                                      extra_columns=(OPEN_LOOP_COLUMN,))
+        if len(result.predictions):
+            p = result.predictions
+            self.csv.write(p.stamp_ns, p.floor, p.outputs, result.open_loop_neonate)
+            self.bag.write_predictions(p)
 
     # --- the end ------------------------------------------------------------------------
 
@@ -351,6 +376,8 @@ class _Session:
                 raise BagError(msg)
             if failure is None:
                 self._emit(self.estimator.flush())
+            if self.kalman:
+                self._filter()
             if damage is None and self.stop_signal is None:
                 missing = self._missing_messages()
             incomplete = self._incomplete(damage, failure, missing)
@@ -470,6 +497,7 @@ class _Session:
             psd=predicted.info,
             measured=analysis.measured or None,
             comparison=analysis.comparison if analysis.measured else None,
+            estimation=self.estimation,
             exposure_indices=ExposureIndices(EXPOSURE_INDEX_NOTE, est.config.exposure_s,
                                              guidance),
             health=health, events=tuple(self.events), events_total=self.events_total,

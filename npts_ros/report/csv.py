@@ -64,16 +64,18 @@ class PredictedCsvWriter:
     :raises OutputError: the path exists.
     """
 
-    def __init__(self, path: str | os.PathLike[str]) -> None:
-        """Create the file and write the header row."""
+    def __init__(self, path: str | os.PathLike[str], *,
+                 extra_columns: tuple[str, ...] = ()) -> None:
+        """Create the file and write the header row (``extra_columns`` after the usual)."""
         self.path = Path(path)
+        self._extra = extra_columns
         self.rows = 0
         try:
             self._file: io.TextIOWrapper | None = self.path.open('x', encoding='ascii')
         except FileExistsError as err:
             msg = f'{self.path} already exists (or is a symbolic link): not replaced'
             raise OutputError(msg) from err
-        self._file.write(','.join(CSV_COLUMNS) + '\n')
+        self._file.write(','.join(CSV_COLUMNS + extra_columns) + '\n')
         self._file.flush()
 
     def __enter__(self) -> PredictedCsvWriter:
@@ -85,18 +87,23 @@ class PredictedCsvWriter:
         """Close the file however the block ends."""
         self.close()
 
-    def write(self, stamp_ns: ArrayLike, floor: ArrayLike, outputs: ArrayLike) -> int:
+    def write(self, stamp_ns: ArrayLike, floor: ArrayLike, outputs: ArrayLike,
+              extra: ArrayLike | None = None) -> int:
         """
         Append rows; returns how many.
 
         :param stamp_ns: (n,) sample times, integer ns (>= 0).
         :param floor: (n, 3) estimator floor inputs (see :func:`prediction_table`).
         :param outputs: (n, 3) estimator outputs.
+        :param extra: (n, len(extra_columns)) values of the extra columns.
         """
         if self._file is None:
             raise InputError(f'{self.path} is closed')
         stamps = np.asarray(stamp_ns, dtype=np.int64).reshape(-1)
         values = prediction_table(floor, outputs)
+        if self._extra:
+            values = np.column_stack([values, np.asarray(extra, dtype=float).reshape(
+                len(values), len(self._extra))])
         if len(stamps) != len(values):
             raise InputError(f'{len(stamps)} stamps for {len(values)} prediction rows')
         if not len(stamps):

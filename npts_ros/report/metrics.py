@@ -375,6 +375,8 @@ class ReplayMetrics:
     measured: Mapping[str, MeasuredChannel | MeasuredTooShort] | None = dataclasses.field(
         default=None, metadata=OMIT_IF_NONE)
     comparison: Comparison | None = dataclasses.field(default=None, metadata=OMIT_IF_NONE)
+    estimation: Mapping[str, JsonValue] | None = dataclasses.field(
+        default=None, metadata=OMIT_IF_NONE)
     exposure_indices: ExposureIndices
     health: Health
     events: tuple[str, ...]

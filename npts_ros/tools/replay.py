@@ -73,6 +73,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--exposure', type=float, metavar='S',
                         help='daily exposure duration for the ISO 2631-1 Annex B caution '
                              'zones, s (default: the params file, else 28800 = 8 h)')
+    parser.add_argument('--estimation', choices=('open_loop', 'kalman'),
+                        help='open_loop, or kalman: the model corrected by the NPTS IMU '
+                             '(default: the params file\'s estimation.mode, else open_loop)')
     parser.add_argument('--no-plots', action='store_true', help='skip the PSD plots')
     parser.add_argument('--overwrite', action='store_true',
                         help='replace the files of an earlier replay in OUT')
@@ -133,6 +136,8 @@ def overrides_from(args: argparse.Namespace) -> dict[str, Any]:
             overrides.update({'mounting.mode': 'fixed', 'mounting.roll_rad': mounting[0],
                               'mounting.pitch_rad': mounting[1],
                               'mounting.yaw_rad': mounting[2]})
+    if getattr(args, 'estimation', None):
+        overrides['estimation.mode'] = args.estimation
     if getattr(args, 'time_source', None):
         overrides['input.stamp_source'] = ('receive' if args.time_source == 'bag'
                                            else args.time_source)

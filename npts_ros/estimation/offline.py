@@ -1,0 +1,80 @@
+"""
+The Kalman correction of an offline replay: the record's predictions and its NPTS IMU.
+
+:func:`kalman_replay` runs :func:`~npts_ros.estimation.aligned.kalman_batch` (the live
+filter fed the whole record) over the estimator's predictions and the NPTS IMU's rows, and
+returns the filtered predictions (the same columns; the neonate column is the filtered
+estimate) with the open-loop neonate beside them, and the figures for ``metrics.json``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from npts_ros.config import Settings
+from npts_ros.estimation.aligned import KalmanOutputs, kalman_batch
+from npts_ros.estimation.settings import kalman_config
+from npts_ros.estimator import Predictions
+from npts_ros.imu.samples import ImuArrays
+from npts_ros.imu.stamps import analyse_stamps
+from npts_ros.physics.model import mass_matrix, state_space
+
+#: The column ``predicted.csv`` adds in kalman mode.
+OPEN_LOOP_COLUMN = 'neonate_z_acc_open_loop'
+
+
+@dataclasses.dataclass(frozen=True)
+class KalmanReplay:
+    """Filtered ``predictions``, the open-loop neonate (k,), and the ``summary`` figures."""
+
+    predictions: Predictions
+    open_loop_neonate: NDArray[np.float64]
+    summary: dict[str, object]
+
+
+def kalman_replay(pred: Predictions, npts: ImuArrays | None, settings: Settings, *,
+                  period_s: float, floor: ImuArrays | None = None,
+                  time_source: str = 'header') -> KalmanReplay:
+    """
+    Filter ``pred`` with the NPTS IMU ``npts`` (None: no such topic, open loop throughout).
+
+    :param period_s: the estimator's period, s.
+    :param floor: floor IMU rows (their covariances give default noise levels).
+    """
+    e = settings.estimator
+    system = state_space(settings.params, imu_x_m=e.imu_position_m[0])
+    floor_fs = 1.0 / period_s
+    if npts is not None and len(npts) > 2:
+        times = npts.time_ns(time_source)
+        npts_fs = analyse_stamps(times).rate_hz
+        config = kalman_config(settings, floor=floor, npts=npts, floor_fs=floor_fs,
+                               npts_fs=npts_fs)
+        out = kalman_batch(system, config, floor_stamp_ns=pred.stamp_ns, floor=pred.floor,
+                           open_loop=pred.outputs, period_s=period_s, npts_stamp_ns=times,
+                           npts_specific_force=npts.linear_acceleration,
+                           npts_angular_velocity=npts.angular_velocity, hold=e.hold,
+                           mass=mass_matrix(settings.params))
+    else:
+        npts_fs = math.nan
+        config = kalman_config(settings, floor=floor, floor_fs=floor_fs)
+        out = KalmanOutputs(pred.stamp_ns, pred.outputs, pred.outputs,
+                            np.zeros(len(pred), dtype=bool), np.full((len(pred), 2), np.nan),
+                            ('no NPTS IMU in the bag: open loop throughout',))
+    innovation = out.innovation[out.corrected]
+    summary: dict[str, object] = {
+        'mode': 'kalman', 'npts_topic': settings.values()['estimation.npts_topic'],
+        'npts_rate_hz': npts_fs if math.isfinite(npts_fs) else None,
+        'corrected_samples': int(np.count_nonzero(out.corrected)),
+        'uncorrected_samples': int(np.count_nonzero(~out.corrected)),
+        'innovation_rms': ([float(x) for x in np.sqrt(np.mean(innovation ** 2, axis=0))]
+                           if len(innovation) else None),
+        'innovation_names': ['npts_z_acc', 'npts_pitch_rate'],
+        'noise_densities': dataclasses.asdict(config.noise),
+        'events': list(out.events),
+    }
+    filtered = Predictions(stamp_ns=out.stamp_ns, floor=pred.floor, outputs=out.outputs)
+    return KalmanReplay(filtered, out.open_loop[:, 2], summary)
