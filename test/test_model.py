@@ -126,3 +126,32 @@ def test_modes_are_labelled_by_dominant_coordinate(paper_params):
     mattress = modes.dominant_coordinates.index('neonate on mattress (q3)')
     alone = np.sqrt(paper_params.k / paper_params.m) / (2 * np.pi)
     assert modes.natural_frequencies_hz[mattress] == pytest.approx(alone, rel=0.05)
+
+
+def test_dalembert_surge_moment_is_the_virtual_work_of_the_inertial_forces():
+    # Independent derivation: rotate the two mass points (CoM at height r, neonate at
+    # (f, h)) about the datum by a small pitch and take the virtual work of the inertial
+    # forces -M x'' and -m x'' numerically (SAE: z down, pitch nose up). The static pitch
+    # response to a constant surge then follows from K q = Q.
+    from npts_ros.physics.model import mass_matrix, state_space, stiffness_matrix
+    from npts_ros.physics.params import PAPER_PARAMETERS as p
+    import numpy as np
+
+    def x_of(point, angle):            # SAE x of a point (x, z) after pitch `angle`
+        x, z = point
+        return x * np.cos(angle) + z * np.sin(angle)
+    eps = 1e-7
+    work = 0.0
+    for mass, point in ((p.M, (0.0, -p.r)), (p.m, (p.f, -p.h))):
+        dx = (x_of(point, eps) - x_of(point, -eps)) / (2 * eps)
+        work += -mass * 1.0 * dx                     # unit surge acceleration
+    q = np.array([0.0, work, 0.0])
+    static = np.linalg.solve(stiffness_matrix(p), q)
+    s = state_space(p, axes='sae', surge_moment='dalembert')
+    x_static = -np.linalg.solve(s.A, s.B[:, 2])      # steady state for unit surge
+    np.testing.assert_allclose(x_static[:3], static, rtol=1e-9, atol=1e-15)
+    b_paper = state_space(p, axes='sae').B[3:, 2]
+    np.testing.assert_allclose(b_paper, np.linalg.solve(mass_matrix(p),
+                                                        [0.0, p.Iy / p.r, 0.0]), rtol=1e-12,
+                               atol=1e-15)
+    assert work == np.float64(work) and abs(work - (p.M * p.r + p.m * p.h)) < 1e-6

@@ -17,7 +17,11 @@ never needed. States ``[w1, w2, w3, w1', q2', w3']``, inputs ``[z'', theta', x''
 acceleration; the last from paper Eq. 2 linearised), all absolute and gravity-free.
 
 The surge moment ``Iy x'' / (r + z - q1)`` of Eq. 29 is linearised to ``Iy x'' / r``, the
-paper's choice, kept here.
+paper's choice and the default (``surge_moment='paper'``). ``'dalembert'`` takes instead the
+moment of the inertial forces of a body pivoting at the floor datum: ``-M x''`` at the
+centre of mass (height ``r``) and ``-m x''`` at the neonate (height ``h``) do the virtual
+work ``(M r + m h) x'' dq2`` (SAE), i.e. the generalised force ``(M r + m h) x''`` on
+``q2`` and none on ``q1``, ``q3`` (docs/kalman_and_options.md).
 
 Axes: :func:`state_space` returns the system in REP 103 axes by default. Going from SAE to
 REP 103 flips every vertical and pitch quantity and keeps surge, i.e. conjugates the SAE
@@ -41,6 +45,9 @@ if TYPE_CHECKING:
     from npts_ros.physics.params import NptsParameters
 
 Axes = Literal['rep103', 'sae']
+SurgeMoment = Literal['paper', 'dalembert']
+#: ``surge_moment`` choices of :func:`state_space`.
+SURGE_MOMENTS = ('paper', 'dalembert')
 
 INPUT_NAMES = ('floor_z_acc', 'floor_pitch_rate', 'floor_x_acc')
 INPUT_UNITS = ('m/s^2', 'rad/s', 'm/s^2')
@@ -109,8 +116,17 @@ class LinearSystem:
                                                                    self.B.shape)) + self.D
 
 
+def surge_lever(p: NptsParameters, surge_moment: SurgeMoment = 'paper') -> float:
+    """Pitch moment per unit surge acceleration, kg m: ``Iy / r`` or ``M r + m h``."""
+    if surge_moment == 'paper':
+        return p.Iy / p.r
+    if surge_moment == 'dalembert':
+        return p.M * p.r + p.m * p.h
+    raise ParameterError(f"surge_moment must be 'paper' or 'dalembert', got {surge_moment!r}")
+
+
 def state_space(p: NptsParameters, *, axes: Axes = 'rep103',
-                imu_x_m: float = 0.0) -> LinearSystem:
+                imu_x_m: float = 0.0, surge_moment: SurgeMoment = 'paper') -> LinearSystem:
     """
     Build the continuous state-space model of the linearised Eq. 31, driven by the floor IMU.
 
@@ -125,6 +141,7 @@ def state_space(p: NptsParameters, *, axes: Axes = 'rep103',
     :param p: physical parameters.
     :param axes: ``'rep103'`` (x forward, z up; ROS) or ``'sae'`` (x forward, z down; paper).
     :param imu_x_m: floor IMU position ahead of the reference point, m (x forward in both axes).
+    :param surge_moment: ``'paper'`` (``Iy x'' / r``) or ``'dalembert'`` (``(M r + m h) x''``).
     """
     mass = mass_matrix(p)
     mass_inv = np.linalg.inv(mass)
@@ -137,7 +154,7 @@ def state_space(p: NptsParameters, *, axes: Axes = 'rep103',
     acc_from_input = np.column_stack([
         np.zeros(3),                                   # z'' acts through w1'' = q1'' - z''
         mass_inv @ (damping[:, 1] + imu_x_m * damping[:, 0]),   # -C w', w' holds -theta'
-        mass_inv @ np.array([0.0, p.Iy / p.r, 0.0]),   # surge moment, linearised Eq. 29
+        mass_inv @ np.array([0.0, surge_lever(p, surge_moment), 0.0]),   # surge moment
     ])
     a_matrix = np.zeros((6, 6))
     a_matrix[0:3, 3:6] = np.eye(3)
