@@ -67,9 +67,11 @@ class PredictedCsvWriter:
     :raises OutputError: the path exists.
     """
 
-    def __init__(self, path: str | os.PathLike[str]) -> None:
-        """Create the file and write the header row."""
+    def __init__(self, path: str | os.PathLike[str], *,
+                 extra_columns: tuple[str, ...] = ()) -> None:
+        """Create the file and write the header row (``extra_columns`` after the usual)."""
         self.path = Path(path)
+        self._extra = extra_columns
         self.rows = 0
         self._first_ns: int | None = None
         try:
@@ -77,7 +79,7 @@ class PredictedCsvWriter:
         except FileExistsError as err:
             msg = f'{self.path} already exists (or is a symbolic link): not replaced'
             raise OutputError(msg) from err
-        self._file.write(','.join(CSV_COLUMNS) + '\n')
+        self._file.write(','.join(CSV_COLUMNS + extra_columns) + '\n')
         self._file.flush()
 
     def __enter__(self) -> PredictedCsvWriter:
@@ -89,18 +91,22 @@ class PredictedCsvWriter:
         """Close the file however the block ends."""
         self.close()
 
-    def write(self, stamp_ns: ArrayLike, floor: ArrayLike, outputs: ArrayLike) -> int:
+    def write(self, stamp_ns: ArrayLike, floor: ArrayLike, outputs: ArrayLike,
+              extra: ArrayLike | None = None) -> int:
         """
         Append rows; returns how many.
 
         :param stamp_ns: (n,) sample times, integer ns (>= 0).
         :param floor: (n, 3) estimator floor inputs (see :func:`prediction_table`).
         :param outputs: (n, 3) estimator outputs.
+        :param extra: (n, len(extra_columns)) values of the extra columns.
         """
         if self._file is None:
             raise InputError(f'{self.path} is closed')
         stamps = np.asarray(stamp_ns, dtype=np.int64).reshape(-1)
         values = prediction_table(floor, outputs)
+        added = (np.asarray(extra, dtype=float).reshape(len(values), len(self._extra))
+                 if self._extra else np.empty((len(values), 0)))
         if len(stamps) != len(values):
             raise InputError(f'{len(stamps)} stamps for {len(values)} prediction rows')
         if not len(stamps):
@@ -111,10 +117,11 @@ class PredictedCsvWriter:
             self._first_ns = int(stamps[0])
         sec, nsec = np.divmod(stamps, NS_PER_S)
         rel_sec, rel_nsec = np.divmod(stamps - self._first_ns, NS_PER_S)
+        # the header's order: time_s, the six values, time_from_start_s, the extra columns
         table = np.column_stack([sec.astype(float), nsec.astype(float), values,
-                                 rel_sec.astype(float), rel_nsec.astype(float)])
-        fmt = ('%d.%09d,' + ','.join([_VALUE_FORMAT] * values.shape[1])
-               + ',%d.%09d')
+                                 rel_sec.astype(float), rel_nsec.astype(float), added])
+        fmt = ('%d.%09d,' + ','.join([_VALUE_FORMAT] * values.shape[1]) + ',%d.%09d'
+               + ''.join([',' + _VALUE_FORMAT] * added.shape[1]))
         np.savetxt(self._file, table, fmt=fmt)
         self._file.flush()
         self.rows += len(stamps)
@@ -138,19 +145,21 @@ def read_predicted_csv(path: str | os.PathLike[str]) -> dict[str, NDArray[np.flo
     """
     Read ``predicted.csv`` back: column name -> (n,) float array (``time_s`` in s).
 
-    Comment lines (``#``, the partial marker) are skipped.
+    Columns are found by name (added columns, e.g. ``neonate_z_acc_open_loop``, come back
+    too); comment lines (``#``, the partial marker) are skipped.
 
-    :raises InputError: the header is not :data:`CSV_COLUMNS`.
+    :raises InputError: a column of :data:`CSV_COLUMNS` is missing.
     """
     path = Path(path)
     with path.open(encoding='ascii') as stream:
         header = tuple(stream.readline().strip().split(','))
-        if header != CSV_COLUMNS:
-            raise InputError(f'{path}: header is {",".join(header)}, expected '
-                             f'{",".join(CSV_COLUMNS)}')
+        missing = [name for name in CSV_COLUMNS if name not in header]
+        if missing:
+            raise InputError(f'{path}: header is {",".join(header)}, which lacks '
+                             f'{",".join(missing)}')
         data = np.loadtxt(stream, delimiter=',', ndmin=2, comments='#')
-    data = data.reshape(-1, len(CSV_COLUMNS))
-    return {name: data[:, i] for i, name in enumerate(CSV_COLUMNS)}
+    data = data.reshape(-1, len(header))
+    return {name: data[:, i] for i, name in enumerate(header)}
 
 
 
