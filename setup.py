@@ -29,6 +29,7 @@ setup(
         'rosbags>=0.10',
         'mcap>=1.1',
         'matplotlib>=3.7',
+        'tqdm>=4.60',
     ],
     extras_require={
         'ros': [

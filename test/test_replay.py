@@ -280,6 +280,7 @@ def test_parse_mounting():
     assert parse_mounting('auto') == 'auto'
     assert parse_mounting('0.1, -0.2, 3') == (0.1, -0.2, 3.0)
     assert parse_mounting('90deg,0,-45deg') == pytest.approx((math.pi / 2, 0.0, -math.pi / 4))
+    assert parse_mounting('90deg') == pytest.approx((math.pi / 2, 0.0, 0.0))     # roll alone
     with pytest.raises(ValueError, match='--mounting'):
         parse_mounting('1,2')
     with pytest.raises(ValueError, match='not a number'):

@@ -1,9 +1,10 @@
-"""A plain-text progress bar of an offline replay: messages read against the bag's count."""
+"""The progress bar of long offline work (tqdm, the field's standard): messages read."""
 
 from __future__ import annotations
 
-import time
 from typing import TextIO
+
+from tqdm import tqdm
 
 #: Bags with at least this many IMU messages get a progress bar.
 PROGRESS_MIN_MESSAGES = 20_000
@@ -11,36 +12,21 @@ PROGRESS_MIN_MESSAGES = 20_000
 
 class Progress:
     """
-    Progress on a stream: redrawn in place on a terminal, one line per 10 % otherwise.
+    Progress of a replay on a stream (stderr): messages read against the bag's count.
 
-    :param stream: where to draw (stderr).
+    :param stream: where to draw.
     :param total: messages expected.
     """
 
     def __init__(self, stream: TextIO, total: int) -> None:
-        """Start the clock; nothing is drawn before the first :meth:`update`."""
-        self._stream, self._total, self._done = stream, max(total, 1), 0
-        self._tty = bool(getattr(stream, 'isatty', lambda: False)())
-        self._last_step = -1
-        self._start = time.monotonic()
+        """Start the bar."""
+        self._bar = tqdm(total=max(total, 1), unit='msg', unit_scale=True, desc='replay',
+                         file=stream, mininterval=0.5, dynamic_ncols=True, leave=True)
 
     def update(self, count: int) -> None:
         """``count`` more messages were read."""
-        self._done += count
-        fraction = min(self._done / self._total, 1.0)
-        step = int(fraction * (100 if self._tty else 10))
-        if step == self._last_step:
-            return
-        self._last_step = step
-        width = 30
-        bar = '#' * int(fraction * width) + '-' * (width - int(fraction * width))
-        text = (f'replay [{bar}] {100 * fraction:5.1f} % ({self._done}/{self._total} '
-                f'messages, {time.monotonic() - self._start:.0f} s)')
-        self._stream.write(('\r' + text) if self._tty else text + '\n')
-        self._stream.flush()
+        self._bar.update(count)
 
     def close(self) -> None:
-        """End the line on a terminal."""
-        if self._tty:
-            self._stream.write('\n')
-            self._stream.flush()
+        """End the bar."""
+        self._bar.close()

@@ -63,7 +63,7 @@ from npts_ros.bag.writer import INFINITE_DURATION
 from npts_ros.errors import BagError, ParameterError
 from npts_ros.imu.samples import NS_PER_S
 from npts_ros.msgs.cdr import clock_cdr
-from npts_ros.msgs.topics import CLOCK_TOPIC, CLOCK_TYPE, absolute_name
+from npts_ros.msgs.topics import CLOCK_TOPIC, CLOCK_TYPE, IMU_TYPE, absolute_name
 
 #: Name of the publishing node.
 NODE_NAME = 'npts_replay'
@@ -117,8 +117,11 @@ def run(args: argparse.Namespace) -> int:
                           for t in plan}
             clock = (node.create_publisher(_clock_class(), CLOCK_TOPIC, CLOCK_QOS)
                      if args.clock_hz > 0 else None)
-            _wait_for_subscribers(node, args.wait_for, args.wait_timeout,
-                                  list(publishers.values()))
+            if args.wait_for:
+                _wait_for_subscribers(node, args.wait_for, args.wait_timeout,
+                                      list(publishers.values()))
+            elif not getattr(args, 'no_wait', False):
+                _wait_for_any_imu_subscriber(node, plan, publishers, args.wait_timeout)
             if args.delay > 0:
                 time.sleep(args.delay)
             names = ', '.join(f'{t.stored}' + (f' as {t.published}' if t.published != t.stored
@@ -280,6 +283,25 @@ def _wait_for_subscribers(node: Node, topics: Sequence[str], timeout_s: float,
                 raise BagError(f'no subscriber on {topic} after {timeout_s:g} s '
                                '(is the estimator running on this ROS_DOMAIN_ID?)')
             time.sleep(0.02)
+
+
+def _wait_for_any_imu_subscriber(node: Node, plan: list[PlannedTopic],
+                                 publishers: dict[str, Publisher], timeout_s: float) -> None:
+    """
+    The default: wait until an IMU topic we publish has a matched subscriber (so the first
+    messages are not lost), at most ``timeout_s``; then start anyway, saying so.
+    """
+    imu = [publishers[t.stored] for t in plan if t.msgtype == IMU_TYPE] or \
+        list(publishers.values())
+    deadline = time.monotonic() + timeout_s
+    while not any(p.get_subscription_count() for p in imu):
+        if time.monotonic() > deadline:
+            print(f'replay --live: no subscriber on {", ".join(p.topic_name for p in imu)} '
+                  f'after {timeout_s:g} s: publishing anyway (--no-wait skips the wait)',
+                  file=sys.stderr)
+            return
+        time.sleep(0.02)
+    time.sleep(0.2)          # let discovery settle both ways
 
 
 class _Player:

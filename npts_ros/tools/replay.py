@@ -95,7 +95,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     live.add_argument('--clock-hz', type=float, default=100.0, metavar='HZ',
                       help='/clock publication rate, Hz of wall time (default 100; 0: off)')
     live.add_argument('--wait-for', action='append', default=[], metavar='TOPIC',
-                      help='wait until TOPIC (published name) has a subscriber (repeatable)')
+                      help='wait until TOPIC (published name) has a subscriber (repeatable; '
+                           'default: wait for a subscriber on an IMU topic, then start '
+                           'anyway after --wait-timeout)')
+    live.add_argument('--no-wait', action='store_true',
+                      help='start publishing at once, even with no subscriber yet')
     live.add_argument('--wait-timeout', type=float, default=30.0, metavar='S',
                       help='give up waiting for subscribers after S seconds (default 30)')
     live.add_argument('--delay', type=float, default=0.0, metavar='S',
@@ -148,15 +152,18 @@ def overrides_from(args: argparse.Namespace) -> dict[str, Any]:
 
 def parse_mounting(text: str) -> str | tuple[float, float, float]:
     """
-    ``'auto'`` or ``ROLL,PITCH,YAW`` in radians (a value may end in ``deg`` for degrees).
+    ``'auto'``, ``ROLL,PITCH,YAW`` or a lone ``ROLL`` (an IMU on its side), in radians (a
+    value may end in ``deg`` for degrees).
 
     :raises ParameterError: not three finite numbers.
     """
     if text.strip().lower() == 'auto':
         return 'auto'
     parts = [p.strip() for p in text.split(',')]
+    if len(parts) == 1:
+        parts += ['0', '0']             # one angle: the roll (yaw and pitch 0)
     if len(parts) != 3:
-        raise ParameterError(f"--mounting must be 'auto' or ROLL,PITCH,YAW, got {text!r}")
+        raise ParameterError(f"--mounting must be 'auto', ROLL or ROLL,PITCH,YAW, got {text!r}")
     angles = []
     for part in parts:
         match = re.fullmatch(r'([-+0-9.eE]+)\s*(deg)?', part)
