@@ -34,6 +34,7 @@ from npts_ros.estimation.kalman import KalmanFilter, NoiseLevels
 from npts_ros.estimation.npts_imu import NptsImuStream
 from npts_ros.imu.gravity import GRAVITY_CUTOFF_HZ
 from npts_ros.imu.samples import NS_PER_S
+from npts_ros.imu.stamps import DEFAULT_GAP_FACTOR
 from npts_ros.physics.model import LinearSystem
 
 _IDENTITY = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
@@ -59,7 +60,7 @@ class KalmanConfig:
     npts_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     max_wait_s: float = 0.25
     max_gap_s: float = 0.1
-    gap_factor: float = 5.0
+    gap_factor: float = DEFAULT_GAP_FACTOR
     gravity_cutoff_hz: float = GRAVITY_CUTOFF_HZ
     startup_wait_s: float = 5.0
 

@@ -12,6 +12,7 @@ import numpy as np
 from npts_ros.errors import ParameterError
 from npts_ros.imu.gravity import GRAVITY_CUTOFF_HZ
 from npts_ros.imu.guards import MAX_ANGULAR_VELOCITY_RAD_S, MAX_SPECIFIC_FORCE_M_S2
+from npts_ros.imu.stamps import DEFAULT_GAP_FACTOR
 
 _IDENTITY = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 
@@ -57,7 +58,7 @@ class EstimatorConfig:
     time_source: str = 'auto'
     gravity_cutoff_hz: float = GRAVITY_CUTOFF_HZ
     hold: str = 'foh'
-    gap_factor: float = 5.0
+    gap_factor: float = DEFAULT_GAP_FACTOR
     period_tolerance: float = 5e-4
     warmup_samples: int = 32
     psd_nperseg: int = 1000

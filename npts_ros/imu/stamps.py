@@ -1,6 +1,12 @@
 """
 Sample period and stamp faults from header stamps: the long-run rate of each run of samples.
 
+Why one module of this size (about 1300 lines, most of them private helpers): the vectorised
+pass (:meth:`SampleClock.update_many`) must repeat the per-sample state machine
+(:meth:`SampleClock.update`) operation for operation, so that any chunking gives
+bit-identical reports; the two halves and the exact sums they share are kept side by side
+so that a change to one is seen beside the other.
+
 Real drivers stamp samples through a clock of their own: quantised (a 1 ms clock stamps a
 400 Hz IMU 2 or 3 ms apart), jittered, in batches (bursts of equal or nearly equal stamps),
 rounded through float seconds, late after a stall, with dropped samples, gaps, clock steps
@@ -71,6 +77,8 @@ from npts_ros.errors import InputError, ParameterError
 
 #: The per-sample classifications, in the order of their integer codes.
 STAMP_KINDS = ('ok', 'gap', 'backwards', 'rate_change')
+#: Default gap threshold: a sample this many periods later than the line (beyond the band).
+DEFAULT_GAP_FACTOR = 5.0
 
 _OK, _GAP, _BACKWARDS, _RATE_CHANGE = range(len(STAMP_KINDS))
 _NAN = math.nan
@@ -214,7 +222,8 @@ class SampleClock:
     :param warmup_samples: samples a run needs before its period is given (3 to 10^6).
     """
 
-    def __init__(self, *, gap_factor: float = 5.0, warmup_samples: int = 32) -> None:
+    def __init__(self, *, gap_factor: float = DEFAULT_GAP_FACTOR,
+                 warmup_samples: int = 32) -> None:
         """Check the options; no stamp seen yet."""
         _check_options(gap_factor, warmup_samples)
         self._gap_factor = float(gap_factor)
@@ -887,7 +896,8 @@ class _Rows:
     missed: NDArray[np.int64]
 
 
-def analyse_stamps(stamp_ns: ArrayLike, *, gap_factor: float = 5.0) -> StampSummary:
+def analyse_stamps(stamp_ns: ArrayLike, *,
+                   gap_factor: float = DEFAULT_GAP_FACTOR) -> StampSummary:
     """
     Batch twin of :class:`SampleClock`: the summary of a whole record of stamps (ns).
 
