@@ -30,11 +30,15 @@ from npts_ros.imu.samples import NS_PER_S, ImuArrays
 
 __all__ = [
     'accel_stamped_cdr',
+    'accel_stamped_records',
     'clock_cdr',
     'decode_imu_cdr',
     'imu_arrays_cdr',
+    'imu_arrays_records',
     'imu_cdr',
+    'imu_records',
     'receive_times',
+    'split_records',
 ]
 
 # Imu CDR layout: 37 float64 after the frame_id; the first 29 run up to
@@ -212,10 +216,10 @@ def _rows(values: npt.ArrayLike, count: int, width: int, name: str) -> FloatArra
         raise InputError(msg) from None
 
 
-def _stamped_floats_cdr(
+def _stamped_floats_records(
     stamp_ns: npt.ArrayLike, frame_id: str, floats: FloatArray,
-) -> list[bytes]:
-    """Little-endian CDR of messages made of a std_msgs/Header then float64 fields.
+) -> npt.NDArray[np.uint8]:
+    """Little-endian CDR of messages made of a std_msgs/Header then float64 fields, (n, size).
 
     Layout: encapsulation ``00 01 00 00``; int32 sec; uint32 nanosec; uint32 string length
     (with terminator); the frame_id bytes and a 0; zero padding to a multiple of 8 from the
@@ -242,11 +246,17 @@ def _stamped_floats_cdr(
     records['len'] = len(name) + 1
     records['frame_id'] = name
     records['floats'] = floats
+    return records.view(np.uint8).reshape(count, size)
+
+
+def split_records(records: npt.NDArray[np.uint8]) -> list[bytes]:
+    """One ``bytes`` per row of an (n, size) array of serialised messages."""
     data = records.tobytes()
-    return [data[i:i + size] for i in range(0, count * size, size)]
+    size = records.shape[1]
+    return [data[i:i + size] for i in range(0, len(data), size)]
 
 
-def imu_cdr(
+def imu_records(
     header_stamp_ns: npt.ArrayLike,
     linear_acceleration: npt.ArrayLike,
     angular_velocity: npt.ArrayLike,
@@ -256,8 +266,8 @@ def imu_cdr(
     orientation_covariance: npt.ArrayLike | None = None,
     angular_velocity_covariance: npt.ArrayLike = (0.0,) * 9,
     linear_acceleration_covariance: npt.ArrayLike = (0.0,) * 9,
-) -> list[bytes]:
-    """Serialise sensor_msgs/msg/Imu messages (CDR) from arrays, one per sample.
+) -> npt.NDArray[np.uint8]:
+    """Serialise sensor_msgs/msg/Imu messages (CDR) from arrays, one row per sample.
 
     :param header_stamp_ns: ``header.stamp`` per sample, ns, shape (n,).
     :param linear_acceleration: specific force, gravity included (REP 145), m/s^2, (n, 3).
@@ -286,7 +296,54 @@ def imu_cdr(
         _rows(accel, count, 3, 'linear_acceleration'),
         _rows(linear_acceleration_covariance, count, 9, 'linear_acceleration_covariance'),
     ])
-    return _stamped_floats_cdr(header_stamp_ns, frame_id, floats)
+    return _stamped_floats_records(header_stamp_ns, frame_id, floats)
+
+
+def imu_cdr(
+    header_stamp_ns: npt.ArrayLike,
+    linear_acceleration: npt.ArrayLike,
+    angular_velocity: npt.ArrayLike,
+    *,
+    frame_id: str = '',
+    orientation: npt.ArrayLike | None = None,
+    orientation_covariance: npt.ArrayLike | None = None,
+    angular_velocity_covariance: npt.ArrayLike = (0.0,) * 9,
+    linear_acceleration_covariance: npt.ArrayLike = (0.0,) * 9,
+) -> list[bytes]:
+    """:func:`imu_records` as one ``bytes`` per message (same arguments)."""
+    return split_records(imu_records(
+        header_stamp_ns, linear_acceleration, angular_velocity, frame_id=frame_id,
+        orientation=orientation, orientation_covariance=orientation_covariance,
+        angular_velocity_covariance=angular_velocity_covariance,
+        linear_acceleration_covariance=linear_acceleration_covariance))
+
+
+def _imu_group_records(imu: ImuArrays, where: npt.NDArray[np.intp],
+                       frame_id: str) -> npt.NDArray[np.uint8]:
+    """The messages of rows ``where`` of ``imu`` (all with ``frame_id``), (len(where), size)."""
+    covariance = np.zeros((len(where), 3, 9))
+    covariance[:, 0, 0] = imu.orientation_covariance0[where]
+    covariance[:, 1, 0] = imu.angular_velocity_covariance0[where]
+    covariance[:, 2, 0] = imu.linear_acceleration_covariance0[where]
+    return imu_records(
+        imu.header_stamp_ns[where], imu.linear_acceleration[where],
+        imu.angular_velocity[where], frame_id=frame_id,
+        orientation=imu.orientation[where], orientation_covariance=covariance[:, 0],
+        angular_velocity_covariance=covariance[:, 1],
+        linear_acceleration_covariance=covariance[:, 2],
+    )
+
+
+def imu_arrays_records(imu: ImuArrays) -> npt.NDArray[np.uint8] | None:
+    """:func:`imu_arrays_cdr` as one (n, size) array when every row has one frame_id, else None.
+
+    (Messages of different frame_ids differ in length.)
+    """
+    used = np.unique(imu.frame_index)
+    if len(used) > 1:
+        return None
+    frame_id = imu.frame_ids[int(used[0])] if len(used) else ''
+    return _imu_group_records(imu, np.arange(len(imu)), frame_id)
 
 
 def imu_arrays_cdr(imu: ImuArrays) -> list[bytes]:
@@ -297,30 +354,20 @@ def imu_arrays_cdr(imu: ImuArrays) -> list[bytes]:
     data: list[bytes] = [b''] * len(imu)
     for index, frame_id in enumerate(imu.frame_ids):
         where = np.flatnonzero(imu.frame_index == index)
-        covariance = np.zeros((len(where), 3, 9))
-        covariance[:, 0, 0] = imu.orientation_covariance0[where]
-        covariance[:, 1, 0] = imu.angular_velocity_covariance0[where]
-        covariance[:, 2, 0] = imu.linear_acceleration_covariance0[where]
-        raws = imu_cdr(
-            imu.header_stamp_ns[where], imu.linear_acceleration[where],
-            imu.angular_velocity[where], frame_id=frame_id,
-            orientation=imu.orientation[where], orientation_covariance=covariance[:, 0],
-            angular_velocity_covariance=covariance[:, 1],
-            linear_acceleration_covariance=covariance[:, 2],
-        )
+        raws = split_records(_imu_group_records(imu, where, frame_id))
         for i, raw in zip(where.tolist(), raws, strict=True):
             data[i] = raw
     return data
 
 
-def accel_stamped_cdr(
+def accel_stamped_records(
     header_stamp_ns: npt.ArrayLike,
     linear: npt.ArrayLike,
     angular: npt.ArrayLike,
     *,
     frame_id: str = '',
-) -> list[bytes]:
-    """Serialise geometry_msgs/msg/AccelStamped messages (CDR), one per sample.
+) -> npt.NDArray[np.uint8]:
+    """Serialise geometry_msgs/msg/AccelStamped messages (CDR), one row per sample.
 
     :param header_stamp_ns: ``header.stamp`` per sample, ns, shape (n,).
     :param linear: ``accel.linear``, m/s^2, (n, 3).
@@ -331,7 +378,14 @@ def accel_stamped_cdr(
     floats = np.hstack([
         _rows(linear, count, 3, 'linear'), _rows(angular, count, 3, 'angular'),
     ])
-    return _stamped_floats_cdr(header_stamp_ns, frame_id, floats)
+    return _stamped_floats_records(header_stamp_ns, frame_id, floats)
+
+
+def accel_stamped_cdr(header_stamp_ns: npt.ArrayLike, linear: npt.ArrayLike,
+                      angular: npt.ArrayLike, *, frame_id: str = '') -> list[bytes]:
+    """:func:`accel_stamped_records` as one ``bytes`` per message (same arguments)."""
+    return split_records(accel_stamped_records(header_stamp_ns, linear, angular,
+                                               frame_id=frame_id))
 
 
 def clock_cdr(time_ns: npt.ArrayLike) -> list[bytes]:

@@ -19,10 +19,10 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from npts_ros.bag.writer import BagWriter
+from npts_ros.bag.bulk import BulkBagWriter
 from npts_ros.estimator import Predictions
 from npts_ros.imu.samples import ImuArrays
-from npts_ros.msgs.cdr import accel_stamped_cdr
+from npts_ros.msgs.cdr import accel_stamped_records, imu_arrays_cdr, imu_arrays_records
 from npts_ros.msgs.topics import ACCEL_STAMPED_TYPE, IMU_TYPE
 
 #: Output topics, stored absolute as ros2 bag record stores them.
@@ -54,7 +54,7 @@ class OutputBag:
                  time_source: str) -> None:
         """Create the bag and its topics."""
         self.time_source = time_source
-        self.writer = BagWriter(path)
+        self.writer = BulkBagWriter(path)
         self.writer.add_topic(FLOOR_OUT_TOPIC, IMU_TYPE)
         for key in measured_keys:
             self.writer.add_topic(measured_out_topic(key), IMU_TYPE)
@@ -75,17 +75,22 @@ class OutputBag:
     def write_imu(self, topic: str, chunk: ImuArrays) -> None:
         """Copy IMU samples with their header stamps set to the sample times used."""
         times = chunk.time_ns(self.time_source)
-        self.writer.write_imu(topic, dataclasses.replace(chunk, header_stamp_ns=times))
+        stamped = dataclasses.replace(chunk, header_stamp_ns=times)
+        records = imu_arrays_records(stamped)
+        if records is None:         # several frame_ids: messages of several lengths
+            self.writer.write_many(topic, chunk.receive_time_ns, imu_arrays_cdr(stamped))
+        else:
+            self.writer.write_records(topic, chunk.receive_time_ns, records)
 
     def write_predictions(self, predictions: Predictions) -> None:
         """The predicted accelerations, at their input samples' bag times."""
         bag_ns = self._times.match(predictions.stamp_ns)
         zeros = np.zeros(len(predictions))
         out = predictions.outputs
-        self.writer.write_many(NPTS_OUT_TOPIC, bag_ns, accel_stamped_cdr(
+        self.writer.write_records(NPTS_OUT_TOPIC, bag_ns, accel_stamped_records(
             predictions.stamp_ns, np.column_stack([zeros, zeros, out[:, 0]]),
             np.column_stack([zeros, out[:, 1], zeros]), frame_id=OUTPUT_FRAME_ID))
-        self.writer.write_many(NEONATE_OUT_TOPIC, bag_ns, accel_stamped_cdr(
+        self.writer.write_records(NEONATE_OUT_TOPIC, bag_ns, accel_stamped_records(
             predictions.stamp_ns, np.column_stack([zeros, zeros, out[:, 2]]),
             np.zeros((len(out), 3)), frame_id=OUTPUT_FRAME_ID))
 

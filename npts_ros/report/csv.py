@@ -105,8 +105,9 @@ class PredictedCsvWriter:
             raise InputError('predicted.csv needs stamps >= 0 ns')
         sec, nsec = np.divmod(stamps, NS_PER_S)
         table = np.column_stack([sec.astype(float), nsec.astype(float), values])
-        fmt = '%d.%09d,' + ','.join([_VALUE_FORMAT] * values.shape[1])
-        np.savetxt(self._file, table, fmt=fmt)
+        row = '%d.%09d,' + ','.join([_VALUE_FORMAT] * values.shape[1]) + '\n'
+        # what numpy.savetxt writes (each row: row % tuple(values)), in one format call
+        self._file.write((row * len(table)) % tuple(table.ravel().tolist()))
         self._file.flush()
         self.rows += len(stamps)
         return len(stamps)
