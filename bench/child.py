@@ -4,6 +4,8 @@ Helper programs the benchmarks start as child processes: ``python -m bench.child
 * ``measure -- CMD...``: run CMD, print its wall time and peak RSS (it is our only child);
 * ``deserialize BAG TOPIC``: the offline baseline, rosbags reading and deserialising;
 * ``fastread BAG TOPIC``: the project's bulk reader (:meth:`BagReader.iter_imu`);
+* ``replay-timed BAG OUT``: ``python -m npts_ros replay BAG -o OUT`` (plots included) in
+  this process, printing when its first block of messages was processed;
 * ``core-memory SAMPLES FS OUT``: the Estimator over SAMPLES samples, its RSS sampled;
 * ``relay EXECUTOR SECONDS``: the bare rclpy relay (``floor/imu`` -> ``relay/imu``);
 * ``receiver TOPIC TYPE SECONDS OUT``: records (stamp, receipt time) of every message
@@ -81,6 +83,33 @@ def fastread(bag: str, topic: str) -> None:
             checksum += float(chunk.linear_acceleration[:, 2].sum())
     print(json.dumps({'messages': count, 'seconds': time.perf_counter() - started,
                       'checksum': checksum}))
+
+
+def replay_timed(bag: str, out: str) -> None:
+    """The replay, end to end; prints seconds from process start to the first processed block.
+
+    Instrumented from outside: :meth:`Estimator.process` is wrapped to note when its first call
+    returns (the modules it needs are the ones the replay imports anyway).
+    """
+    import psutil
+
+    from npts_ros import cli
+    from npts_ros.estimator import Estimator
+
+    started = psutil.Process().create_time()
+    first: list[float] = []
+    process = Estimator.process
+
+    def timed(self, *args, **kwargs):  # type: ignore[no-untyped-def]
+        result = process(self, *args, **kwargs)
+        if not first:
+            first.append(time.time())
+        return result
+
+    Estimator.process = timed  # type: ignore[method-assign]
+    code = cli.main(['replay', bag, '-o', out, '--quiet', '--overwrite'])
+    print(json.dumps({'first_message_s': first[0] - started if first else None}))
+    sys.exit(code)
 
 
 def core_memory(samples: int, fs: float, out: str) -> None:
@@ -273,6 +302,8 @@ def main(argv: list[str]) -> None:
         deserialize(args[0], args[1])
     elif mode == 'fastread':
         fastread(args[0], args[1])
+    elif mode == 'replay-timed':
+        replay_timed(args[0], args[1])
     elif mode == 'core-memory':
         core_memory(int(args[0]), float(args[1]), args[2])
     elif mode == 'relay':

@@ -54,11 +54,19 @@ def run(*, duration_s: float = DURATION_S) -> dict[str, Any]:
         log('offline: replay BAG -o OUT --no-plots (end to end)')
         replay = measured_run(_replay_command(bag, work / 'out'), timeout_s=900)
         log(f'offline: replay {replay["wall_s"]:.1f} s, peak RSS {replay["peak_rss_mb"]:.0f} MB')
+        log('offline: replay BAG -o OUT with plots (end to end, first message timed)')
+        whole = measured_run(child_command('replay-timed', bag, work / 'whole'), timeout_s=900)
+        first_s = json.loads(whole['stdout'].strip().splitlines()[-1])['first_message_s']
+        log(f'offline: end to end {whole["wall_s"]:.1f} s, first message at {first_s:.2f} s')
         result: dict[str, Any] = {
             'messages': messages,
             'bag_duration_s': duration_s,
             'bag_rate_hz': RATE_HZ,
             'replay_msgs_per_s': messages / replay['wall_s'],
+            'end_to_end_msgs_per_s': messages / whole['wall_s'],
+            'end_to_end_wall_s': whole['wall_s'],
+            'end_to_end_peak_rss_mb': whole['peak_rss_mb'],
+            'first_message_s': first_s,
             'read_deserialize_msgs_per_s': messages / base['wall_s'],
             'peak_rss_mb': replay['peak_rss_mb'],
             'read_deserialize_peak_rss_mb': base['peak_rss_mb'],
@@ -70,6 +78,8 @@ def run(*, duration_s: float = DURATION_S) -> dict[str, Any]:
         }
         result['replay_over_read_deserialize'] = ratio(result['replay_msgs_per_s'],
                                                        result['read_deserialize_msgs_per_s'])
+        result['end_to_end_over_read_deserialize'] = ratio(
+            result['end_to_end_msgs_per_s'], result['read_deserialize_msgs_per_s'])
         return result
     finally:
         shutil.rmtree(work, ignore_errors=True)
