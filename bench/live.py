@@ -270,6 +270,10 @@ def run(domain: int, *, rates: tuple[int, ...] = RATES_HZ, step_s: float = STEP_
         'stamps': 'nominal grid + 20 us jitter; latency from the real publish time',
         'runs': runs,
     }
+    # the figures: the node with its default settings at 1 kHz, and the relay there
+    summary['default_latency_p99_ms'] = summary['latency_p99_ms']
+    summary['default_added_latency_p99_ms'] = summary['added_latency_p99_ms']
+    summary['default_cpu_percent'] = summary['node_cpu_percent']
     return summary
 
 

@@ -23,7 +23,7 @@ estimator:
     input:
       stamp_source: auto        # header | receive | auto (reception time where a stamp is 0)
       expected_frame_id: ''     # IMU frame_id to expect ('' checks nothing)
-      batch_period_s: 0.05      # s, collect messages this long before processing (0: at once)
+      batch_period_s: 0.001     # s, let more messages arrive this long before processing (0: at once)
     mounting:                   # sensor frame in the vehicle frame (REP 103, URDF rpy), rad
       roll_rad: 0.0
       pitch_rad: 0.0

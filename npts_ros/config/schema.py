@@ -174,10 +174,10 @@ def _settings() -> tuple[Setting, ...]:
                 'frame_id the IMU should report; other frames are counted and warned '
                 'about on /diagnostics, the samples are kept ("" checks nothing)',
                 read_only=False),
-        Setting('input.batch_period_s', 0.05,
-                'collect messages this long (steady clock) before processing them as '
-                'one block [s]; 0 processes on arrival (a backlog still goes in one '
-                'block)', range=(0.0, 1.0)),
+        Setting('input.batch_period_s', 0.001,
+                'after a message arrives, let more arrive this long (steady clock) '
+                'before processing them as one block [s]; 0 processes on arrival (a '
+                'backlog still goes in one block)', range=(0.0, 1.0)),
         Setting('input.max_batch', 1000,
                 'most messages processed in one block [messages]; the node takes up to 5 '
                 'blocks per batch period, so this bounds the intake rate', read_only=False,

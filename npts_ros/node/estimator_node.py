@@ -22,13 +22,14 @@ with rclpy's QoS overriding parameters, e.g.
 
 Blocks, not messages: the subscription is raw (CDR bytes) and its messages are taken with
 the subscription handle's ``take_message`` and decoded (numpy) and processed as one block,
-so the per-call cost of the core and of the executor is shared. With
-``input.batch_period_s`` > 0 (default 0.05 s) the subscription sits in a callback group the
-executor never runs, and a steady-clock timer takes everything waiting every period: no
-executor wake-up per message. With 0, each message's callback takes every other one waiting.
-Either way a backlog (the node fell behind) is processed in blocks of up to
-``input.max_batch``; nothing is dropped while the subscription's history (depth) holds it,
-so the depth must cover ``rate * (batch_period + longest stall)``.
+so the per-call cost of the core is shared. The subscription is not in the executor: a
+thread of its own (:mod:`npts_ros.node.intake`) waits on a wait set holding only it, takes
+everything waiting per wake-up, lets more arrive for at most ``input.batch_period_s``
+(default 1 ms; 0: none) and processes them as one block; the timers, parameter services
+and the other publishers run in the executor (a lock keeps the two threads apart). A backlog
+(the node fell behind) is processed in blocks of up to ``input.max_batch``; nothing is
+dropped while the subscription's history (depth) holds it, so the depth must cover
+``rate * (batch_period + longest stall)``.
 
 Model parameters (``model.K1`` ...) can be changed at run time (``ros2 param set``): the
 whole set is validated by :class:`~npts_ros.physics.params.NptsParameters`, an invalid value is
@@ -41,6 +42,7 @@ from __future__ import annotations
 import copy
 import math
 import sys
+import threading
 import time
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -50,7 +52,6 @@ from geometry_msgs.msg import AccelStamped
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
-from rclpy.callback_groups import CallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
@@ -71,6 +72,7 @@ from npts_ros.msgs.topics import (DIAGNOSTICS_TOPIC, FLOOR_IMU_TOPIC as IMU_TOPI
                                   NEONATE_ACCEL_TOPIC as NEONATE_TOPIC,
                                   NPTS_ACCEL_TOPIC as NPTS_TOPIC, PSD_TOPIC)
 from npts_ros.node import diagnostics, messages
+from npts_ros.node.intake import Intake, PolledGroup
 from npts_ros.node.parameters import SETTING_NAMES, declare_settings, settings_of
 
 #: Sensor-data QoS (rclpy.qos.qos_profile_sensor_data) with a deep history for backlogs.
@@ -114,6 +116,7 @@ class EstimatorNode(Node):
         self._last_psd_stamp: int | None = None
         self._last_event_log = -math.inf
         self._unlogged_events = 0
+        self._lock = threading.Lock()           # intake thread vs executor (timers, params)
 
         overrides = QoSOverridingOptions(_QOS_OVERRIDES)
         self._npts_pub = self.create_publisher(AccelStamped, NPTS_TOPIC, copy.copy(ACCEL_QOS),
@@ -127,13 +130,10 @@ class EstimatorNode(Node):
                                                       copy.copy(STATE_QOS),
                                                       qos_overriding_options=overrides)
         settings = self._settings
-        polled = settings.batch_period_s > 0
         self._imu_sub = self.create_subscription(
-            Imu, IMU_TOPIC, self._on_imu, copy.copy(IMU_QOS), qos_overriding_options=overrides,
-            raw=True, callback_group=_PolledGroup() if polled else None)
-        if polled:
-            self.create_timer(settings.batch_period_s, self._poll,
-                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+            Imu, IMU_TOPIC, _never_called, copy.copy(IMU_QOS), qos_overriding_options=overrides,
+            raw=True, callback_group=PolledGroup())
+        self._intake = Intake(self._imu_sub, self.context, self._on_ready)
         if settings.psd_rate_hz > 0:
             self.create_timer(1.0 / settings.psd_rate_hz, self._publish_psd)
         # Steady clock: /diagnostics keeps coming even with use_sim_time and no /clock.
@@ -145,6 +145,12 @@ class EstimatorNode(Node):
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self.get_logger().info(self._startup_summary())
+        self._intake.start()
+
+    def destroy_node(self) -> None:
+        """Stop the intake thread, then destroy the node."""
+        self._intake.stop()
+        super().destroy_node()
 
     # --- parameters -----------------------------------------------------------------------
 
@@ -161,6 +167,10 @@ class EstimatorNode(Node):
 
     def _apply_parameters(self, changes: list[Parameter]) -> None:
         """Use validated settings; new model parameters re-discretise the model."""
+        with self._lock:
+            self._apply_staged(changes)
+
+    def _apply_staged(self, changes: list[Parameter]) -> None:
         staged, self._staged = self._staged, None
         if staged is None or not any(p.name in SETTING_NAMES for p in changes):
             return
@@ -178,23 +188,18 @@ class EstimatorNode(Node):
 
     # --- input ----------------------------------------------------------------------------
 
-    def _on_imu(self, raw: bytes, info: Mapping[str, int]) -> None:
-        """Take this message and every other one waiting; process them as one block."""
-        self._pending_raw.append(raw)
-        self._pending_receive.append(int(info.get('received_timestamp', 0)))
-        self._pending_sequence.append(int(info.get('publication_sequence_number', 0)))
-        self._take_waiting()
-        self._process_pending()
+    def _on_ready(self) -> None:
+        """Intake thread: take what waits, let more come for input.batch_period_s, process.
 
-    def _poll(self) -> None:
-        """Batch timer: take what waits in the subscription queue, a block at a time."""
-        for _ in range(_POLL_BLOCKS):
-            if not self._take_waiting():
-                break
-            full = len(self._pending_raw) >= self._settings.max_batch
+        A full block (input.max_batch) is processed at once; a backlog comes back at once.
+        """
+        self._take_waiting()
+        settings = self._settings
+        if len(self._pending_raw) < settings.max_batch and \
+                self._intake.hold(int(settings.batch_period_s * 1e9)):
+            self._take_waiting()
+        with self._lock:
             self._process_pending()
-            if not full:
-                break
 
     def _take_waiting(self) -> int:
         """Take waiting messages (up to ``input.max_batch`` pending); return how many."""
@@ -279,6 +284,10 @@ class EstimatorNode(Node):
 
     def _publish_psd(self) -> None:
         """Publish the rolling PSD if samples arrived since the last one."""
+        with self._lock:
+            self._publish_psd_locked()
+
+    def _publish_psd_locked(self) -> None:
         if self._estimator.newest_stamp_ns == self._last_psd_stamp:
             return
         snapshot = self._psd_snapshot()
@@ -295,6 +304,10 @@ class EstimatorNode(Node):
 
     def _publish_diagnostics(self) -> None:
         """Input health, ISO 2631-1 figures and the model on /diagnostics."""
+        with self._lock:
+            self._publish_diagnostics_locked()
+
+    def _publish_diagnostics_locked(self) -> None:
         settings, name = self._settings, self.get_name()
         health = self._estimator.health()
         since = (math.nan if self._last_arrival is None
@@ -359,6 +372,10 @@ class EstimatorNode(Node):
 
     def summary(self) -> str:
         """One line: samples received/used/skipped and the neonate's a_w so far."""
+        with self._lock:
+            return self._summary()
+
+    def _summary(self) -> str:
         health = self._estimator.health()
         neonate = self._estimator.metrics()['neonate']
         return (f'{self._counters.messages} IMU messages, {health.used} predictions, '
@@ -370,28 +387,8 @@ class EstimatorNode(Node):
 
 # Seconds between checks of the ROS graph (input topic hints, node-name clashes).
 _GRAPH_CHECK_S = 5.0
-# Blocks of input.max_batch one batch-timer tick may process when behind.
-_POLL_BLOCKS = 5
-
-
-class _PolledGroup(CallbackGroup):
-    """
-    A callback group the executor never runs: its subscription stays out of the wait set.
-
-    With ``input.batch_period_s`` > 0 the IMU subscription is in one, and the batch timer
-    takes its messages (``take_message``) instead: no executor wake-up per message.
-    """
-
-    def can_execute(self, entity: Any) -> bool:
-        """Never: the entity is polled."""
-        return False
-
-    def beginning_execution(self, entity: Any) -> bool:
-        """Never."""
-        return False
-
-    def ending_execution(self, entity: Any) -> None:
-        """Nothing to release."""
+def _never_called(raw: bytes) -> None:
+    """The subscription's callback: never run (PolledGroup), the intake takes its messages."""
 
 
 _USAGE = """usage: ros2 run npts_ros estimator [--ros-args ...]
