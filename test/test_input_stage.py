@@ -223,3 +223,29 @@ def test_rates_the_model_cannot_use_are_refused_once_by_name():
     assert 'sample rate 20.00 Hz is too low' in health.refusal
     assert health.bad['sample rate unusable'] > 0
     assert sum('too low' in e for e in result.events) == 1
+
+
+@pytest.mark.parametrize('full_scale', [None, 50.0])
+def test_one_row_gate_decides_as_the_block_gate(full_scale):
+    # SampleGate's one-row path (Python scalars) against its block path (numpy), every reason
+    from npts_ros.imu.stage import SampleGate
+
+    n = 40
+    rng = np.random.default_rng(5)
+    stamps = 1_000_000_000 + np.arange(n, dtype=np.int64) * 1_000_000
+    force = np.column_stack([rng.normal(size=n), rng.normal(size=n), 9.8 + rng.normal(size=n)])
+    gyro = 0.1 * rng.normal(size=(n, 3))
+    force[3, 1], gyro[5, 2], stamps[7], stamps[9] = np.nan, -np.inf, 0, -5
+    force[11], force[13, 0], force[15, 2], gyro[17, 1] = 0.0, 49.99999, -250.0, 45.0
+    force[19, 0] = -0.0
+    stamps[21], force[21], gyro[21] = stamps[20], force[20], gyro[20]      # a repeat
+    stamps[23] = stamps[22]                                                 # a burst
+    block, rows = SampleGate(time_source='header', full_scale_m_s2=full_scale), \
+        SampleGate(time_source='header', full_scale_m_s2=full_scale)
+    whole = block.push(stamps, force, gyro)
+    one = [rows.push(stamps[i:i + 1], force[i:i + 1], gyro[i:i + 1]) for i in range(n)]
+    np.testing.assert_array_equal(np.concatenate([g.stamp_ns for g in one]), whole.stamp_ns)
+    np.testing.assert_array_equal(np.concatenate([g.specific_force for g in one]),
+                                  whole.specific_force)
+    assert rows.bad == block.bad and rows.duplicate == block.duplicate == 1
+    assert sum(rows.bad.values()) == (8 if full_scale else 7)

@@ -377,8 +377,8 @@ class Estimator:
         Relative period move that counts (per sample): the configured tolerance, or four
         standard errors of the long-run estimate where that is larger.
         """
-        error = np.nan_to_num(np.asarray(rel_stderr, dtype=float))
-        return np.maximum(self._config.period_tolerance, 4.0 * error)
+        # fmax skips NaN (an unknown error: the configured tolerance), as nan_to_num's 0 did
+        return np.fmax(self._config.period_tolerance, 4.0 * np.asarray(rel_stderr, dtype=float))
 
     def _adopt_period(self, period_s: float) -> str | None:
         """Use a new period; say so when it is a rate change (beyond 1 %), not a refinement."""

@@ -99,6 +99,8 @@ class SampleGate:
         self._limits = dict(full_scale_m_s2=full_scale_m_s2,
                             max_specific_force_m_s2=max_specific_force_m_s2,
                             max_angular_velocity_rad_s=max_angular_velocity_rad_s)
+        self._force_limit = max_specific_force_m_s2 if full_scale_m_s2 is None else min(
+            max_specific_force_m_s2, full_scale_m_s2 * (1.0 - 1e-6))   # as sample_problems
         self._decide_samples = int(decide_samples)
         self._held: list[tuple[NDArray[np.int64], NDArray[np.int64] | None,
                                NDArray[np.float64], NDArray[np.float64]]] = []
@@ -183,6 +185,8 @@ class SampleGate:
                 raise InputError('input.stamp_source is receive but no reception times '
                                  'were given')
             stamps = receive
+        if len(stamps) == 1:
+            return self._gate_one(stamps, forces, rates)
         problems = sample_problems(stamps, forces, rates, **self._limits)
         keep = np.ones(len(stamps), dtype=bool)
         for row, reason in problems.items():
@@ -192,6 +196,35 @@ class SampleGate:
         if len(rows):
             rows = self._drop_duplicates(rows, stamps, forces, rates)
         return GatedSamples(stamps[rows], forces[rows], rates[rows])
+
+    def _gate_one(self, stamps: NDArray[np.int64], forces: NDArray[np.float64],
+                  rates: NDArray[np.float64]) -> GatedSamples:
+        """The one-row :meth:`_gate` (the live node's usual block) in Python scalars.
+
+        The same decisions: a row :func:`sample_problems` could refuse (not finite, beyond a
+        limit, stamp <= 0, all-zero force) goes through it; the repeat test compares the row
+        with the previous accepted one as :meth:`_drop_duplicates` does.
+        """
+        stamp = int(stamps[0])
+        force, rate = forces[0].tolist(), rates[0].tolist()
+        limit, rate_limit = self._force_limit, self._limits['max_angular_velocity_rad_s']
+        if not (stamp > 0 and (force[0] or force[1] or force[2])
+                and abs(force[0]) < limit and abs(force[1]) < limit and abs(force[2]) < limit
+                and abs(rate[0]) < rate_limit and abs(rate[1]) < rate_limit
+                and abs(rate[2]) < rate_limit):
+            problems = sample_problems(stamps, forces, rates, **self._limits)
+            if problems:
+                self.bad[problems[0]] += 1
+                return _empty()
+        values = force + rate
+        previous = self._previous_values
+        repeat = (stamp == self._previous_stamp and previous is not None
+                  and values == previous.tolist())
+        self._previous_stamp, self._previous_values = stamp, np.array(values)
+        if repeat:
+            self.duplicate += 1
+            return _empty()
+        return GatedSamples(stamps, forces, rates)
 
     def _drop_duplicates(self, rows: NDArray[np.intp], stamps: NDArray[np.int64],
                          forces: NDArray[np.float64],
