@@ -272,6 +272,11 @@ class SampleClock:
         """
         stamps = _as_stamps(stamp_ns)
         n = len(stamps)
+        if n == 1:      # the live node's usual block; under _MIN_PASS: _step, as below
+            kind, period, rel_stderr, dt, missed = self._step(int(stamps[0]))
+            return StampReport(kind=_KINDS[kind:kind + 1].copy(), period_s=np.array([period]),
+                               rel_stderr=np.array([rel_stderr]), dt_s=np.array([dt]),
+                               missed=np.array([missed], dtype=np.int64))
         code = np.zeros(n, dtype=np.int8)
         rows = _Rows(code=code, period_s=np.full(n, _NAN), rel_stderr=np.full(n, _NAN),
                      dt_s=np.full(n, _NAN), missed=np.zeros(n, dtype=np.int64))
@@ -1004,6 +1009,10 @@ def _duration(seconds: float) -> str:
         if seconds >= 0.1 * scale:
             return f'{seconds / scale:.3g} {unit}'
     return f'{seconds * 1e9:.3g} ns'
+
+
+#: STAMP_KINDS as the array :meth:`SampleClock.update_many` indexes (its report's dtype).
+_KINDS = np.array(STAMP_KINDS)
 
 
 def _as_stamps(stamp_ns: ArrayLike) -> NDArray[np.int64]:
