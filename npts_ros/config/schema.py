@@ -174,13 +174,14 @@ def _settings() -> tuple[Setting, ...]:
                 'frame_id the IMU should report; other frames are counted and warned '
                 'about on /diagnostics, the samples are kept ("" checks nothing)',
                 read_only=False),
-        Setting('input.batch_period_s', 0.05,
-                'collect messages this long (steady clock) before processing them as '
-                'one block [s]; 0 processes on arrival (a backlog still goes in one '
-                'block)', range=(0.0, 1.0)),
+        Setting('input.batch_period_s', 0.001,
+                'after a message arrives, let more arrive this long (steady clock) '
+                'before processing them as one block [s]; 0 processes on arrival (a '
+                'backlog still goes in one block)', range=(0.0, 1.0)),
         Setting('input.max_batch', 1000,
-                'most messages processed in one block [messages]; the node takes up to 5 '
-                'blocks per batch period, so this bounds the intake rate', read_only=False,
+                'most messages processed in one block [messages]; a backlog is taken in '
+                'blocks of this size (at least 100, so a 1 kHz stream is never throttled)',
+                read_only=False,
                 range=(100, 1_000_000)),
         Setting('input.full_scale_m_s2', 0.0,
                 'accelerometer full scale; samples at it are clipped: counted and skipped '

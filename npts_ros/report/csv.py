@@ -120,9 +120,10 @@ class PredictedCsvWriter:
         # the header's order: time_s, the six values, time_from_start_s, the extra columns
         table = np.column_stack([sec.astype(float), nsec.astype(float), values,
                                  rel_sec.astype(float), rel_nsec.astype(float), added])
-        fmt = ('%d.%09d,' + ','.join([_VALUE_FORMAT] * values.shape[1]) + ',%d.%09d'
-               + ''.join([',' + _VALUE_FORMAT] * added.shape[1]))
-        np.savetxt(self._file, table, fmt=fmt)
+        row = ('%d.%09d,' + ','.join([_VALUE_FORMAT] * values.shape[1]) + ',%d.%09d'
+               + ''.join([',' + _VALUE_FORMAT] * added.shape[1]) + '\n')
+        # what numpy.savetxt writes (each row: row % tuple(values)), in one format call
+        self._file.write((row * len(table)) % tuple(table.ravel().tolist()))
         self._file.flush()
         self.rows += len(stamps)
         return len(stamps)
