@@ -30,21 +30,21 @@ from scipy.spatial.transform import Rotation
 
 from npts_ros.bag.errors import BagDamagedError
 from npts_ros.bag.reader import BagReader
-from npts_ros.bag.summary import TopicStamps
 from npts_ros.config import Settings
 from npts_ros.errors import BagError, InputError, NptsError, ParameterError
-from npts_ros.estimator import Estimator, Health, Predictions, rate_problem
+from npts_ros.estimator import Estimator, Health, Predictions
 from npts_ros.estimator.events import EVENT_CHANNELS, PredictionEvents
 from npts_ros.imu.guards import sample_problems
 from npts_ros.imu.samples import NS_PER_S, ImuArrays
 from npts_ros.imu.stamps import analyse_stamps
 from npts_ros.offline.figures import PLOTS, plot_replay_psds
+from npts_ros.offline.inputs import Mounting, check_rate, time_source_of, with_overrides
 from npts_ros.offline.measured import MEASURED_KEYS, MeasuredTopic, analyse_measured
 from npts_ros.offline.outbag import OutputBag, measured_out_topic
 from npts_ros.offline.outputs import BAG, METRICS_JSON, PREDICTED_CSV, check_output
 from npts_ros.offline.predicted import predicted_spectra
-from npts_ros.offline.report import write_replay_report
 from npts_ros.offline.progress import PROGRESS_MIN_MESSAGES, Progress
+from npts_ros.offline.report import write_replay_report
 from npts_ros.offline.stop import deferred_stop
 from npts_ros.physics.model import modal_analysis
 from npts_ros.physics.params import NptsParameters
@@ -66,9 +66,6 @@ from npts_ros.report.spectra import RecordPsd, psd_peak_hz
 from npts_ros.vibration import EXPOSURE_INDEX_NOTE
 from npts_ros.vibration.guidance import HealthGuidance
 from npts_ros.vibration.weighting import weighting_coverage
-
-#: ``mounting`` of :func:`replay_offline`: ``'auto'`` or (roll, pitch, yaw), rad.
-Mounting = str | tuple[float, float, float]
 
 _EVENTS_KEPT = 100
 _DISCRETE_NOTE = ('shocks: |a| over peak_factor x the background r.m.s.; transients: the 1 s '
@@ -126,7 +123,7 @@ def replay_offline(bag: str | Path, out: str | Path, *, imu_topic: str | None = 
     if chunk_size < 1:
         msg = f'chunk_size (--chunk-size) must be at least 1 sample, got {chunk_size}'
         raise ParameterError(msg)
-    settings = _with_overrides(settings or Settings.from_values(), params=params,
+    settings = with_overrides(settings or Settings.from_values(), params=params,
                                mounting=mounting, time_source=time_source)
     out = Path(out)
     with deferred_stop() as stop, BagReader(bag) as reader:
@@ -134,9 +131,9 @@ def replay_offline(bag: str | Path, out: str | Path, *, imu_topic: str | None = 
         measured = {name: stored for name, stored in reader.measured_imu_topics().items()
                     if stored != floor_topic}
         floor_info = reader.topic(floor_topic)
-        source, time_notes = _time_source(settings.stamp_source, floor_info.stamps,
+        source, time_notes = time_source_of(settings.stamp_source, floor_info.stamps,
                                           floor_topic, reader.path)
-        _check_rate(floor_info.stamps, source, floor_topic, reader.path, settings.params)
+        check_rate(floor_info.stamps, source, floor_topic, reader.path, settings.params)
         stop.check()                    # stopped while the bag was opened: nothing written
         check_output(out, overwrite=overwrite)
         session = _Session(reader=reader, out=out, settings=settings,
@@ -165,64 +162,6 @@ def replay_offline(bag: str | Path, out: str | Path, *, imu_topic: str | None = 
             if bar:
                 bar.close()
         return session.finish(plots=plots, damage=damage, failure=failure)
-
-
-def _with_overrides(settings: Settings, *, params: NptsParameters | None,
-                    mounting: Mounting | None, time_source: str | None) -> Settings:
-    """``settings`` with the explicit arguments of :func:`replay_offline` applied."""
-    overrides: dict[str, object] = {}
-    if params is not None:
-        overrides.update({f'model.{k}': v for k, v in params.as_dict().items()})
-    if isinstance(mounting, str):
-        if mounting != 'auto':
-            msg = f"mounting must be 'auto' or (roll, pitch, yaw) radians, got {mounting!r}"
-            raise ParameterError(msg)
-        overrides['mounting.mode'] = 'auto'
-    elif mounting is not None:
-        overrides.update({'mounting.mode': 'fixed', 'mounting.roll_rad': mounting[0],
-                          'mounting.pitch_rad': mounting[1], 'mounting.yaw_rad': mounting[2]})
-    if time_source is not None:
-        overrides['input.stamp_source'] = 'receive' if time_source == 'bag' else time_source
-    return settings.replace(overrides) if overrides else settings
-
-
-def _time_source(requested: str, stamps: TopicStamps | None, topic: str,
-                 bag: Path) -> tuple[str, list[str]]:
-    """
-    The sample times the estimator will use (its own rule, on the same first messages),
-    with the note the choice deserves.
-
-    :raises BagError: header stamps forced but all zero.
-    """
-    notes: list[str] = []
-    if stamps is None:
-        return ('header' if requested == 'auto' else requested), notes
-    if requested == 'header' and stamps.header_stamps_zero:
-        msg = (f'header stamps of {topic} in bag {bag} are all zero: use --time-source '
-               'receive (or auto)')
-        raise BagError(msg)
-    source = stamps.time_source if requested == 'auto' else requested
-    if source == 'receive' and requested == 'auto':
-        notes.append(f'{topic}: sample times: {stamps.time_source_reason}')
-    elif source == 'header' and math.isfinite(stamps.header_minus_bag_s) \
-            and abs(stamps.header_minus_bag_s) > 1.0:
-        notes.append(f'header stamps of {topic} run on another clock than the bag receive times '
-                     f'(median header - bag = {stamps.header_minus_bag_s:.3f} s, e.g. '
-                     'simulation time): sample times are the header stamps')
-    return source, notes
-
-
-def _check_rate(stamps: TopicStamps | None, source: str, topic: str, bag: Path,
-                params: NptsParameters) -> None:
-    """Refuse, in one line and before anything is written, a rate the model cannot use."""
-    if stamps is None or not math.isfinite(stamps.rate_hz):
-        return
-    problem = rate_problem(stamps.rate_hz, params)
-    if problem is not None:
-        times = ('header stamps' if source == 'header'
-                 else f'bag receive times; {stamps.time_source_reason}')
-        msg = f'cannot replay {topic} of bag {bag} ({times}): {problem}; nothing written'
-        raise BagError(msg)
 
 
 class _Session:
