@@ -29,7 +29,7 @@ from ruamel.yaml import YAML
 
 from npts_ros.bag.errors import BagFormatError, BagTopicError, one_line
 from npts_ros.bag.mcap_bulk import McapBulkWriter
-from npts_ros.bag.writer import RELIABLE_QOS, SENSOR_DATA_QOS
+from npts_ros.bag.writer import RELIABLE_QOS, SENSOR_DATA_QOS, new_topic_name
 from npts_ros.msgs.topics import IMU_TYPE, absolute_name
 
 __all__ = ['FORMAT_VERSION', 'BulkBagWriter']
@@ -112,13 +112,7 @@ class BulkBagWriter:
         :raises BagTopicError: the topic is already registered or the type is unknown.
         """
         mcap = self._open()
-        topic = absolute_name(topic)
-        if topic in self._topics:
-            msg = f'topic {topic!r} is already in bag {self.path}'
-            raise BagTopicError(msg)
-        if msgtype not in self.typestore.fielddefs:
-            msg = f'unknown message type {msgtype!r} for topic {topic!r}'
-            raise BagTopicError(msg)
+        topic = new_topic_name(topic, msgtype, self._topics, self.typestore, self.path)
         offered = list(SENSOR_DATA_QOS if msgtype == IMU_TYPE else RELIABLE_QOS) \
             if qos is None else list(qos)
         if msgtype not in self._schemas:

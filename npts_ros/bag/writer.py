@@ -238,13 +238,7 @@ class BagWriter:
         :raises BagTopicError: the topic is already registered or the type is unknown.
         """
         writer = self._open_writer()
-        topic = absolute_name(topic)
-        if topic in self._topics:
-            msg = f'topic {topic!r} is already in bag {self.path}'
-            raise BagTopicError(msg)
-        if msgtype not in self.typestore.fielddefs:
-            msg = f'unknown message type {msgtype!r} for topic {topic!r}'
-            raise BagTopicError(msg)
+        topic = new_topic_name(topic, msgtype, self._topics, self.typestore, self.path)
         if qos is None:
             qos = SENSOR_DATA_QOS if msgtype == IMU_TYPE else RELIABLE_QOS
         self._topics[topic] = writer.add_connection(
@@ -336,3 +330,20 @@ class BagWriter:
             for topic, count in copied.items():
                 self._counts[topic] += count
         return copied
+
+
+def new_topic_name(topic: str, msgtype: str, registered: Mapping[str, object],
+                   typestore: Typestore, path: Path) -> str:
+    """
+    The absolute name of a topic to register in a bag being written.
+
+    :raises BagTopicError: the topic is already registered or the type is unknown.
+    """
+    name = absolute_name(topic)
+    if name in registered:
+        msg = f'topic {name!r} is already in bag {path}'
+        raise BagTopicError(msg)
+    if msgtype not in typestore.fielddefs:
+        msg = f'unknown message type {msgtype!r} for topic {name!r}'
+        raise BagTopicError(msg)
+    return name
