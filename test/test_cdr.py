@@ -163,3 +163,19 @@ def test_imu_arrays_encode_and_decode_back_unchanged():
     assert again.frame_ids == imu.frame_ids and (again.topic, again.first_index) == ('/x', 4)
     assert imu_arrays_cdr(ImuArrays.empty()) == []
 
+
+
+def test_accel_stamped_one_is_the_block_serialiser():
+    # struct (one message) against numpy (a block): the same bytes, awkward values included
+    from npts_ros.msgs.cdr import accel_stamped_one
+
+    rng = np.random.default_rng(9)
+    stamps = [0, 1, 999_999_999, 1_000_000_000, 1_700_000_000_123_456_789, -1]
+    linear = rng.normal(size=(len(stamps), 3))
+    angular = rng.normal(size=(len(stamps), 3))
+    linear[0], angular[1, 2], linear[2, 1] = -0.0, np.inf, 1e-310
+    for frame_id in ('', 'a', 'base_link', 'x' * 7, 'x' * 8, 'ünï'):
+        block = accel_stamped_cdr(stamps, linear, angular, frame_id=frame_id)
+        one = [accel_stamped_one(t, lin.tolist(), ang.tolist(), frame_id=frame_id)
+               for t, lin, ang in zip(stamps, linear, angular, strict=True)]
+        assert one == block

@@ -103,6 +103,20 @@ def test_accel_stamped_messages_carry_the_predictions():
         assert (msg_b.accel.linear.x, msg_b.accel.angular.y) == (0, 0)
 
 
+def test_accel_stamped_messages_of_few_and_many_predictions_are_the_same_bytes():
+    # a few predictions are serialised with struct, more with numpy
+    rng = np.random.default_rng(3)
+    stamps = 1_700_000_000 * NS + np.arange(12, dtype=np.int64) * 999_983
+    predictions = Predictions(stamp_ns=stamps, floor=np.zeros((12, 3)),
+                              outputs=rng.standard_normal((12, 3)))
+    many = messages.accel_stamped_raw(predictions, frame_id='base_link')
+    for start in range(0, 12, 3):
+        part = Predictions(stamp_ns=stamps[start:start + 3], floor=np.zeros((3, 3)),
+                           outputs=predictions.outputs[start:start + 3])
+        few = messages.accel_stamped_raw(part, frame_id='base_link')
+        assert few == (many[0][start:start + 3], many[1][start:start + 3])
+
+
 # --- PSD ----------------------------------------------------------------------------------
 
 def _run_estimator(n=6000, fs=500.0):

@@ -20,6 +20,7 @@ Imports numpy only: the node uses it without rosbags or mcap.
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Sequence
 
 import numpy as np
@@ -30,6 +31,7 @@ from npts_ros.imu.samples import NS_PER_S, ImuArrays
 
 __all__ = [
     'accel_stamped_cdr',
+    'accel_stamped_one',
     'accel_stamped_records',
     'clock_cdr',
     'decode_imu_cdr',
@@ -386,6 +388,20 @@ def accel_stamped_cdr(header_stamp_ns: npt.ArrayLike, linear: npt.ArrayLike,
     """:func:`accel_stamped_records` as one ``bytes`` per message (same arguments)."""
     return split_records(accel_stamped_records(header_stamp_ns, linear, angular,
                                                frame_id=frame_id))
+
+
+def accel_stamped_one(stamp_ns: int, linear: Sequence[float], angular: Sequence[float], *,
+                      frame_id: str = '') -> bytes:
+    """One message as :func:`accel_stamped_cdr` serialises it, with ``struct`` (no numpy).
+
+    For the live node's blocks of one or two predictions, where numpy's per-call cost is most
+    of the work.
+    """
+    sec, nanosec = divmod(int(stamp_ns), NS_PER_S)
+    name = frame_id.encode()
+    floats_at = 4 + (12 + len(name) + 1 + 7) // 8 * 8
+    head = b'\x00\x01\x00\x00' + struct.pack('<iII', sec, nanosec, len(name) + 1) + name
+    return head.ljust(floats_at, b'\x00') + struct.pack('<6d', *linear, *angular)
 
 
 def clock_cdr(time_ns: npt.ArrayLike) -> list[bytes]:

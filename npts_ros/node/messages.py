@@ -48,8 +48,12 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from npts_ros.errors import InputError
 from npts_ros.estimator import (PSD_CHANNELS, PSD_UNITS, Estimator, output_index, Predictions)
 from npts_ros.imu.samples import NS_PER_S, ImuArrays, imu_arrays_from_msgs
-from npts_ros.msgs.cdr import accel_stamped_cdr, decode_imu_cdr, receive_times
+from npts_ros.msgs.cdr import (accel_stamped_cdr, accel_stamped_one, decode_imu_cdr,
+                               receive_times)
 
+
+#: Blocks of at most this many predictions are serialised with struct, not numpy.
+_FEW = 4
 
 #: Rows of the PSD message and their units.
 PSD_ROWS: tuple[str, ...] = ('frequency_hz',) + PSD_CHANNELS
@@ -108,6 +112,14 @@ def accel_stamped_raw(predictions: Predictions, *,
     """
     count = len(predictions)
     outputs = predictions.outputs
+    if count <= _FEW:
+        npts_z, pitch, neonate_z = (output_index(name) for name in
+                                    ('npts_z_acc', 'npts_pitch_acc', 'neonate_z_acc'))
+        rows = list(zip(predictions.stamp_ns.tolist(), outputs.tolist(), strict=True))
+        return ([accel_stamped_one(t, (0.0, 0.0, o[npts_z]), (0.0, o[pitch], 0.0),
+                                   frame_id=frame_id) for t, o in rows],
+                [accel_stamped_one(t, (0.0, 0.0, o[neonate_z]), (0.0, 0.0, 0.0),
+                                   frame_id=frame_id) for t, o in rows])
     npts_linear = np.zeros((count, 3))
     npts_angular = np.zeros((count, 3))
     neonate_linear = np.zeros((count, 3))
