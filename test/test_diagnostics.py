@@ -13,7 +13,6 @@ import pytest
 pytest.importorskip('rclpy')
 
 from rclpy.serialization import serialize_message  # noqa: E402
-from sensor_msgs.msg import Imu  # noqa: E402
 
 from npts_ros.config import DiagnosticThresholds  # noqa: E402
 from npts_ros.errors import ParameterError  # noqa: E402
@@ -21,6 +20,7 @@ from npts_ros.estimator import Health  # noqa: E402
 from npts_ros.imu.stamps import StampSummary  # noqa: E402
 from npts_ros.node import diagnostics, messages  # noqa: E402
 from npts_ros.vibration import WbvMetrics, health_guidance  # noqa: E402
+from test_messages import _imu  # noqa: E402  (the Imu message builder of the conversions)
 
 NS = 1_000_000_000
 
@@ -161,16 +161,6 @@ def test_thresholds_are_validated():
         DiagnosticThresholds(stale_timeout_s=-1.0)
     with pytest.raises(ParameterError, match='drop_warn_fraction'):
         DiagnosticThresholds(drop_warn_fraction=math.nan)
-
-
-def _imu(stamp_ns, accel, gyro, frame_id='imu_link', orientation_covariance0=0.0):
-    msg = Imu()
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, NS)
-    msg.header.frame_id = frame_id
-    msg.linear_acceleration.x, msg.linear_acceleration.y, msg.linear_acceleration.z = accel
-    msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z = gyro
-    msg.orientation_covariance[0] = orientation_covariance0
-    return msg
 
 
 def test_intake_counters_count_frames_orientation_and_blocks():

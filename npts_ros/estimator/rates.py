@@ -9,10 +9,9 @@ import functools
 import numpy as np
 from numpy.typing import NDArray
 
-from npts_ros.errors import ParameterError
 from npts_ros.physics.model import modal_analysis
 from npts_ros.physics.params import NptsParameters
-from npts_ros.vibration.weighting import weighting_filter
+from npts_ros.vibration.weighting import weighting_problem
 
 
 def rate_problem(fs_hz: float, params: NptsParameters) -> str | None:
@@ -30,10 +29,9 @@ def rate_problem(fs_hz: float, params: NptsParameters) -> str | None:
             f'its Nyquist frequency {fs_hz / 2.0:.2f} Hz lies below the model\'s natural '
             f'frequencies ({np.min(modes):.2f}-{np.max(modes):.2f} Hz), so it cannot contain '
             'the band where the stretcher and the neonate respond')
-    try:
-        weighting_filter(fs_hz, weighting='k')
-    except ParameterError as err:
-        problems.append(f'ISO 2631-1 Wk cannot be realised ({err})')
+    weighting = weighting_problem(fs_hz, weighting='k')
+    if weighting is not None:
+        problems.append(f'ISO 2631-1 Wk cannot be realised ({weighting})')
     if not problems:
         return None
     return f'sample rate {fs_hz:.2f} Hz is too low: ' + '; '.join(problems)

@@ -170,6 +170,26 @@ class WeightingFilter:
         return h.reshape(np.shape(np.asarray(f_hz, dtype=float)))
 
 
+def weighting_problem(fs: float, *, weighting: str = 'k',
+                      f2_limit: float = 0.9) -> str | None:
+    """
+    Why ``fs`` cannot realise the weighting (:func:`weighting_filter` refuses it), or None.
+
+    The corners other than the band limit f2 must lie at or below ``f2_limit`` times
+    Nyquist; no filter is designed.
+    """
+    fs = check_fs(fs)
+    key = weighting_key(weighting)
+    if not 0.0 < f2_limit < 1.0:
+        raise ParameterError(f'f2_limit must be in (0, 1), got {f2_limit!r}')
+    limit_hz = f2_limit * fs / 2.0
+    too_high = [n for n, f in _corners_hz(key).items() if n != 'f2' and f > limit_hz]
+    if not too_high:
+        return None
+    return (f'fs={fs} Hz cannot realise W{key} corner(s) {too_high}: need them below '
+            f'{f2_limit} * Nyquist = {limit_hz:.3g} Hz')
+
+
 def weighting_filter(
     fs: float, *, weighting: str = 'k', f2_limit: float = 0.9,
 ) -> WeightingFilter:
@@ -189,16 +209,11 @@ def weighting_filter(
     """
     fs = check_fs(fs)
     key = weighting_key(weighting)
-    if not 0.0 < f2_limit < 1.0:
-        raise ParameterError(f'f2_limit must be in (0, 1), got {f2_limit!r}')
-    limit_hz = f2_limit * fs / 2.0
+    problem = weighting_problem(fs, weighting=weighting, f2_limit=f2_limit)
+    if problem is not None:
+        raise ParameterError(problem)
     corners = _corners_hz(key)
-    with_f2 = corners['f2'] <= limit_hz
-    too_high = [n for n, f in corners.items() if n != 'f2' and f > limit_hz]
-    if too_high:
-        raise ParameterError(
-            f'fs={fs} Hz cannot realise W{key} corner(s) {too_high}: need them below '
-            f'{f2_limit} * Nyquist = {limit_hz:.3g} Hz')
+    with_f2 = corners['f2'] <= f2_limit * fs / 2.0
     warped = {n: 2.0 * fs * math.tan(math.pi * f / fs) for n, f in corners.items()
               if n != 'f2' or with_f2}
     zeros, poles, gain = _analog_zpk(key, warped, with_f2=with_f2)
