@@ -37,11 +37,12 @@ from npts_ros.bag.errors import (
     BagTopicError,
     describe,
 )
+from npts_ros.bag.mcap_blocks import Block, mcap_blocks
 from npts_ros.bag.sources import BagSource, jazzy_typestore, open_source
 from npts_ros.bag.summary import BagSummary, TopicStamps, TopicSummary, summarise
 from npts_ros.errors import InputError
 from npts_ros.imu.samples import ImuArrays, imu_arrays_from_msgs
-from npts_ros.msgs.cdr import decode_imu_cdr, receive_times
+from npts_ros.msgs.cdr import decode_imu_cdr, decode_imu_rows, receive_times
 from npts_ros.msgs.topics import FLOOR_IMU_TOPIC, IMU_TYPE, MEASURED_IMU_TOPICS
 
 __all__ = [
@@ -366,6 +367,11 @@ class BagReader:
             msg = f'chunk_size must be at least 1, got {chunk_size}'
             raise InputError(msg)
         names = [self.resolve_imu_topic(t) for t in topics] if topics else [self.find_imu_topic()]
+        blocks = (mcap_blocks(self._source, self._connections(names))
+                  if decoder == 'auto' and self._fast_ok else None)
+        if blocks is not None:
+            yield from self._iter_imu_blocks(names, blocks, chunk_size)
+            return
         buffers: dict[str, tuple[list[bytes], list[int]]] = {n: ([], []) for n in names}
         done = dict.fromkeys(names, 0)
         damage: BagDamagedError | None = None
@@ -400,6 +406,64 @@ class BagReader:
                     yield arrays
         if damage is not None:
             raise damage.with_progress(done)
+
+    def _iter_imu_blocks(self, names: Sequence[str], blocks: Iterator[list[Block]],
+                         chunk_size: int) -> Iterator[ImuArrays]:
+        """:meth:`iter_imu` over an indexed MCAP's chunks (:mod:`npts_ros.bag.mcap_blocks`).
+
+        The same chunks, in the same order, as the per-message path: each topic's messages are
+        cut every ``chunk_size``, and the cuts are yielded in the order of the message that
+        completes them.
+        """
+        pending = {n: _Pending() for n in names}
+        done = dict.fromkeys(names, 0)
+        damage: BagDamagedError | None = None
+        bad_topic = None
+        while damage is None:
+            try:
+                chunk = next(blocks)
+            except StopIteration:
+                break
+            except Exception as exc:  # noqa: BLE001 - damaged storage raises many types
+                damage = BagDamagedError(self.path, describe(exc))
+                break
+            cuts = []
+            for block in chunk:
+                waiting = pending[block.topic]
+                ends = range(chunk_size - waiting.count - 1, len(block), chunk_size)
+                cuts.extend((int(block.positions[i]), block.topic) for i in ends)
+                waiting.add(block)
+            for _, topic in sorted(cuts):
+                times, payloads = pending[topic].take(chunk_size)
+                arrays, damage = self._decode_payloads(topic, payloads, times, done[topic])
+                done[topic] += len(arrays)
+                if len(arrays):
+                    yield arrays
+                if damage is not None:
+                    bad_topic = topic
+                    break
+        for name in names:
+            if name != bad_topic and pending[name].count:
+                times, payloads = pending[name].take(pending[name].count)
+                arrays, bad = self._decode_payloads(name, payloads, times, done[name])
+                done[name] += len(arrays)
+                damage = damage or bad
+                if len(arrays):
+                    yield arrays
+        if damage is not None:
+            raise damage.with_progress(done)
+
+    def _decode_payloads(
+        self, topic: str, payloads: npt.NDArray[np.uint8] | list[bytes],
+        times: npt.NDArray[np.int64], first: int,
+    ) -> tuple[ImuArrays, BagDamagedError | None]:
+        """:meth:`_decode` of payload rows (one size) or a list of payloads."""
+        if isinstance(payloads, np.ndarray):
+            try:
+                return decode_imu_rows(payloads, times, topic=topic, first_index=first), None
+            except InputError:
+                payloads = [row.tobytes() for row in payloads]
+        return self._decode(topic, payloads, times.tolist(), first, 'auto')
 
     def read_imu_topics(
         self, topics: Sequence[str], *, chunk_size: int = 10_000, decoder: Decoder = 'auto',
@@ -443,6 +507,36 @@ class BagReader:
         if self._source.is2:
             return store.deserialize_cdr(message.data, message.msgtype)
         return store.deserialize_ros1(message.data, message.msgtype)
+
+
+class _Pending:
+    """One topic's messages read but not yet yielded: (times, payloads) parts, in order."""
+
+    def __init__(self) -> None:
+        self.parts: list[tuple[npt.NDArray[np.int64], npt.NDArray[np.uint8] | list[bytes]]] = []
+        self.count = 0
+
+    def add(self, block: Block) -> None:
+        self.parts.append((block.time_ns, block.payloads))
+        self.count += len(block)
+
+    def take(self, count: int) -> tuple[npt.NDArray[np.int64],
+                                        npt.NDArray[np.uint8] | list[bytes]]:
+        """The first ``count`` messages; the rest stays."""
+        times = np.concatenate([t for t, _ in self.parts])
+        loads = [p for _, p in self.parts]
+        payloads: npt.NDArray[np.uint8] | list[bytes]
+        if all(isinstance(p, np.ndarray) for p in loads) and len(
+                {p.shape[1] for p in loads}) == 1:
+            payloads = np.concatenate(loads) if len(loads) > 1 else loads[0]
+            rest: npt.NDArray[np.uint8] | list[bytes] = payloads[count:]
+        else:
+            payloads = [bytes(row) if isinstance(row, np.ndarray) else row
+                        for p in loads for row in p]
+            rest = payloads[count:]
+        self.parts = [(times[count:], rest)] if len(times) > count else []
+        self.count = len(times) - min(count, len(times))
+        return times[:count], payloads[:count]
 
 
 def open_bag(

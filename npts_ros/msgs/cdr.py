@@ -35,6 +35,7 @@ __all__ = [
     'accel_stamped_records',
     'clock_cdr',
     'decode_imu_cdr',
+    'decode_imu_rows',
     'imu_arrays_cdr',
     'imu_arrays_records',
     'imu_cdr',
@@ -101,7 +102,7 @@ def receive_times(receive_time_ns: npt.ArrayLike, count: int) -> Int64Array:
 
 
 def _decode_rows(
-    buffer: bytes, count: int, size: int,
+    buffer: bytes | npt.NDArray[np.uint8], count: int, size: int,
 ) -> tuple[Int64Array, FloatArray, list[bytes] | bytes]:
     """Decode ``count`` plain-CDR Imu messages of ``size`` bytes each, joined in ``buffer``.
 
@@ -187,16 +188,56 @@ def decode_imu_cdr(
             groups.append((where, [raws[i] for i in where.tolist()], size))
     for where, group, size in groups:
         stamp_ns[where], values[where], names = _decode_rows(b''.join(group), len(group), size)
-        if isinstance(names, bytes):
-            frame_index[where] = frame_ids.setdefault(names, len(frame_ids))
-        else:
-            frame_index[where] = [frame_ids.setdefault(n, len(frame_ids)) for n in names]
+        _index_frames(frame_index, where, names, frame_ids)
+    return _imu_arrays(topic, stamp_ns, times, values, _frame_names(frame_ids), frame_index,
+                       first_index)
+
+
+def decode_imu_rows(
+    rows: npt.NDArray[np.uint8],
+    receive_time_ns: npt.ArrayLike,
+    *,
+    topic: str = '',
+    first_index: int = 0,
+) -> ImuArrays:
+    """:func:`decode_imu_cdr` of messages of one size given as the rows of a (n, size) array.
+
+    The bulk MCAP reader's form (:mod:`npts_ros.bag.mcap_blocks`): no bytes object per message.
+
+    :raises InputError: as :func:`decode_imu_cdr`.
+    """
+    count = len(rows)
+    times = receive_times(receive_time_ns, count)
+    if not count:
+        return ImuArrays.empty(topic, first_index=first_index)
+    block = np.ascontiguousarray(rows, dtype=np.uint8)
+    stamp_ns, values, names = _decode_rows(block, count, block.shape[1])
+    frame_index = np.empty(count, np.intp)
+    frame_ids: dict[bytes, int] = {}
+    _index_frames(frame_index, slice(None), names, frame_ids)
+    return _imu_arrays(topic, stamp_ns, times, values, _frame_names(frame_ids), frame_index,
+                       first_index)
+
+
+def _index_frames(frame_index: IndexArray, where: slice | IndexArray,
+                  names: list[bytes] | bytes, frame_ids: dict[bytes, int]) -> None:
+    """Number the frame ids of the rows ``where`` (one bytes: all the same) in ``frame_ids``."""
+    if isinstance(names, bytes):
+        frame_index[where] = frame_ids.setdefault(names, len(frame_ids))
+    else:
+        frame_index[where] = [frame_ids.setdefault(n, len(frame_ids)) for n in names]
+
+
+def _frame_names(frame_ids: dict[bytes, int]) -> list[str]:
+    """The frame ids in their numbering order, as text.
+
+    :raises InputError: a frame id is not UTF-8.
+    """
     try:
-        decoded = [name.decode() for name in frame_ids]
+        return [name.decode() for name in frame_ids]
     except UnicodeDecodeError as exc:
         msg = f'frame_id is not UTF-8: {exc}'
         raise InputError(msg) from exc
-    return _imu_arrays(topic, stamp_ns, times, values, decoded, frame_index, first_index)
 
 
 # --- encoding --------------------------------------------------------------------------------
