@@ -136,7 +136,10 @@ def _index_times(bio: BinaryIO, offset: int) -> npt.NDArray[np.uint64]:
 def _record_starts(raw: bytes) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
     """Start offsets and content lengths of the Message records in an uncompressed chunk.
 
-    :raises ValueError: a record runs past the chunk's end.
+    Damage is met as rosbags' chunk reader meets it: a Message record running past the chunk
+    end is an error (with its words), any other record running past it ends the chunk.
+
+    :raises ValueError: a Message record runs past the chunk's end.
     """
     size = len(raw)
     if size >= _HEAD and raw[0] == _MESSAGE_OPCODE:
@@ -153,14 +156,19 @@ def _record_starts(raw: bytes) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.in
     position = 0
     unpack = _LENGTH.unpack_from
     while position < size:
+        if position + _HEAD > size:
+            msg = (f'Truncated record at offset {position + 1}: expected 8 bytes, got '
+                   f'{size - position - 1}.')
+            raise ValueError(msg)
         (length,) = unpack(raw, position + 1)
         if raw[position] == _MESSAGE_OPCODE:
+            if position + _HEAD + length > size:
+                msg = (f'Truncated record at offset {position + _HEAD}: expected {length} '
+                       f'bytes, got {size - position - _HEAD}.')
+                raise ValueError(msg)
             starts.append(position)
             lengths.append(length)
-        position += _HEAD + length
-    if position != size:
-        msg = f'chunk record at byte {starts[-1] if starts else 0} runs past the chunk end'
-        raise ValueError(msg)
+        position += _HEAD + length     # another record past the end ends the chunk, as there
     return np.array(starts, np.int64), np.array(lengths, np.int64)
 
 

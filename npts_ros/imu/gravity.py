@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.ndimage
 import scipy.signal
 from numpy.typing import ArrayLike, NDArray
 

@@ -59,7 +59,8 @@ def plot_psd(path: str | os.PathLike[str], curves: Sequence[PsdCurve], *, title:
         ax.legend(fontsize='small')
     if note:
         fig.text(0.01, 0.01, note, fontsize=6.5, color='0.3')
-    fig.tight_layout(rect=(0.0, 0.04 if note else 0.0, 1.0, 1.0))
+    # fixed margins: tight_layout measured every text to place them, half the figure's time
+    fig.subplots_adjust(left=0.13, right=0.97, top=0.92, bottom=0.17 if note else 0.12)
     path = Path(path)
     fig.savefig(path)
     return path

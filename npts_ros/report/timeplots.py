@@ -5,34 +5,46 @@ Times in s from the first prediction; accelerations in m/s^2 (vertical, gravity 
 the running r.m.s. is ISO 2631-1 6.3.1's (Wk weighted, linear, tau = 1 s) with the Annex B
 caution zone for the stated exposure drawn as bands (below / caution / above). The PNGs
 carry no metadata (no software name or address), so a report embedding them stays free of
-any link.
+any link. matplotlib is imported by the first figure drawn (its import takes ~0.5 s), so
+importing this module costs nothing.
 """
 
 from __future__ import annotations
 
 import io
 from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
-import matplotlib
+import numpy as np
+import scipy.signal
+from numpy.typing import ArrayLike, NDArray
 
-matplotlib.use('Agg')
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import scipy.signal  # noqa: E402
-from numpy.typing import ArrayLike, NDArray  # noqa: E402
+from npts_ros.vibration import running_rms, weighted
 
-from npts_ros.vibration import running_rms, weighted  # noqa: E402
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 #: Zone band colours: below, in and above the caution zone.
 ZONE_COLOURS = ('#d8f0d8', '#fbe8b8', '#f6cccc')
 _MAX_POINTS = 20_000
 
 
-def _png(fig: plt.Figure) -> bytes:
-    """The figure as PNG bytes, without metadata; the figure is closed."""
+def _figure(**kwargs: Any) -> Figure:
+    """A matplotlib Figure on the Agg canvas (no pyplot: nothing global to close)."""
+    import matplotlib
+    matplotlib.use('Agg')
+    from matplotlib.figure import Figure
+    return Figure(**kwargs)
+
+
+def _png(fig: Figure) -> bytes:
+    """The figure as PNG bytes, without metadata.
+
+    The figures' margins are fixed (``subplots_adjust``): ``tight_layout`` measures every
+    text to place them, about half of a figure's time.
+    """
     buffer = io.BytesIO()
     fig.savefig(buffer, format='png', dpi=100, metadata={'Software': None})
-    plt.close(fig)
     return buffer.getvalue()
 
 
@@ -54,15 +66,15 @@ def _thin(t: NDArray[np.float64], y: NDArray[np.float64],
 def time_history_png(t: ArrayLike, channels: Mapping[str, ArrayLike]) -> bytes:
     """One panel per channel (name -> vertical acceleration, m/s^2) against time, s."""
     t = np.asarray(t, dtype=float)
-    fig, axes = plt.subplots(len(channels), 1, figsize=(10, 2.0 * len(channels)),
-                             sharex=True, squeeze=False)
+    fig = _figure(figsize=(10, 2.0 * len(channels)))
+    axes = fig.subplots(len(channels), 1, sharex=True, squeeze=False)
     for ax, (name, y) in zip(axes[:, 0], channels.items()):
         ax.plot(*_thin(t, np.asarray(y, dtype=float)), linewidth=0.5, color='C0')
         ax.set_ylabel(f'{name}\n(m/s$^2$)')
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel('time from start (s)')
     fig.suptitle('Vertical acceleration (gravity removed)')
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.09, right=0.98, top=0.93, bottom=0.22 / len(channels))
     return _png(fig)
 
 
@@ -75,7 +87,8 @@ def running_rms_png(t: ArrayLike, channels: Mapping[str, ArrayLike], fs: float, 
     :param zone_bounds: the caution zone (lower, upper), m/s^2, for ``exposure_h`` hours.
     """
     t = np.asarray(t, dtype=float)
-    fig, ax = plt.subplots(figsize=(10, 3.2))
+    fig = _figure(figsize=(10, 3.2))
+    ax = fig.subplots()
     top = 0.0
     m = max(1, int(round(tau_s * fs)))
     for i, (name, y) in enumerate(channels.items()):
@@ -97,7 +110,7 @@ def running_rms_png(t: ArrayLike, channels: Mapping[str, ArrayLike], fs: float, 
     ax.set_title(f'ISO 2631-1 running r.m.s. (Wk, {tau_s:g} s); MTVV is its maximum')
     ax.legend(fontsize=7, loc='upper left', ncol=2)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.07, right=0.98, top=0.88, bottom=0.16)
     return _png(fig)
 
 
@@ -109,12 +122,13 @@ def spectrogram_png(y: ArrayLike, fs: float, *, f_max_hz: float = 50.0,
     f, t, sxx = scipy.signal.spectrogram(y, fs=fs, window='hann', nperseg=nperseg,
                                          noverlap=nperseg // 2, detrend='constant')
     band = f <= min(f_max_hz, fs / 2.0)
-    fig, ax = plt.subplots(figsize=(10, 3.2))
+    fig = _figure(figsize=(10, 3.2))
+    ax = fig.subplots()
     mesh = ax.pcolormesh(t, f[band], 10.0 * np.log10(np.maximum(sxx[band], 1e-12)),
                          shading='auto', cmap='viridis')
     fig.colorbar(mesh, ax=ax, label='dB re 1 (m/s$^2$)$^2$/Hz')
     ax.set_xlabel('time from start (s)')
     ax.set_ylabel('frequency (Hz)')
     ax.set_title(f'{title}: spectrogram (Hann, {nperseg / fs:g} s segments, 50 % overlap)')
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.07, right=1.0, top=0.88, bottom=0.16)
     return _png(fig)
