@@ -1,7 +1,9 @@
 """Tests of npts_ros.msgs.cdr against rosbags' serialiser and deserialiser.
 
 Truth: messages built and serialised by rosbags' typestore (:mod:`imu_truth`), and rosbags'
-message-by-message decoder (:func:`npts_ros.bag.reader.decode_imu_messages`).
+message-by-message decoder (:func:`npts_ros.bag.reader.decode_imu_messages`). Batch sizes on
+both sides of :data:`~npts_ros.msgs.cdr.SMALL_BATCH` exercise both decoders (struct for a
+few messages, numpy for blocks).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from npts_ros.imu.samples import ImuArrays
 from npts_ros.msgs.cdr import (
     accel_stamped_cdr,
     clock_cdr,
+    SMALL_BATCH,
     decode_imu_cdr,
     imu_arrays_cdr,
     imu_cdr,
@@ -36,10 +39,11 @@ from npts_ros.msgs.topics import ACCEL_STAMPED_TYPE, CLOCK_TYPE, IMU_TYPE
 # --- decoding: the fast Imu decoder against rosbags' deserialiser ----------------------------
 
 
+@pytest.mark.parametrize('count', [1, SMALL_BATCH, SMALL_BATCH + 4])
 @pytest.mark.parametrize('little_endian', [True, False])
 @pytest.mark.parametrize('frame_len', [0, 1, 2, 3, 4, 5, 7, 8])
-def test_fast_decoder_equals_typestore_for_every_padding(frame_len, little_endian):
-    truth = make_truth(20, seed=frame_len)
+def test_fast_decoder_equals_typestore_for_every_padding(frame_len, little_endian, count):
+    truth = make_truth(count, seed=frame_len)
     frame_id = 'abcdefgh'[:frame_len]
     raws = serialized(truth, frame_id, little_endian=little_endian)
     assert raws[0][1] == int(little_endian)  # the encapsulation says which byte order
@@ -49,21 +53,38 @@ def test_fast_decoder_equals_typestore_for_every_padding(frame_len, little_endia
     assert_matches_truth(fast, truth, frame_id=frame_id)
 
 
-def test_fast_decoder_mixed_frame_id_lengths_in_one_chunk():
-    truth = make_truth(40, seed=3)
+@pytest.mark.parametrize('count', [10, 40])
+def test_fast_decoder_mixed_frame_id_lengths_in_one_chunk(count):
+    truth = make_truth(count, seed=3)
     names = ['', 'a', 'abcdefg', 'abcdefgh', 'base_link/imu']
-    frames = [names[i % 5] for i in range(40)]
+    frames = [names[i % 5] for i in range(count)]
     raws = [bytes(TS2.serialize_cdr(imu_message(TS2, truth, i, frames[i]), IMU_TYPE))
-            for i in range(40)]
+            for i in range(count)]
     fast = decode_imu_cdr(raws, bag_times(truth))
     assert_same_arrays(fast, decode_imu_messages(raws, bag_times(truth)))
     assert fast.frame_ids == tuple(names)
-    assert [fast.frame_id(i) for i in range(40)] == frames
+    assert [fast.frame_id(i) for i in range(count)] == frames
 
 
+@pytest.mark.parametrize('count', [6, SMALL_BATCH + 6])
+def test_byte_orders_mixed_across_message_sizes_decode_as_in_a_block(count):
+    """Each size's messages in one byte order is readable; one size in two orders is not."""
+    truth = make_truth(count, seed=5)
+    little = serialized(truth, 'ab')
+    big = serialized(truth, 'abcdefghij', little_endian=False)   # another size
+    raws = [little[i] if i % 2 else big[i] for i in range(count)]
+    fast = decode_imu_cdr(raws, bag_times(truth))
+    assert_same_arrays(fast, decode_imu_messages(raws, bag_times(truth)))
+    same_size = [little[i] if i % 2 else serialized(truth, 'ab', little_endian=False)[i]
+                 for i in range(count)]
+    with pytest.raises(InputError, match='one byte order'):
+        decode_imu_cdr(same_size, bag_times(truth))
+
+
+@pytest.mark.parametrize('count', [5, SMALL_BATCH + 5])
 @pytest.mark.parametrize('damage', ['xcdr2', 'short', 'bad_length', 'no_terminator'])
-def test_fast_decoder_refuses_what_it_cannot_read_and_typestore_names_the_message(damage):
-    truth = make_truth(5)
+def test_fast_decoder_refuses_what_it_cannot_read_and_typestore_names_the_message(damage, count):
+    truth = make_truth(count)
     raws = serialized(truth, 'imu')
     bad = bytearray(raws[3])
     if damage == 'xcdr2':

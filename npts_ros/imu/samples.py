@@ -116,7 +116,10 @@ class ImuArrays:
     first_index: int = 0
 
     def __post_init__(self) -> None:
-        """Check dtypes and shapes once."""
+        """Check dtypes and shapes once (arrays of the exact form pass in a few checks)."""
+        if self._well_formed():
+            object.__setattr__(self, 'frame_ids', tuple(self.frame_ids))
+            return
         count = None
         for name in ('header_stamp_ns', 'receive_time_ns'):
             stamps = np.asarray(getattr(self, name))
@@ -151,6 +154,29 @@ class ImuArrays:
             raise InputError(msg)
         object.__setattr__(self, 'frame_index', _rows_of('frame_index', index, count))
         object.__setattr__(self, 'frame_ids', tuple(self.frame_ids))
+
+    def _well_formed(self) -> bool:
+        """Every array already int64/float64 of its shape, one row per stamp (decoders' case).
+
+        Anything else goes through the full conversion and its error messages.
+        """
+        stamps = self.header_stamp_ns
+        if type(stamps) is not np.ndarray or stamps.dtype != np.int64 or stamps.ndim != 1:
+            return False
+        count = len(stamps)
+        index = self.frame_index
+        shapes = ((self.receive_time_ns, np.int64, (count,)),
+                  (self.linear_acceleration, np.float64, (count, 3)),
+                  (self.angular_velocity, np.float64, (count, 3)),
+                  (self.orientation, np.float64, (count, 4)),
+                  (self.orientation_covariance0, np.float64, (count,)),
+                  (self.angular_velocity_covariance0, np.float64, (count,)),
+                  (self.linear_acceleration_covariance0, np.float64, (count,)),
+                  (index, np.intp, (count,)))
+        for array, dtype, shape in shapes:
+            if type(array) is not np.ndarray or array.dtype != dtype or array.shape != shape:
+                return False
+        return not count or 0 <= int(index.min()) <= int(index.max()) < len(self.frame_ids)
 
     def __len__(self) -> int:
         """Return the number of messages."""

@@ -174,6 +174,8 @@ def decode_imu_cdr(
     times = receive_times(receive_time_ns, count)
     if not count:
         return ImuArrays.empty(topic, first_index=first_index)
+    if count <= SMALL_BATCH:
+        return _decode_few(raws, times, topic, first_index)
     sizes = np.fromiter(map(len, raws), dtype=np.int64, count=count)
     stamp_ns = np.empty(count, np.int64)
     values = np.empty((count, 13))
@@ -191,6 +193,48 @@ def decode_imu_cdr(
         _index_frames(frame_index, where, names, frame_ids)
     return _imu_arrays(topic, stamp_ns, times, values, _frame_names(frame_ids), frame_index,
                        first_index)
+
+
+#: Batches up to this many messages are decoded with :mod:`struct` (numpy's fixed cost per
+#: call is larger than struct's per message below it): the live node's case.
+SMALL_BATCH = 16
+_IMU_HEAD = {b'\x01': struct.Struct('<iII'), b'\x00': struct.Struct('>iII')}
+_IMU_USED = {b'\x01': struct.Struct(f'<{_IMU_USED_FLOATS}d'),
+             b'\x00': struct.Struct(f'>{_IMU_USED_FLOATS}d')}
+
+
+def _decode_few(
+    raws: Sequence[bytes | memoryview], times: Int64Array, topic: str, first_index: int,
+) -> ImuArrays:
+    """:func:`decode_imu_cdr` of a few messages, one :mod:`struct` call each; same checks.
+
+    :raises InputError: what :func:`_decode_rows` refuses (the caller falls back the same way).
+    """
+    stamps, rows, frame_index = [], [], []
+    frame_ids: dict[bytes, int] = {}
+    orders: dict[int, bytes] = {}
+    for raw in raws:
+        raw = bytes(raw)
+        size = len(raw)
+        order = raw[1:2]
+        if size < _IMU_MIN_BYTES or raw[0] or order not in _IMU_HEAD:
+            msg = 'not a plain-CDR Imu message'
+            raise InputError(msg)
+        if orders.setdefault(size, order) != order:     # as one size group would refuse
+            msg = 'CDR encapsulation is not plain CDR of one byte order'
+            raise InputError(msg)
+        sec, nanosec, length = _IMU_HEAD[order].unpack_from(raw, 4)
+        floats_at = 4 + (size - 4 - _IMU_FLOAT_BYTES) // 8 * 8
+        if (size - floats_at - _IMU_FLOAT_BYTES > 3 or length < 1
+                or 4 + (12 + length + 7) // 8 * 8 != floats_at or raw[min(15 + length, size - 1)]):
+            msg = 'frame_id length or terminator does not fit the Imu layout'
+            raise InputError(msg)
+        stamps.append(sec * NS_PER_S + nanosec)
+        rows.append(_IMU_USED[order].unpack_from(raw, floats_at))
+        frame_index.append(frame_ids.setdefault(raw[16:15 + length], len(frame_ids)))
+    values = np.array(rows)[:, _USED_COLUMNS]
+    return _imu_arrays(topic, np.array(stamps, np.int64), times, values,
+                       _frame_names(frame_ids), np.array(frame_index, np.intp), first_index)
 
 
 def decode_imu_rows(
