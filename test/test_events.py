@@ -144,3 +144,53 @@ def test_replay_lists_the_events_of_its_own_predictions(tmp_path) -> None:
         assert row['time_s'] == pytest.approx(event.time_s, abs=1e-6)
         assert row['duration_s'] == pytest.approx(event.duration_s, abs=1e-6)
         assert row['peak'] == pytest.approx(event.peak, rel=1e-6)
+
+
+def _rows(p, a: int, b: int):
+    from npts_ros.estimator import Predictions
+    return Predictions(stamp_ns=p.stamp_ns[a:b], floor=p.floor[a:b], outputs=p.outputs[a:b])
+
+
+def _predictions(t: np.ndarray, a: np.ndarray, t0_ns: int = 1_700_000_000 * 10 ** 9):
+    from npts_ros.estimator import Predictions
+    stamps = t0_ns + np.round(t * 1e9).astype(np.int64)
+    floor = np.column_stack([a, np.zeros_like(a), np.zeros_like(a)])
+    outputs = np.column_stack([0.5 * a, np.zeros_like(a), 2.0 * a])
+    return Predictions(stamp_ns=stamps, floor=floor, outputs=outputs)
+
+
+def test_prediction_events_batched_as_the_node_does_give_the_events_of_one_push() -> None:
+    """batch_s: 1-row pushes wait and are detected together; the events are those of one push
+    of the whole record, including across a rate change (the detectors restart there)."""
+    from npts_ros.estimator.events import PredictionEvents
+    t, a = _record(burst=True)
+    record = _predictions(t, a)
+    half = len(t) // 2
+    first, second = _rows(record, 0, half), _rows(record, half, len(t))
+    whole = PredictionEvents()
+    whole.push(first, 1.0 / FS)
+    whole.push(second, 1.0 / (FS * 1.05))       # > 1 % rate change: detectors restart
+    whole.close()
+    batched = PredictionEvents(batch_s=0.25)
+    for part, fs in ((first, FS), (second, FS * 1.05)):
+        for i in range(len(part)):
+            batched.push(_rows(part, i, i + 1), 1.0 / fs)
+    assert batched.origin_ns == whole.origin_ns
+    batched.close()
+    assert whole.total >= 8 and batched.total == whole.total
+    assert [(e.channel, e.kind, e.time_s, e.duration_s) for e in batched.events] == [
+        (e.channel, e.kind, e.time_s, e.duration_s) for e in whole.events]
+    for got, want in zip(batched.events, whole.events, strict=True):
+        assert got.peak == pytest.approx(want.peak, rel=1e-9)
+
+
+def test_prediction_events_pending_rows_are_detected_before_reading() -> None:
+    from npts_ros.estimator.events import PredictionEvents
+    t, a = _record()
+    record = _predictions(t, a)
+    events = PredictionEvents(batch_s=1e9)            # nothing would be detected by size
+    for i in range(0, len(t), 50):
+        events.push(_rows(record, i, i + 50), 1.0 / FS)
+    direct = PredictionEvents()
+    direct.push(record, 1.0 / FS)
+    assert events.total == direct.total >= 3            # reading total detects the pending

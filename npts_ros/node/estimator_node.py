@@ -117,7 +117,9 @@ class EstimatorNode(Node):
         self._last_psd_stamp: int | None = None
         self._last_event_log = -math.inf
         self._unlogged_events = 0
-        self._discrete = PredictionEvents()
+        # events on /diagnostics lag by at most 0.25 s; detecting per block was 45 % of the
+        # intake thread's time at 1 kHz
+        self._discrete = PredictionEvents(batch_s=_EVENTS_BATCH_S)
         self._lock = threading.Lock()           # intake thread vs executor (timers, params)
 
         overrides = QoSOverridingOptions(_QOS_OVERRIDES)
@@ -393,6 +395,8 @@ class EstimatorNode(Node):
 
 # Seconds between checks of the ROS graph (input topic hints, node-name clashes).
 _GRAPH_CHECK_S = 5.0
+#: Record time of predictions the event detectors take at once, s.
+_EVENTS_BATCH_S = 0.25
 def _never_called(raw: bytes) -> None:
     """The subscription's callback: never run (PolledGroup), the intake takes its messages."""
 
