@@ -35,6 +35,8 @@ from npts_ros.vibration.psd import RollingWelch
 from npts_ros.vibration.wbv import WbvMeter, WbvMetrics, combine_metrics
 
 _REBUILD_TOLERANCE = 0.01   # relative rate change that restarts PSD and ISO meters
+#: Predictions that wait for the PSD and the ISO meters (see Estimator._queue_meters).
+_METER_BATCH = 64
 
 
 class ProcessingError(NptsError, RuntimeError):
@@ -70,6 +72,10 @@ class Estimator:
         self._psd: RollingWelch | None = None
         self._meters: dict[str, WbvMeter] = {}
         self._finished_metrics: dict[str, list[WbvMetrics]] = {c: [] for c in METRIC_CHANNELS}
+        # predictions not yet in the PSD and the meters: (k, 4) [floor z, npts z, neonate z,
+        # npts pitch] blocks; fed once _METER_BATCH rows wait, and before any read or change
+        self._meter_rows: list[NDArray[np.float64]] = []
+        self._meter_count = 0
         self._period_in_use = math.nan
         self._fs_applied = math.nan      # rate the gravity tracker, PSD and meters are set to
         self._structures_fs = math.nan   # rate the PSD and meters were built for
@@ -170,6 +176,7 @@ class Estimator:
 
     def psd(self) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
         """Rolling PSD ``(f_hz, psd (4, nfreq))`` of :data:`PSD_CHANNELS`, or None yet."""
+        self._feed_meters()
         if self._psd is None or self._psd.segments_ready == 0:
             return None
         return self._psd.psd()
@@ -177,10 +184,12 @@ class Estimator:
     @property
     def psd_estimator(self) -> RollingWelch | None:
         """The rolling PSD (for its settings and data window), None before data."""
+        self._feed_meters()
         return self._psd
 
     def metrics(self) -> dict[str, WbvMetrics]:
         """ISO 2631-1 Wk figures of :data:`METRIC_CHANNELS` over all accepted samples."""
+        self._feed_meters()
         out = {}
         for channel in METRIC_CHANNELS:
             parts = list(self._finished_metrics[channel])
@@ -191,6 +200,7 @@ class Estimator:
 
     def running_rms(self) -> dict[str, float]:
         """Latest 1 s running r.m.s. (m/s^2) per metric channel; NaN until known."""
+        self._feed_meters()
         return {c: (self._meters[c].running_rms if c in self._meters else math.nan)
                 for c in METRIC_CHANNELS}
 
@@ -297,6 +307,7 @@ class Estimator:
             return
         self._release_or_drop(batch)
         self._stepper.reset()
+        self._feed_meters()
         if self._psd is not None:
             self._psd.reset()
         if self._floor_stream is not None:
@@ -383,6 +394,7 @@ class Estimator:
     def _adopt_period(self, period_s: float) -> str | None:
         """Use a new period; say so when it is a rate change (beyond 1 %), not a refinement."""
         previous_fs = self._fs_applied
+        self._feed_meters()
         self._period_in_use = float(period_s)
         fs = 1.0 / self._period_in_use
         problem = rate_problem(fs, self._params)
@@ -435,29 +447,48 @@ class Estimator:
             self._counts['state_restarts'] += 1
             floor, outputs, stamps = floor[:good], outputs[:good], stamps[:good]
             self._stepper.reset()
+            self._feed_meters()                 # the rows before this block, then restart
             self._psd.reset()
             self._floor_stream.new_run()
         if not len(stamps):
             return empty_predictions()
-        meters = self._meters
-        if len(stamps) == 1:                    # the live path: no block machinery
-            floor_z, npts_z, npts_pitch, neonate_z = (floor[0, 0], *outputs[0].tolist())
-            self._psd.push(np.array([floor_z, npts_z, neonate_z, npts_pitch]))
-            meters['floor'].push(float(floor_z))
-            meters['npts'].push(npts_z)
-            meters['neonate'].push(neonate_z)
-        else:
-            self._psd.push(np.column_stack([floor[:, 0], outputs[:, 0], outputs[:, 2],
-                                            outputs[:, 1]]))
-            WbvMeter.push_many([meters['floor'], meters['npts'], meters['neonate']],
-                        np.column_stack([floor[:, 0], outputs[:, 0], outputs[:, 2]]))
+        self._queue_meters(floor, outputs)
         self._counts['used'] += len(stamps)
         return Predictions(stamp_ns=np.asarray(stamps, dtype=np.int64), floor=floor,
                            outputs=outputs)
 
+    def _queue_meters(self, floor: NDArray[np.float64], outputs: NDArray[np.float64]) -> None:
+        """Predictions for the PSD and the ISO meters, fed once :data:`_METER_BATCH` wait.
+
+        Their per-call cost is many times their per-row cost, and they give the same figures
+        for any split of the rows, so the live path's blocks of a few rows wait; every read
+        and every change of them (:meth:`_feed_meters`) feeds what waits first.
+        """
+        self._meter_rows.append(np.column_stack([floor[:, 0], outputs[:, 0], outputs[:, 2],
+                                                 outputs[:, 1]]))
+        self._meter_count += len(floor)
+        if self._meter_count >= _METER_BATCH:
+            self._feed_meters()
+
+    def _feed_meters(self) -> None:
+        """Feed the waiting predictions to the rolling PSD and the meters (in order)."""
+        if not self._meter_rows:
+            return
+        rows = self._meter_rows[0] if len(self._meter_rows) == 1 else np.concatenate(
+            self._meter_rows)
+        self._meter_rows, self._meter_count = [], 0
+        assert self._psd is not None
+        self._psd.push(rows)
+        meters = self._meters
+        WbvMeter.push_many([meters['floor'], meters['npts'], meters['neonate']], rows[:, :3])
+
     def _recover(self) -> None:
         """After a failed block: forget the run (held samples, model, PSD), keep the counts."""
         self._counts['processing_errors'] += 1
+        try:
+            self._feed_meters()          # the predictions already given out stay in the figures
+        except Exception:  # noqa: BLE001 - the failure may lie there: those rows are lost
+            self._meter_rows, self._meter_count = [], 0
         held = sum(len(p) for p in self._pending)
         if held:
             self._lost['run too short for a period'] += held
