@@ -78,15 +78,16 @@ class IntakeCounters:
         """
         if not self._sequence_usable or not numbers:
             return
-        seq = np.asarray(numbers, dtype=np.int64)
+        # plain Python: a block is a few numbers, and numpy's cost per call is the larger
+        seq = [int(n) for n in numbers]
         if self._last_sequence is not None:
-            seq = np.concatenate([[self._last_sequence], seq])
-        steps = np.diff(seq)
-        if np.any(steps <= 0) or not np.any(seq):
+            seq.insert(0, self._last_sequence)
+        steps = [b - a for a, b in zip(seq, seq[1:])]
+        if any(step <= 0 for step in steps) or not any(seq):
             self._sequence_usable = False       # several publishers, or no numbers at all
             return
-        self.lost_before_intake += int(np.sum(steps - 1))
-        self._last_sequence = int(seq[-1])
+        self.lost_before_intake += sum(steps) - len(steps)
+        self._last_sequence = seq[-1]
 
     def add_events(self, events: Sequence[str], *, keep: int = 5) -> None:
         """Remember the latest estimator events (resets, rate changes)."""

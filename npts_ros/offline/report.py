@@ -1,11 +1,11 @@
 """
 The replay's ``report.html``: the time figures of its predictions, its PSD plots, metrics.
 
-:func:`write_replay_report` draws the acceleration histories, the 1 s running r.m.s. with
+:func:`replay_time_figures` draws the acceleration histories, the 1 s running r.m.s. with
 the caution zone bands of the neonate's exposure (m/s^2) and the neonate's spectrogram
-(:mod:`npts_ros.report.timeplots`), embeds them and the PSD plots already written
-(:mod:`npts_ros.offline.figures`) in :func:`npts_ros.report.html.render_report`, with the
-metrics document the replay wrote. Times count from the first prediction, s.
+(:mod:`npts_ros.report.timeplots`); :func:`write_replay_report` embeds them and the PSD plots
+already written (:mod:`npts_ros.offline.figures`) in :func:`npts_ros.report.html.render_report`,
+with the metrics document the replay wrote. Times count from the first prediction, s.
 """
 
 from __future__ import annotations
@@ -28,10 +28,19 @@ _PSD_TITLES = {
 }
 
 
-def write_replay_report(out: Path, metrics: ReplayMetrics, predictions: Predictions,
+def write_replay_report(out: Path, metrics: ReplayMetrics, time_figures: Sequence[Figure],
                         psd_plots: Sequence[Path]) -> Path:
-    """Write ``out/report.html``; returns its path."""
-    document = metrics.to_json()
+    """Write ``out/report.html`` with :func:`replay_time_figures` and the PSD plots."""
+    figures = list(time_figures)
+    for path in psd_plots:
+        title = _PSD_TITLES.get(path.name, path.stem)
+        figures.append(Figure(path.stem, title, f'{title}: Welch PSD ({path.name}).',
+                              path.read_bytes()))
+    return write_report(out / REPORT_HTML, metrics.to_json(), figures)
+
+
+def replay_time_figures(metrics: ReplayMetrics, predictions: Predictions) -> list[Figure]:
+    """The report's time figures of ``predictions`` (none for fewer than two)."""
     figures: list[Figure] = []
     fs = metrics.sample_rate_hz
     if len(predictions) > 1 and np.isfinite(fs):
@@ -56,8 +65,4 @@ def write_replay_report(out: Path, metrics: ReplayMetrics, predictions: Predicti
             figures.append(Figure('spectrogram', 'Spectrogram of the neonate acceleration',
                                   'Power spectral density over time, dB re 1 (m/s^2)^2/Hz.',
                                   spectrogram_png(predictions.outputs[:, 2], fs)))
-    for path in psd_plots:
-        title = _PSD_TITLES.get(path.name, path.stem)
-        figures.append(Figure(path.stem, title, f'{title}: Welch PSD ({path.name}).',
-                              path.read_bytes()))
-    return write_report(out / REPORT_HTML, document, figures)
+    return figures

@@ -37,6 +37,7 @@ from npts_ros.estimator.events import EVENT_CHANNELS, PredictionEvents
 from npts_ros.imu.guards import sample_problems
 from npts_ros.imu.samples import NS_PER_S, ImuArrays
 from npts_ros.imu.stamps import analyse_stamps
+from npts_ros.offline.csv_process import CsvWriterProcess, fork_available
 from npts_ros.offline.figures import PLOTS, plot_replay_psds
 from npts_ros.offline.inputs import Mounting, check_rate, time_source_of, with_overrides
 from npts_ros.offline.measured import MEASURED_KEYS, MeasuredTopic, analyse_measured
@@ -44,11 +45,13 @@ from npts_ros.offline.outbag import OutputBag, measured_out_topic
 from npts_ros.offline.outputs import BAG, METRICS_JSON, PREDICTED_CSV, check_output
 from npts_ros.offline.predicted import predicted_spectra
 from npts_ros.offline.progress import PROGRESS_MIN_MESSAGES, Progress
-from npts_ros.offline.report import write_replay_report
+from npts_ros.offline.forked import ForkedCall
+from npts_ros.offline.report import replay_time_figures, write_replay_report
 from npts_ros.offline.stop import deferred_stop
 from npts_ros.physics.model import modal_analysis
 from npts_ros.physics.params import NptsParameters
 from npts_ros.report.csv import CSV_COLUMNS, PredictedCsvWriter
+from npts_ros.report.html import Figure
 from npts_ros.report.metrics import (
     ChannelMetrics,
     DiscreteEvents,
@@ -95,6 +98,12 @@ class ReplayResult:
     def interrupted(self) -> bool:
         """A stop signal ended the run before the end of the bag."""
         return self.stop_signal is not None
+
+
+#: Replays of at least this many floor IMU messages use the second core: predicted.csv is
+#: written by a child process (:mod:`npts_ros.offline.csv_process`) and the report's time
+#: figures drawn by another (:mod:`npts_ros.offline.forked`); below it, forks are not worth it.
+PARALLEL_MIN_ROWS = 50_000
 
 
 def replay_offline(bag: str | Path, out: str | Path, *, imu_topic: str | None = None,
@@ -178,7 +187,8 @@ class _Session:
         self.time_info: TimeSourceInfo | None = None
         self.stop_signal: signal.Signals | None = None
         self.estimator: Estimator | None = None
-        self.csv: PredictedCsvWriter | None = None
+        self.csv: PredictedCsvWriter | CsvWriterProcess | None = None
+        self.floor_messages = reader.topic(floor_topic).message_count
         self.bag: OutputBag | None = None
         self.parts: list[Predictions] = []
         self.events: list[str] = []
@@ -242,7 +252,13 @@ class _Session:
         """First floor chunk: estimator, output files."""
         self.estimator = Estimator(self.params, self.settings.estimator)
         self.out.mkdir(parents=True, exist_ok=True)
-        self.csv = None if self.kalman else PredictedCsvWriter(self.out / PREDICTED_CSV)
+        if self.kalman:
+            self.csv = None
+        elif self.floor_messages >= PARALLEL_MIN_ROWS and fork_available():
+            # before the output bag's writer thread starts: the child is forked thread-free
+            self.csv = CsvWriterProcess(self.out / PREDICTED_CSV)
+        else:
+            self.csv = PredictedCsvWriter(self.out / PREDICTED_CSV)
         self.bag = OutputBag(self.out / BAG, [m.key for m in self.measured.values()],
                              time_source=self.time_source)
         for pending in self.pending_measured:
@@ -341,16 +357,30 @@ class _Session:
         metrics = self._metrics(damage, complete=incomplete is None)
         write_json(self.out / METRICS_JSON, metrics)
         paths = [self.out / PREDICTED_CSV, self.out / METRICS_JSON, self.out / BAG]
-        if plots and self._spectra is not None:
-            paths.extend(plot_replay_psds(
-                self.out, self._spectra, self._measured_psd, floor_topic=self.floor_topic,
-                measured_topics={m.key: m.topic for m in self.measured.values()}))
         if plots:
-            paths.append(write_replay_report(self.out, metrics,
-                                             Predictions.concatenate(self.parts), paths[3:]))
+            paths.extend(self._figures(metrics))
         return ReplayResult(out=self.out, metrics=metrics, paths=tuple(paths),
                             error=self._error(metrics, damage, failure, missing),
                             stop_signal=self.stop_signal)
+
+    def _figures(self, metrics: ReplayMetrics) -> list[Path]:
+        """The PSD plots and report.html; a long record's time figures drawn in a child."""
+        predictions = Predictions.concatenate(self.parts)
+        if len(predictions) >= PARALLEL_MIN_ROWS:
+            time_figures: ForkedCall[list[Figure]] | None = ForkedCall(
+                replay_time_figures, metrics, predictions)
+        else:
+            time_figures = None
+        try:
+            psd_plots = [] if self._spectra is None else plot_replay_psds(
+                self.out, self._spectra, self._measured_psd, floor_topic=self.floor_topic,
+                measured_topics={m.key: m.topic for m in self.measured.values()})
+            figures = (time_figures.result() if time_figures is not None
+                       else replay_time_figures(metrics, predictions))
+        finally:
+            if time_figures is not None:
+                time_figures.cancel()
+        return [*psd_plots, write_replay_report(self.out, metrics, figures, psd_plots)]
 
     def _incomplete(self, damage: BagDamagedError | None, failure: NptsError | None,
                     missing: str | None) -> str | None:
