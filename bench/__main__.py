@@ -35,6 +35,14 @@ TARGETS = (
     ('live.on_arrival', 'added_latency_p99_ms', '<=', 1.0,
      'on arrival: p99 <= relay + 1 ms'),
     ('memory', 'growth_mb', '<=', 5.0, 'node RSS flat (end - start <= 5 MB)'),
+    # issue 16
+    ('offline', 'end_to_end_over_read_deserialize', '>=', 1.0,
+     'replay end to end >= 1.0x rosbags read+deserialise'),
+    ('offline', 'first_message_s', '<=', 1.0, 'first message <= 1 s after process start'),
+    ('live', 'default_added_latency_p99_ms', '<=', 2.0,
+     'defaults, 1 kHz: p99 <= relay + 2 ms'),
+    ('live', 'default_cpu_percent', '<=', 25.0, 'defaults, 1 kHz: node CPU <= 25 %'),
+    ('live', 'max_zero_loss_rate_hz', '>=', 4000.0, 'defaults: zero loss at >= 4 kHz'),
 )
 
 
@@ -87,6 +95,12 @@ def _table(results: dict[str, Any]) -> str:
         f'{get("offline", "replay_msgs_per_s", 1e-3):>12s} '
         f'{get("offline", "read_deserialize_msgs_per_s", 1e-3):>12s} '
         f'{get("offline", "replay_over_read_deserialize"):>8s}',
+        f'{"replay end to end (k msgs/s) vs read+deser.":46s} '
+        f'{get("offline", "end_to_end_msgs_per_s", 1e-3):>12s} '
+        f'{get("offline", "read_deserialize_msgs_per_s", 1e-3):>12s} '
+        f'{get("offline", "end_to_end_over_read_deserialize"):>8s}',
+        f'{"replay first message (s after process start)":46s} '
+        f'{get("offline", "first_message_s"):>12s} {"":>12s} {"":>8s}',
         f'{"replay peak RSS (MB) vs read+deserialise":46s} {get("offline", "peak_rss_mb"):>12s} '
         f'{get("offline", "read_deserialize_peak_rss_mb"):>12s} {"":>8s}',
         f'{"node zero-loss rate (Hz) vs relay":46s} {get("live", "max_zero_loss_rate_hz"):>12s} '
