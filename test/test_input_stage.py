@@ -225,9 +225,11 @@ def test_rates_the_model_cannot_use_are_refused_once_by_name():
     assert sum('too low' in e for e in result.events) == 1
 
 
+@pytest.mark.parametrize('block', [1, 3, 8])
 @pytest.mark.parametrize('full_scale', [None, 50.0])
-def test_one_row_gate_decides_as_the_block_gate(full_scale):
-    # SampleGate's one-row path (Python scalars) against its block path (numpy), every reason
+def test_few_row_gate_decides_as_the_block_gate(full_scale, block):
+    # SampleGate's path for a few rows (Python scalars) against its block path (numpy), every
+    # reason, repeats inside a block and across two
     from npts_ros.imu.stage import SampleGate
 
     n = 40
@@ -240,12 +242,14 @@ def test_one_row_gate_decides_as_the_block_gate(full_scale):
     force[19, 0] = -0.0
     stamps[21], force[21], gyro[21] = stamps[20], force[20], gyro[20]      # a repeat
     stamps[23] = stamps[22]                                                 # a burst
-    block, rows = SampleGate(time_source='header', full_scale_m_s2=full_scale), \
+    block_gate, rows = SampleGate(time_source='header', full_scale_m_s2=full_scale), \
         SampleGate(time_source='header', full_scale_m_s2=full_scale)
-    whole = block.push(stamps, force, gyro)
-    one = [rows.push(stamps[i:i + 1], force[i:i + 1], gyro[i:i + 1]) for i in range(n)]
+    stamps[30], force[30], gyro[30] = stamps[29], force[29], gyro[29]      # across blocks of 3
+    whole = block_gate.push(stamps, force, gyro)
+    one = [rows.push(stamps[i:i + block], force[i:i + block], gyro[i:i + block])
+           for i in range(0, n, block)]
     np.testing.assert_array_equal(np.concatenate([g.stamp_ns for g in one]), whole.stamp_ns)
     np.testing.assert_array_equal(np.concatenate([g.specific_force for g in one]),
                                   whole.specific_force)
-    assert rows.bad == block.bad and rows.duplicate == block.duplicate == 1
+    assert rows.bad == block_gate.bad and rows.duplicate == block_gate.duplicate == 2
     assert sum(rows.bad.values()) == (8 if full_scale else 7)

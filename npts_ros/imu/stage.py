@@ -39,6 +39,11 @@ from npts_ros.imu.stamps import choose_time_source
 DECIDE_SAMPLES = 64
 
 
+#: Blocks up to this many rows are gated in Python scalars (numpy's cost per call is
+#: larger below it).
+_FEW_ROWS = 8
+
+
 @dataclasses.dataclass(frozen=True)
 class GatedSamples:
     """
@@ -185,8 +190,8 @@ class SampleGate:
                 raise InputError('input.stamp_source is receive but no reception times '
                                  'were given')
             stamps = receive
-        if len(stamps) == 1:
-            return self._gate_one(stamps, forces, rates)
+        if len(stamps) <= _FEW_ROWS:
+            return self._gate_few(stamps, forces, rates)
         problems = sample_problems(stamps, forces, rates, **self._limits)
         keep = np.ones(len(stamps), dtype=bool)
         for row, reason in problems.items():
@@ -197,34 +202,40 @@ class SampleGate:
             rows = self._drop_duplicates(rows, stamps, forces, rates)
         return GatedSamples(stamps[rows], forces[rows], rates[rows])
 
-    def _gate_one(self, stamps: NDArray[np.int64], forces: NDArray[np.float64],
+    def _gate_few(self, stamps: NDArray[np.int64], forces: NDArray[np.float64],
                   rates: NDArray[np.float64]) -> GatedSamples:
-        """The one-row :meth:`_gate` (the live node's usual block) in Python scalars.
+        """:meth:`_gate` of a few rows (the live node's blocks) in Python scalars.
 
-        The same decisions: a row :func:`sample_problems` could refuse (not finite, beyond a
-        limit, stamp <= 0, all-zero force) goes through it; the repeat test compares the row
-        with the previous accepted one as :meth:`_drop_duplicates` does.
+        The same decisions, row after row: a row :func:`sample_problems` could refuse (not
+        finite, beyond a limit, stamp <= 0, all-zero force) goes through it; the repeat test
+        compares the row with the previous accepted one, as :meth:`_drop_duplicates` does.
         """
-        stamp = int(stamps[0])
-        force, rate = forces[0].tolist(), rates[0].tolist()
         limit, rate_limit = self._force_limit, self._limits['max_angular_velocity_rad_s']
-        if not (stamp > 0 and (force[0] or force[1] or force[2])
-                and abs(force[0]) < limit and abs(force[1]) < limit and abs(force[2]) < limit
-                and abs(rate[0]) < rate_limit and abs(rate[1]) < rate_limit
-                and abs(rate[2]) < rate_limit):
-            problems = sample_problems(stamps, forces, rates, **self._limits)
-            if problems:
-                self.bad[problems[0]] += 1
-                return _empty()
-        values = force + rate
-        previous = self._previous_values
-        repeat = (stamp == self._previous_stamp and previous is not None
-                  and values == previous.tolist())
-        self._previous_stamp, self._previous_values = stamp, np.array(values)
-        if repeat:
-            self.duplicate += 1
-            return _empty()
-        return GatedSamples(stamps, forces, rates)
+        kept: list[int] = []
+        previous_stamp, previous = self._previous_stamp, (
+            None if self._previous_values is None else self._previous_values.tolist())
+        for row, (stamp, force, rate) in enumerate(zip(stamps.tolist(), forces.tolist(),
+                                                       rates.tolist())):
+            if not (stamp > 0 and (force[0] or force[1] or force[2])
+                    and abs(force[0]) < limit and abs(force[1]) < limit
+                    and abs(force[2]) < limit and abs(rate[0]) < rate_limit
+                    and abs(rate[1]) < rate_limit and abs(rate[2]) < rate_limit):
+                problems = sample_problems(stamps[row:row + 1], forces[row:row + 1],
+                                           rates[row:row + 1], **self._limits)
+                if problems:
+                    self.bad[problems[0]] += 1
+                    continue
+            values = force + rate
+            if stamp == previous_stamp and values == previous:
+                self.duplicate += 1
+            else:
+                kept.append(row)
+            previous_stamp, previous = stamp, values
+        if previous is not None:
+            self._previous_stamp, self._previous_values = previous_stamp, np.array(previous)
+        if len(kept) == len(stamps):
+            return GatedSamples(stamps, forces, rates)
+        return GatedSamples(stamps[kept], forces[kept], rates[kept])
 
     def _drop_duplicates(self, rows: NDArray[np.intp], stamps: NDArray[np.int64],
                          forces: NDArray[np.float64],
