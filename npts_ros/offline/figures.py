@@ -28,14 +28,14 @@ PLOTS = {
 #: Right end of the plots' frequency axis, Hz (or Nyquist, if lower).
 PLOT_MAX_HZ = 50.0
 
-_VERTICAL = 'PSD ((m/s$^2$)$^2$/Hz)'
+_VERTICAL = 'PSD ((m/s²)²/Hz)'
 # name, predicted row, measured key, measured row, measured from the gyro rate, title, ylabel,
 # with the floor input
 _FIGURES = (
     ('npts_vertical', 1, 'npts', 0, False, 'NPTS acceleration PSD in vertical direction',
      _VERTICAL, True),
     ('npts_pitch', 2, 'npts', 1, True, 'NPTS angular acceleration PSD in pitch direction',
-     'PSD ((rad/s$^2$)$^2$/Hz)', False),
+     'PSD ((rad/s²)²/Hz)', False),
     ('neonate_vertical', 3, 'neonate', 0, False,
      'Neonate acceleration PSD in vertical direction', _VERTICAL, True),
 )

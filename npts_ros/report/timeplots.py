@@ -70,7 +70,7 @@ def time_history_png(t: ArrayLike, channels: Mapping[str, ArrayLike]) -> bytes:
     axes = fig.subplots(len(channels), 1, sharex=True, squeeze=False)
     for ax, (name, y) in zip(axes[:, 0], channels.items()):
         ax.plot(*_thin(t, np.asarray(y, dtype=float)), linewidth=0.5, color='C0')
-        ax.set_ylabel(f'{name}\n(m/s$^2$)')
+        ax.set_ylabel(f'{name}\n(m/s²)')
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel('time from start (s)')
     fig.suptitle('Vertical acceleration (gravity removed)')
@@ -106,7 +106,7 @@ def running_rms_png(t: ArrayLike, channels: Mapping[str, ArrayLike], fs: float, 
                        label=f'{label} ({exposure_h:g} h exposure index)')
         ax.set_ylim(0.0, top)
     ax.set_xlabel('time from start (s)')
-    ax.set_ylabel('running r.m.s. (m/s$^2$)')
+    ax.set_ylabel('running r.m.s. (m/s²)')
     ax.set_title(f'ISO 2631-1 running r.m.s. (Wk, {tau_s:g} s); MTVV is its maximum')
     ax.legend(fontsize=7, loc='upper left', ncol=2)
     ax.grid(alpha=0.3)
@@ -126,7 +126,7 @@ def spectrogram_png(y: ArrayLike, fs: float, *, f_max_hz: float = 50.0,
     ax = fig.subplots()
     mesh = ax.pcolormesh(t, f[band], 10.0 * np.log10(np.maximum(sxx[band], 1e-12)),
                          shading='auto', cmap='viridis')
-    fig.colorbar(mesh, ax=ax, label='dB re 1 (m/s$^2$)$^2$/Hz')
+    fig.colorbar(mesh, ax=ax, label='dB re 1 (m/s²)²/Hz')
     ax.set_xlabel('time from start (s)')
     ax.set_ylabel('frequency (Hz)')
     ax.set_title(f'{title}: spectrogram (Hann, {nperseg / fs:g} s segments, 50 % overlap)')
