@@ -37,15 +37,14 @@ from npts_ros.estimator.events import EVENT_CHANNELS, PredictionEvents
 from npts_ros.imu.guards import sample_problems
 from npts_ros.imu.samples import NS_PER_S, ImuArrays
 from npts_ros.imu.stamps import analyse_stamps
-from npts_ros.offline.csv_process import CsvWriterProcess, fork_available
 from npts_ros.offline.figures import PLOTS, plot_replay_psds
 from npts_ros.offline.inputs import Mounting, check_rate, time_source_of, with_overrides
 from npts_ros.offline.measured import MEASURED_KEYS, MeasuredTopic, analyse_measured
 from npts_ros.offline.outbag import OutputBag, measured_out_topic
+from npts_ros.offline.output_worker import OutputWorker, fork_available
 from npts_ros.offline.outputs import BAG, METRICS_JSON, PREDICTED_CSV, check_output
 from npts_ros.offline.predicted import predicted_spectra
 from npts_ros.offline.progress import PROGRESS_MIN_MESSAGES, Progress
-from npts_ros.offline.forked import ForkedCall
 from npts_ros.offline.report import replay_time_figures, write_replay_report
 from npts_ros.offline.stop import deferred_stop
 from npts_ros.physics.model import modal_analysis
@@ -100,9 +99,9 @@ class ReplayResult:
         return self.stop_signal is not None
 
 
-#: Replays of at least this many floor IMU messages use the second core: predicted.csv is
-#: written by a child process (:mod:`npts_ros.offline.csv_process`) and the report's time
-#: figures drawn by another (:mod:`npts_ros.offline.forked`); below it, forks are not worth it.
+#: Replays of at least this many floor IMU messages use the second core: a child process
+#: writes predicted.csv and draws the report's time figures (:mod:`npts_ros.offline.
+#: output_worker`); below it, the fork is not worth it.
 PARALLEL_MIN_ROWS = 50_000
 
 
@@ -187,7 +186,7 @@ class _Session:
         self.time_info: TimeSourceInfo | None = None
         self.stop_signal: signal.Signals | None = None
         self.estimator: Estimator | None = None
-        self.csv: PredictedCsvWriter | CsvWriterProcess | None = None
+        self.csv: PredictedCsvWriter | OutputWorker | None = None
         self.floor_messages = reader.topic(floor_topic).message_count
         self.bag: OutputBag | None = None
         self.parts: list[Predictions] = []
@@ -256,7 +255,7 @@ class _Session:
             self.csv = None
         elif self.floor_messages >= PARALLEL_MIN_ROWS and fork_available():
             # before the output bag's writer thread starts: the child is forked thread-free
-            self.csv = CsvWriterProcess(self.out / PREDICTED_CSV)
+            self.csv = OutputWorker(self.out / PREDICTED_CSV)
         else:
             self.csv = PredictedCsvWriter(self.out / PREDICTED_CSV)
         self.bag = OutputBag(self.out / BAG, [m.key for m in self.measured.values()],
@@ -325,6 +324,14 @@ class _Session:
         they are closed; metrics.json is written before the plots, so a second stop signal
         during the plots still leaves it.
         """
+        try:
+            return self._finish_outputs(plots=plots, damage=damage, failure=failure)
+        finally:
+            if isinstance(self.csv, OutputWorker):
+                self.csv.stop()
+
+    def _finish_outputs(self, *, plots: bool, damage: BagDamagedError | None,
+                        failure: NptsError | None) -> ReplayResult:
         missing: str | None = None
         incomplete: str | None = None
         try:
@@ -364,22 +371,16 @@ class _Session:
                             stop_signal=self.stop_signal)
 
     def _figures(self, metrics: ReplayMetrics) -> list[Path]:
-        """The PSD plots and report.html; a long record's time figures drawn in a child."""
-        predictions = Predictions.concatenate(self.parts)
-        if len(predictions) >= PARALLEL_MIN_ROWS:
-            time_figures: ForkedCall[list[Figure]] | None = ForkedCall(
-                replay_time_figures, metrics, predictions)
-        else:
-            time_figures = None
-        try:
-            psd_plots = [] if self._spectra is None else plot_replay_psds(
-                self.out, self._spectra, self._measured_psd, floor_topic=self.floor_topic,
-                measured_topics={m.key: m.topic for m in self.measured.values()})
-            figures = (time_figures.result() if time_figures is not None
-                       else replay_time_figures(metrics, predictions))
-        finally:
-            if time_figures is not None:
-                time_figures.cancel()
+        """The PSD plots and report.html; the output worker draws the time figures meanwhile."""
+        worker = self.csv if isinstance(self.csv, OutputWorker) else None
+        if worker is not None:
+            worker.draw_time_figures(metrics)
+        psd_plots = [] if self._spectra is None else plot_replay_psds(
+            self.out, self._spectra, self._measured_psd, floor_topic=self.floor_topic,
+            measured_topics={m.key: m.topic for m in self.measured.values()})
+        figures: list[Figure] | None = worker.time_figures() if worker is not None else None
+        if figures is None:
+            figures = replay_time_figures(metrics, Predictions.concatenate(self.parts))
         return [*psd_plots, write_replay_report(self.out, metrics, figures, psd_plots)]
 
     def _incomplete(self, damage: BagDamagedError | None, failure: NptsError | None,

@@ -1,0 +1,218 @@
+"""
+A long replay's second process: it writes ``predicted.csv`` and draws the report's time figures.
+
+Formatting the rows (``%.10g``, :class:`~npts_ros.report.csv.PredictedCsvWriter`) costs about
+2 us a row and holds the GIL (0.6 s of a 278 s, 1 kHz replay), and the report's time figures
+another ~0.6 s after matplotlib's import (~0.4 s). :class:`OutputWorker` creates the file and
+its header here (a path that exists is refused at once, as before), then forks a child that
+owns the writer: the predictions go through a pipe (numpy arrays, pickled as buffers) and the
+same writer formats and flushes them on the other core, so the bytes are the writer's. The
+child imports matplotlib meanwhile, keeps the predictions, and at the end draws the time
+figures of :func:`~npts_ros.offline.report.replay_time_figures` from them while the replay
+draws its PSD plots.
+
+Stops: the child ignores SIGINT, SIGTERM and SIGHUP (the replay decides when to stop, and
+marks the file partial through :meth:`OutputWorker.mark_partial`). A parent that dies without
+closing (SIGKILL) closes the child's pipe: the child then closes the file with the rows it
+has, as the in-process writer would have left them.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import signal
+import threading
+from multiprocessing.connection import Connection
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from npts_ros.errors import InputError, OutputError
+from npts_ros.estimator import Predictions
+from npts_ros.offline.stop import STOP_SIGNALS
+from npts_ros.report.csv import PredictedCsvWriter
+from npts_ros.report.html import Figure
+from npts_ros.report.metrics import ReplayMetrics
+
+__all__ = ['OutputWorker', 'fork_available']
+
+#: Longest wait for the child to finish the file or the figures, s.
+_REPLY_TIMEOUT_S = 300.0
+
+
+def fork_available() -> bool:
+    """True where a child can be forked (POSIX)."""
+    return 'fork' in multiprocessing.get_all_start_methods()
+
+
+class OutputWorker:
+    """
+    :class:`~npts_ros.report.csv.PredictedCsvWriter`'s interface, the writing in a child,
+    and :meth:`time_figures` drawn there; :meth:`stop` ends the child.
+
+    :param path: file to create (refused if it exists, as the writer does).
+    :raises OutputError: the path exists.
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        writer = PredictedCsvWriter(path)              # header written and flushed
+        self.path = writer.path
+        self.rows = 0
+        self._csv_open = True
+        self._failure: str | None = None
+        context = multiprocessing.get_context('fork')
+        self._conn, child_conn = context.Pipe()
+        self._process: Any = context.Process(target=_serve, args=(child_conn, self._conn,
+                                                                   writer),
+                                             name='npts-output', daemon=True)
+        self._process.start()
+        child_conn.close()
+        writer.close()      # the parent's copy; the child's descriptor stays open
+
+    # --- the writer's interface --------------------------------------------------------
+
+    def write(self, stamp_ns: ArrayLike, floor: ArrayLike, outputs: ArrayLike) -> int:
+        """Hand rows to the child (see :meth:`PredictedCsvWriter.write`); returns how many."""
+        self._check_open()
+        count = len(stamp_ns)       # type: ignore[arg-type]
+        self._send(('rows', np.asarray(stamp_ns), np.asarray(floor), np.asarray(outputs)))
+        self.rows += count
+        return count
+
+    def mark_partial(self, reason: str) -> None:
+        """End the file with the partial marker (see :meth:`PredictedCsvWriter.mark_partial`)."""
+        self._check_open()
+        self._send(('partial', reason))
+
+    def close(self) -> None:
+        """Let the child finish the file and wait for that (idempotent); the child stays.
+
+        :raises OutputError: the child could not write the file (its reason).
+        """
+        if not self._csv_open:
+            return
+        self._csv_open = False
+        self._send(('close',))
+        self._reply('closed')
+        if self._failure is not None:
+            self.stop()
+            raise OutputError(f'{self.path}: {self._failure}')
+
+    # --- figures and the end -------------------------------------------------------------
+
+    def draw_time_figures(self, metrics: ReplayMetrics) -> None:
+        """Ask the child for the report's time figures of the rows written (it draws now)."""
+        if self._process is not None:
+            self._send(('figures', metrics))
+
+    def time_figures(self) -> list[Figure] | None:
+        """The figures :meth:`draw_time_figures` asked for (None: the child failed)."""
+        if self._failure is not None or self._process is None:
+            return None
+        return self._reply('figures')
+
+    def stop(self) -> None:
+        """End the child (idempotent); the file is closed first if it is not yet."""
+        if self._process is None:
+            return
+        if self._csv_open:
+            self._csv_open = False
+            self._send(('close',))
+            self._reply('closed')
+        self._send(('stop',))
+        process, self._process = self._process, None
+        self._conn.close()
+        process.join(5.0)
+        if process.is_alive():
+            process.kill()
+            process.join()
+
+    # --- internals -------------------------------------------------------------------------
+
+    def _check_open(self) -> None:
+        if not self._csv_open:
+            raise InputError(f'{self.path} is closed')
+
+    def _send(self, message: tuple[Any, ...]) -> None:
+        if self._failure is not None:
+            return
+        try:
+            self._conn.send(message)
+        except (BrokenPipeError, ConnectionResetError, OSError):
+            self._failure = 'the output process ended'
+            self._reply('error', timeout_s=1.0)
+
+    def _reply(self, expected: str, *, timeout_s: float = _REPLY_TIMEOUT_S) -> Any:
+        """The child's answer ``expected`` (None after noting its error as the failure)."""
+        try:
+            if not self._conn.poll(timeout_s):
+                self._failure = self._failure or f'no answer from the output process in ' \
+                    f'{timeout_s:g} s'
+                return None
+            kind, detail = self._conn.recv()
+        except (EOFError, OSError):
+            self._failure = self._failure or 'the output process ended unexpectedly'
+            return None
+        if kind == 'error':
+            self._failure = str(detail)
+            return None
+        return detail if kind == expected else None
+
+
+def _warm_up() -> None:
+    """Import matplotlib and draw once (fonts, Agg) while the rows come in."""
+    import io
+
+    import matplotlib
+    matplotlib.use('Agg')
+    from matplotlib.figure import Figure as MplFigure
+    fig = MplFigure(figsize=(2, 1))
+    fig.subplots().set_xlabel('time from start (s)')
+    fig.savefig(io.BytesIO(), format='png')
+
+
+def _serve(conn: Connection, parent_end: Connection, writer: PredictedCsvWriter) -> None:
+    """The child: write rows until ``close``, draw figures on request, end at ``stop``."""
+    for signum in STOP_SIGNALS:
+        signal.signal(signum, signal.SIG_IGN)
+    parent_end.close()
+    warm = threading.Thread(target=_warm_up, daemon=True)
+    warm.start()
+    parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    try:
+        while True:
+            try:
+                message = conn.recv()
+            except (EOFError, OSError):
+                break                       # the parent is gone: keep what was written
+            kind = message[0]
+            if kind == 'rows':
+                writer.write(*message[1:])
+                parts.append(message[1:])
+            elif kind == 'partial':
+                writer.mark_partial(message[1])
+            elif kind == 'close':
+                writer.close()
+                conn.send(('closed', writer.rows))
+            elif kind == 'figures':
+                warm.join()
+                conn.send(('figures', _figures(message[1], parts)))
+            else:
+                break
+    except Exception as exc:  # noqa: BLE001 - reported to the parent, which raises it
+        try:
+            conn.send(('error', f'{type(exc).__name__}: {exc}'))
+        except OSError:
+            pass
+    writer.close()
+
+
+def _figures(metrics: ReplayMetrics,
+             parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> list[Figure]:
+    from npts_ros.offline.report import replay_time_figures
+    predictions = Predictions.concatenate([
+        Predictions(stamp_ns=np.asarray(s, dtype=np.int64), floor=np.asarray(f, dtype=float),
+                    outputs=np.asarray(o, dtype=float)) for s, f, o in parts])
+    return replay_time_figures(metrics, predictions)
