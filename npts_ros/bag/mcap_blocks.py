@@ -32,7 +32,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Connection
 from rosbags.rosbag2.storage_mcap import ChunkInfo, McapReader, decompress, read_exact
 
-__all__ = ['Block', 'mcap_blocks']
+__all__ = ['Block', 'PendingBlocks', 'mcap_blocks']
 
 _MESSAGE_OPCODE = 0x05
 _INDEX_OPCODE = 0x07
@@ -69,6 +69,36 @@ class Block:
 
     def __len__(self) -> int:
         return len(self.time_ns)
+
+
+class PendingBlocks:
+    """One topic's messages read but not yet yielded: (times, payloads) parts, in order."""
+
+    def __init__(self) -> None:
+        self.parts: list[tuple[npt.NDArray[np.int64], npt.NDArray[np.uint8] | list[bytes]]] = []
+        self.count = 0
+
+    def add(self, block: Block) -> None:
+        self.parts.append((block.time_ns, block.payloads))
+        self.count += len(block)
+
+    def take(self, count: int) -> tuple[npt.NDArray[np.int64],
+                                        npt.NDArray[np.uint8] | list[bytes]]:
+        """The first ``count`` messages; the rest stays."""
+        times = np.concatenate([t for t, _ in self.parts])
+        loads = [p for _, p in self.parts]
+        payloads: npt.NDArray[np.uint8] | list[bytes]
+        if all(isinstance(p, np.ndarray) for p in loads) and len(
+                {p.shape[1] for p in loads}) == 1:
+            payloads = np.concatenate(loads) if len(loads) > 1 else loads[0]
+            rest: npt.NDArray[np.uint8] | list[bytes] = payloads[count:]
+        else:
+            payloads = [bytes(row) if isinstance(row, np.ndarray) else row
+                        for p in loads for row in p]
+            rest = payloads[count:]
+        self.parts = [(times[count:], rest)] if len(times) > count else []
+        self.count = len(times) - min(count, len(times))
+        return times[:count], payloads[:count]
 
 
 def _storages(source: object) -> list[McapReader] | None:

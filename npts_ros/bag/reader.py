@@ -37,7 +37,7 @@ from npts_ros.bag.errors import (
     BagTopicError,
     describe,
 )
-from npts_ros.bag.mcap_blocks import Block, mcap_blocks
+from npts_ros.bag.mcap_blocks import Block, PendingBlocks, mcap_blocks
 from npts_ros.bag.sources import BagSource, jazzy_typestore, open_source
 from npts_ros.bag.summary import BagSummary, TopicStamps, TopicSummary, summarise
 from npts_ros.errors import InputError
@@ -415,7 +415,7 @@ class BagReader:
         cut every ``chunk_size``, and the cuts are yielded in the order of the message that
         completes them.
         """
-        pending = {n: _Pending() for n in names}
+        pending = {n: PendingBlocks() for n in names}
         done = dict.fromkeys(names, 0)
         damage: BagDamagedError | None = None
         bad_topic = None
@@ -507,36 +507,6 @@ class BagReader:
         if self._source.is2:
             return store.deserialize_cdr(message.data, message.msgtype)
         return store.deserialize_ros1(message.data, message.msgtype)
-
-
-class _Pending:
-    """One topic's messages read but not yet yielded: (times, payloads) parts, in order."""
-
-    def __init__(self) -> None:
-        self.parts: list[tuple[npt.NDArray[np.int64], npt.NDArray[np.uint8] | list[bytes]]] = []
-        self.count = 0
-
-    def add(self, block: Block) -> None:
-        self.parts.append((block.time_ns, block.payloads))
-        self.count += len(block)
-
-    def take(self, count: int) -> tuple[npt.NDArray[np.int64],
-                                        npt.NDArray[np.uint8] | list[bytes]]:
-        """The first ``count`` messages; the rest stays."""
-        times = np.concatenate([t for t, _ in self.parts])
-        loads = [p for _, p in self.parts]
-        payloads: npt.NDArray[np.uint8] | list[bytes]
-        if all(isinstance(p, np.ndarray) for p in loads) and len(
-                {p.shape[1] for p in loads}) == 1:
-            payloads = np.concatenate(loads) if len(loads) > 1 else loads[0]
-            rest: npt.NDArray[np.uint8] | list[bytes] = payloads[count:]
-        else:
-            payloads = [bytes(row) if isinstance(row, np.ndarray) else row
-                        for p in loads for row in p]
-            rest = payloads[count:]
-        self.parts = [(times[count:], rest)] if len(times) > count else []
-        self.count = len(times) - min(count, len(times))
-        return times[:count], payloads[:count]
 
 
 def open_bag(
