@@ -80,6 +80,33 @@ def test_rolling_welch_equals_scipy_on_its_data_window(
     assert checked > 3 and rw.ready
 
 
+def test_rolling_cross_spectra_equal_scipy_csd_and_coherence_on_the_data_window() -> None:
+    rng = np.random.default_rng(5)
+    fs, nperseg, noverlap = 400.0, 256, 128
+    n = 5000
+    x = rng.standard_normal(n)
+    b, a = scipy.signal.butter(2, 30.0, fs=fs)
+    y = scipy.signal.lfilter(b, a, x) + 0.3 * rng.standard_normal(n)   # partly coherent
+    data = np.column_stack([x, y, rng.standard_normal(n)])
+    rw = RollingWelch(fs, n_channels=3, nperseg=nperseg, noverlap=noverlap, n_segments=6,
+                      cross=((0, 1), (2, 0)))
+    _push_randomly(rw, data, rng)
+    start, stop = rw.data_window
+    f, c = rw.csd()
+    for row, (i, j) in enumerate(((0, 1), (2, 0))):
+        f_ref, c_ref = scipy.signal.csd(data[start:stop, i], data[start:stop, j], fs=fs,
+                                        window='hann', nperseg=nperseg, noverlap=noverlap)
+        np.testing.assert_array_equal(f, f_ref)
+        assert _rel_err(c[row], c_ref) < 1e-10
+    _, p = rw.psd()
+    coherence = np.abs(c[0]) ** 2 / (p[0] * p[1])
+    _, coh_ref = scipy.signal.coherence(data[start:stop, 0], data[start:stop, 1], fs=fs,
+                                        window='hann', nperseg=nperseg, noverlap=noverlap)
+    np.testing.assert_allclose(coherence, coh_ref, rtol=1e-9)
+    with pytest.raises(ParameterError, match='cross pairs'):
+        RollingWelch(fs, n_channels=2, nperseg=64, cross=((0, 2),))
+
+
 def test_rolling_welch_one_fft_per_hop(monkeypatch: pytest.MonkeyPatch) -> None:
     calls = []
     real_rfft = np.fft.rfft

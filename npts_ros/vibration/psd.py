@@ -189,6 +189,7 @@ class RollingWelch:
         n_segments: int = 8,
         window: Window = 'hann',
         detrend: Detrend = 'constant',
+        cross: tuple[tuple[int, int], ...] = (),
     ) -> None:
         """
         Build an empty estimator.
@@ -200,6 +201,8 @@ class RollingWelch:
         :param n_segments: segments averaged (the ring length), >= 1.
         :param window: scipy window name or tuple, or ``nperseg`` window samples.
         :param detrend: ``'constant'``, ``'linear'`` or ``False``, per segment.
+        :param cross: channel pairs ``(i, j)`` whose cross-spectral density :meth:`csd`
+            keeps too (``scipy.signal.csd(x_i, x_j)``: ``conj(X_i) X_j``), for coherence.
         :raises ParameterError: for any invalid option.
         """
         self._fs = check_fs(fs)
@@ -222,6 +225,16 @@ class RollingWelch:
         self._buffer = np.zeros((self._n_channels, self._nperseg))
         self._ring = np.zeros((self._n_segments, self._n_channels, self._nfreq))
         self._sum = np.zeros((self._n_channels, self._nfreq))
+        self._cross = tuple((int(i), int(j)) for i, j in cross)
+        if any(not (0 <= i < self._n_channels and 0 <= j < self._n_channels)
+               for i, j in self._cross):
+            raise ParameterError(f'cross pairs must be channel indices < {self._n_channels}, '
+                                 f'got {cross!r}')
+        self._cross_i = np.array([i for i, _ in self._cross], dtype=int)
+        self._cross_j = np.array([j for _, j in self._cross], dtype=int)
+        self._ring_cross = np.zeros((self._n_segments, len(self._cross), self._nfreq),
+                                    dtype=complex)
+        self._sum_cross = np.zeros((len(self._cross), self._nfreq), dtype=complex)
         self.reset()
 
     def reset(self) -> None:
@@ -229,6 +242,8 @@ class RollingWelch:
         self._buffer.fill(0.0)
         self._ring.fill(0.0)
         self._sum.fill(0.0)
+        self._ring_cross.fill(0.0)
+        self._sum_cross.fill(0.0)
         self._write = 0              # next write position in the circular sample buffer
         self._to_next = self._nperseg  # samples still needed to complete the next segment
         self._samples = 0            # samples pushed since reset
@@ -367,6 +382,20 @@ class RollingWelch:
         scale = 1.0 / (self._fs * float(np.sum(self._window ** 2)))
         return self.f_hz, self._sum * (scale / self._segments_ready)
 
+    def csd(self) -> tuple[NDArray[np.float64], NDArray[np.complex128]]:
+        """
+        Cross-spectral densities of the ``cross`` pairs, as :meth:`psd` for the auto spectra.
+
+        :returns: ``(f_hz, csd)`` with ``csd`` (n_pairs, nfreq) complex, (unit_i unit_j)/Hz,
+            equal to ``scipy.signal.csd`` of :attr:`data_window` (same options).
+        :raises InputError: if no segment is complete yet.
+        """
+        if self._segments_ready == 0:
+            raise InputError(f'no complete segment yet: {self._samples} of '
+                             f'nperseg={self._nperseg} samples pushed since reset')
+        scale = 1.0 / (self._fs * float(np.sum(self._window ** 2)))
+        return self.f_hz, self._sum_cross * (scale / self._segments_ready)
+
     def _push_one(self, sample: NDArray[np.float64]) -> int:
         """Append one sample (n_channels,): :meth:`push` for a block of one row."""
         values = sample.tolist()
@@ -400,6 +429,12 @@ class RollingWelch:
         periodogram = (spectrum.real ** 2 + spectrum.imag ** 2) * self._onesided
         slot = self._slot
         resum = False
+        if self._cross:
+            cross = np.conj(spectrum[self._cross_i]) * spectrum[self._cross_j] * self._onesided
+            if self._segments_ready == self._n_segments:
+                self._sum_cross -= self._ring_cross[slot]
+            self._ring_cross[slot] = cross
+            self._sum_cross += cross
         if self._segments_ready == self._n_segments:
             oldest = self._ring[slot]
             self._sum -= oldest
@@ -415,3 +450,5 @@ class RollingWelch:
         if resum or self._slot == 0:
             # Also once per ring turn, so add/subtract rounding cannot build up.
             self._sum = self._ring[:self._segments_ready].sum(axis=0)
+            if self._cross:
+                self._sum_cross = self._ring_cross[:self._segments_ready].sum(axis=0)
