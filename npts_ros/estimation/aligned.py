@@ -30,13 +30,15 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from npts_ros.errors import ParameterError
-from npts_ros.estimation.kalman import KalmanFilter, NoiseLevels
+from npts_ros.estimation.kalman import KalmanFilter, NoiseLevels, density_from_variance
 from npts_ros.estimation.npts_imu import NptsImuStream
 from npts_ros.imu.gravity import GRAVITY_CUTOFF_HZ
 from npts_ros.imu.samples import NS_PER_S
 from npts_ros.imu.stamps import DEFAULT_GAP_FACTOR
 from npts_ros.physics.model import LinearSystem
 
+#: NPTS rows whose covariances set its noise densities (the NPTS stream's warm-up).
+_COVARIANCE_ROWS = 32
 _IDENTITY = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 
 
@@ -53,6 +55,8 @@ class KalmanConfig:
     :param gap_factor: floor stamps further apart than this many periods restart the filter.
     :param gravity_cutoff_hz: gravity tracker cutoff for the NPTS IMU, Hz (the floor's).
     :param startup_wait_s: longest wait while the NPTS stream finds its rate, s.
+    :param npts_noise_from_covariance: (accelerometer, gyro): take that NPTS noise density
+        from the messages' covariances when they are set (:meth:`AlignedKalman.push_npts`).
     """
 
     noise: NoiseLevels = NoiseLevels()
@@ -63,6 +67,7 @@ class KalmanConfig:
     gap_factor: float = DEFAULT_GAP_FACTOR
     gravity_cutoff_hz: float = GRAVITY_CUTOFF_HZ
     startup_wait_s: float = 5.0
+    npts_noise_from_covariance: tuple[bool, bool] = (False, False)
 
     def __post_init__(self) -> None:
         """Positive waits and gaps."""
@@ -106,6 +111,100 @@ class KalmanOutputs:
                              tuple(e for p in parts for e in p.events))
 
 
+class StampAligner:
+    """
+    Floor samples waiting for a measured stream, released with the measurement at their stamp.
+
+    Each floor sample at ``t`` (with any payload) is released with the measured values
+    linearly interpolated at ``t`` between the two measured samples around it (None if they
+    are more than ``max_gap_s`` apart, or if ``t`` is before the first). It waits for a
+    measured sample at or after ``t`` at most ``max_wait_s`` of sample time (the newest
+    floor stamp minus its own; ``startup_wait_s`` while the measured stream is starting).
+    The Kalman correction (:class:`AlignedKalman`) and the model validation
+    (:mod:`npts_ros.estimation.validation`) align their streams with it.
+    """
+
+    def __init__(self, *, max_wait_s: float, max_gap_s: float,
+                 startup_wait_s: float) -> None:
+        """Nothing seen yet."""
+        self._wait_ns = max_wait_s * NS_PER_S
+        self._startup_ns = max(max_wait_s, startup_wait_s) * NS_PER_S
+        self._max_gap_ns = max_gap_s * NS_PER_S
+        self._mt = np.empty(0, dtype=np.int64)        # measurement times, ns
+        self._mz = np.empty((0, 0))                   # ... and values
+        self._queue: deque[tuple[int, object]] = deque()
+        self._newest_floor: int | None = None
+        self._released: int | None = None             # stamp of the last released sample
+
+    @property
+    def waiting(self) -> int:
+        """Floor samples waiting."""
+        return len(self._queue)
+
+    def push_measured(self, stamps: NDArray[np.int64], values: NDArray[np.float64]) -> int:
+        """Measured samples (increasing stamps); returns how many came too late to use."""
+        if not len(stamps):
+            return 0
+        late = 0
+        if self._released is not None:
+            late = int(np.count_nonzero(stamps < self._released))
+        values = np.asarray(values, dtype=float).reshape(len(stamps), -1)
+        self._mt = np.concatenate([self._mt, stamps])
+        self._mz = values if not len(self._mz) else np.vstack([self._mz, values])
+        return late
+
+    def push_floor(self, stamps: NDArray[np.int64], payloads: list[object]) -> None:
+        """Floor samples in arrival order, one payload each."""
+        for k in range(len(stamps)):
+            self._queue.append((int(stamps[k]), payloads[k]))
+        if len(stamps):
+            newest = int(stamps[-1])
+            self._newest_floor = newest if self._newest_floor is None \
+                else max(self._newest_floor, newest)
+
+    def release(self, *, flushing: bool, starting: bool = False
+                ) -> list[tuple[int, object, NDArray[np.float64] | None, bool]]:
+        """
+        Floor samples ready now: ``(stamp, payload, measurement or None, waited_out)``.
+
+        :param flushing: release everything (the end of a record).
+        :param starting: the measured stream is finding its rate (the longer wait).
+        """
+        wait_ns = self._startup_ns if starting else self._wait_ns
+        out: list[tuple[int, object, NDArray[np.float64] | None, bool]] = []
+        while self._queue:
+            t, payload = self._queue[0]
+            covered = bool(len(self._mt)) and self._mt[-1] >= t
+            if not covered and not flushing and self._newest_floor is not None \
+                    and self._newest_floor - t <= wait_ns:
+                break
+            self._queue.popleft()
+            out.append((t, payload, self._measurement(t), not covered and not flushing))
+            self._released = t
+        self._prune()
+        return out
+
+    def _measurement(self, t: int) -> NDArray[np.float64] | None:
+        """The measurement interpolated at ``t``, None without two samples close by."""
+        j = int(np.searchsorted(self._mt, t, side='right')) - 1
+        if j < 0:
+            return None
+        if self._mt[j] == t:
+            return self._mz[j]
+        if j + 1 >= len(self._mt) or (self._mt[j + 1] - self._mt[j]) > self._max_gap_ns:
+            return None
+        w = (t - self._mt[j]) / (self._mt[j + 1] - self._mt[j])
+        return (1.0 - w) * self._mz[j] + w * self._mz[j + 1]
+
+    def _prune(self) -> None:
+        """Drop the measured samples no future floor sample can use."""
+        if self._released is None or len(self._mt) < 2:
+            return
+        j = int(np.searchsorted(self._mt, self._released, side='right')) - 1
+        if j > 0:
+            self._mt, self._mz = self._mt[j:], self._mz[j:]
+
+
 class AlignedKalman:
     """
     The filter over two stamp-aligned streams (module docstring).
@@ -120,15 +219,14 @@ class AlignedKalman:
                  hold: str = 'foh', mass: ArrayLike | None = None) -> None:
         """Nothing seen yet."""
         cfg = self._config = config or KalmanConfig()
+        self._noise = cfg.noise
         self._filter = KalmanFilter(system, cfg.noise, npts_imu_x_m=cfg.npts_position_m[0],
                                     hold=hold, mass=mass)  # type: ignore[arg-type]
         self._npts = NptsImuStream(rotation=cfg.npts_rotation, position_m=cfg.npts_position_m,
                                    gravity_cutoff_hz=cfg.gravity_cutoff_hz)
-        self._mt = np.empty(0, dtype=np.int64)        # NPTS measurement times, ns
-        self._mz = np.empty((0, 2))                   # ... and values
-        self._queue: deque[tuple[int, NDArray[np.float64], NDArray[np.float64], float]] = \
-            deque()
-        self._newest_floor: int | None = None
+        self._aligner = StampAligner(max_wait_s=cfg.max_wait_s, max_gap_s=cfg.max_gap_s,
+                                     startup_wait_s=cfg.startup_wait_s)
+        self._first_cov: list[NDArray[np.float64]] = []   # covariances of the first rows
         self._released: int | None = None             # stamp of the last released sample
         self._correcting: bool | None = None
         self.counts: Counter[str] = Counter()
@@ -138,21 +236,64 @@ class AlignedKalman:
         """The NPTS IMU's rate, Hz (NaN until known)."""
         return self._npts.fs
 
+    @property
+    def noise(self) -> NoiseLevels:
+        """The noise densities in use (those from the NPTS covariances once its rate is known)."""
+        return self._noise
+
+    @property
+    def correcting(self) -> bool | None:
+        """Whether the last released sample was corrected (None before the first)."""
+        return self._correcting
+
+    @property
+    def waiting(self) -> int:
+        """Floor samples waiting for the NPTS stream."""
+        return self._aligner.waiting
+
     def set_system(self, system: LinearSystem, mass: ArrayLike | None = None) -> None:
         """A new model (parameters): gains re-derived, state kept."""
         self._filter.set_system(system, mass)
 
     def push_npts(self, stamp_ns: ArrayLike, specific_force: ArrayLike,
-                  angular_velocity: ArrayLike) -> None:
-        """Raw NPTS IMU rows (sensor frame, gravity included), in arrival order."""
-        stamps, z = self._npts.push(stamp_ns, specific_force, angular_velocity)
-        if not len(stamps):
+                  angular_velocity: ArrayLike, *, accel_covariance: ArrayLike | None = None,
+                  gyro_covariance: ArrayLike | None = None) -> None:
+        """
+        Raw NPTS IMU rows (sensor frame, gravity included), in arrival order.
+
+        ``accel_covariance``/``gyro_covariance`` (k,) are the messages'
+        ``linear_acceleration_covariance[0]``/``angular_velocity_covariance[0]``: with
+        :attr:`KalmanConfig.npts_noise_from_covariance`, the median positive one of the first
+        ``warmup`` rows sets the NPTS noise density when the stream's rate is known (before
+        any corrected sample, so arrival order does not matter).
+        """
+        known = math.isfinite(self._npts.fs)
+        stamps = np.atleast_1d(np.asarray(stamp_ns)).astype(np.int64)
+        if not known and accel_covariance is not None and gyro_covariance is not None:
+            room = _COVARIANCE_ROWS - sum(len(c) for c in self._first_cov)
+            if room > 0:
+                self._first_cov.append(np.column_stack([
+                    np.asarray(accel_covariance, dtype=float).reshape(-1),
+                    np.asarray(gyro_covariance, dtype=float).reshape(-1)])[:room])
+        stamps, z = self._npts.push(stamps, specific_force, angular_velocity)
+        if not known and math.isfinite(self._npts.fs):
+            self._noise_from_covariance(self._npts.fs)
+        self.counts['npts_late'] += self._aligner.push_measured(stamps, z)
+
+    def _noise_from_covariance(self, fs: float) -> None:
+        """The NPTS noise densities left to the covariances, at the stream's rate ``fs``."""
+        accel_flag, gyro_flag = self._config.npts_noise_from_covariance
+        if not (accel_flag or gyro_flag) or not self._first_cov:
             return
-        if self._released is not None:
-            late = stamps < self._released
-            self.counts['npts_late'] += int(np.count_nonzero(late))
-        self._mt = np.concatenate([self._mt, stamps])
-        self._mz = np.vstack([self._mz, z])
+        cov = np.vstack(self._first_cov)
+        changes: dict[str, float] = {}
+        for flag, column, name in ((accel_flag, 0, 'npts_accel'), (gyro_flag, 1, 'npts_gyro')):
+            positive = cov[:, column][cov[:, column] > 0.0]
+            if flag and len(positive):
+                changes[name] = density_from_variance(float(np.median(positive)), fs)
+        if changes:
+            self._noise = dataclasses.replace(self._noise, **changes)
+            self._filter.set_noise(self._noise)
 
     def push_floor(self, stamp_ns: ArrayLike, floor: ArrayLike, open_loop: ArrayLike,
                    period_s: float) -> KalmanOutputs:
@@ -163,11 +304,8 @@ class AlignedKalman:
         stamps = np.atleast_1d(np.asarray(stamp_ns)).astype(np.int64)
         u = np.asarray(floor, dtype=float).reshape(-1, 3)
         ol = np.asarray(open_loop, dtype=float).reshape(-1, 3)
-        for k in range(len(stamps)):
-            self._queue.append((int(stamps[k]), u[k], ol[k], float(period_s)))
-        if len(stamps):
-            self._newest_floor = int(stamps[-1]) if self._newest_floor is None \
-                else max(self._newest_floor, int(stamps[-1]))
+        period = float(period_s)
+        self._aligner.push_floor(stamps, [(u[k], ol[k], period) for k in range(len(stamps))])
         return self._release(flushing=False)
 
     def flush(self) -> KalmanOutputs:
@@ -178,27 +316,18 @@ class AlignedKalman:
         rows: list[tuple[int, NDArray[np.float64], NDArray[np.float64], bool,
                          NDArray[np.float64]]] = []
         events: list[str] = []
-        wait_ns = self._config.max_wait_s * NS_PER_S
-        raw = self._npts.newest_stamp_ns
-        if self._npts.holding and raw is not None:
-            wait_ns = max(wait_ns, self._config.startup_wait_s * NS_PER_S)
-        while self._queue:
-            t, u, ol, period = self._queue[0]
-            covered = len(self._mt) and self._mt[-1] >= t
-            if not covered and not flushing and self._newest_floor is not None \
-                    and self._newest_floor - t <= wait_ns:
-                break
-            self._queue.popleft()
-            if not covered and not flushing:
+        starting = self._npts.holding and self._npts.newest_stamp_ns is not None
+        for t, payload, z, waited in self._aligner.release(flushing=flushing,
+                                                           starting=starting):
+            u, ol, period = payload  # type: ignore[misc]
+            if waited:
                 self.counts['waited_out'] += 1
-            z = self._measurement(t)
             corrected = z is not None
             self._note(events, corrected, t)
             out, innovation = self._filter.step(u, self._dt(t, period), z)
             self._released = t
             self.counts['corrected' if corrected else 'uncorrected'] += 1
             rows.append((t, out, ol, corrected, innovation))
-        self._prune()
         if not rows:
             return _empty(tuple(events))
         return KalmanOutputs(np.array([r[0] for r in rows], dtype=np.int64),
@@ -217,19 +346,6 @@ class AlignedKalman:
             return period
         return max(1, round(elapsed / period)) * period
 
-    def _measurement(self, t: int) -> NDArray[np.float64] | None:
-        """The NPTS measurement interpolated at ``t``, None without two samples close by."""
-        j = int(np.searchsorted(self._mt, t, side='right')) - 1
-        if j < 0:
-            return None
-        if self._mt[j] == t:
-            return self._mz[j]
-        if j + 1 >= len(self._mt) or \
-                (self._mt[j + 1] - self._mt[j]) > self._config.max_gap_s * NS_PER_S:
-            return None
-        w = (t - self._mt[j]) / (self._mt[j + 1] - self._mt[j])
-        return (1.0 - w) * self._mz[j] + w * self._mz[j + 1]
-
     def _note(self, events: list[str], corrected: bool, t: int) -> None:
         """One event when the correction stops (open loop) and one when it resumes."""
         if self._correcting is None and not corrected:
@@ -243,23 +359,17 @@ class AlignedKalman:
                               '(no Kalman correction) until it is back')
             self._correcting = corrected
 
-    def _prune(self) -> None:
-        """Drop the NPTS samples no future floor sample can use."""
-        if self._released is None or len(self._mt) < 2:
-            return
-        j = int(np.searchsorted(self._mt, self._released, side='right')) - 1
-        if j > 0:
-            self._mt, self._mz = self._mt[j:], self._mz[j:]
-
 
 def kalman_batch(system: LinearSystem, config: KalmanConfig, *, floor_stamp_ns: ArrayLike,
                  floor: ArrayLike, open_loop: ArrayLike, period_s: float,
                  npts_stamp_ns: ArrayLike, npts_specific_force: ArrayLike,
                  npts_angular_velocity: ArrayLike, hold: str = 'foh',
-                 mass: ArrayLike | None = None) -> KalmanOutputs:
+                 mass: ArrayLike | None = None, npts_accel_covariance: ArrayLike | None = None,
+                 npts_gyro_covariance: ArrayLike | None = None) -> KalmanOutputs:
     """Batch twin of :class:`AlignedKalman`: a whole record of both streams at once."""
     filt = AlignedKalman(system, config, hold=hold, mass=mass)
-    filt.push_npts(npts_stamp_ns, npts_specific_force, npts_angular_velocity)
+    filt.push_npts(npts_stamp_ns, npts_specific_force, npts_angular_velocity,
+                   accel_covariance=npts_accel_covariance, gyro_covariance=npts_gyro_covariance)
     first = filt.push_floor(floor_stamp_ns, floor, open_loop, period_s)
     return KalmanOutputs.concatenate([first, filt.flush()])
 

@@ -205,6 +205,11 @@ class KalmanFilter:
         self._cache.clear()
         self._steady_gain = -np.linalg.solve(system.A, system.B)
 
+    def set_noise(self, noise: NoiseLevels) -> None:
+        """New noise densities: the gains are re-derived at the next step; the state is kept."""
+        self._noise = noise
+        self._cache.clear()
+
     def reset(self) -> None:
         """Forget the state; the next input starts from its steady state."""
         self._state = self._last_input = None

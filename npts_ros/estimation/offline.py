@@ -1,8 +1,8 @@
 """
 The Kalman correction of an offline replay: the record's predictions and its NPTS IMU.
 
-:func:`kalman_replay` runs :func:`~npts_ros.estimation.aligned.kalman_batch` (the live
-filter fed the whole record) over the estimator's predictions and the NPTS IMU's rows, and
+:func:`kalman_replay` runs :class:`~npts_ros.estimation.aligned.AlignedKalman` (the live
+filter, as the node runs it) fed the whole record over the estimator's predictions and the NPTS IMU's rows, and
 returns the filtered predictions (the same columns; the neonate column is the filtered
 estimate) with the open-loop neonate beside them, and the figures for ``metrics.json``.
 """
@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from npts_ros.config import Settings
-from npts_ros.estimation.aligned import KalmanOutputs, kalman_batch
+from npts_ros.estimation.aligned import AlignedKalman, KalmanOutputs
 from npts_ros.estimation.settings import kalman_config
 from npts_ros.estimator import Predictions
 from npts_ros.imu.samples import ImuArrays
@@ -48,19 +48,21 @@ def kalman_replay(pred: Predictions, npts: ImuArrays | None, settings: Settings,
     e = settings.estimator
     system = state_space(settings.params, imu_x_m=e.imu_position_m[0])
     floor_fs = 1.0 / period_s
+    config = kalman_config(settings, floor=floor, floor_fs=floor_fs)
+    noise = config.noise
     if npts is not None and len(npts) > 2:
         times = npts.time_ns(time_source)
         npts_fs = analyse_stamps(times).rate_hz
-        config = kalman_config(settings, floor=floor, npts=npts, floor_fs=floor_fs,
-                               npts_fs=npts_fs)
-        out = kalman_batch(system, config, floor_stamp_ns=pred.stamp_ns, floor=pred.floor,
-                           open_loop=pred.outputs, period_s=period_s, npts_stamp_ns=times,
-                           npts_specific_force=npts.linear_acceleration,
-                           npts_angular_velocity=npts.angular_velocity, hold=e.hold,
-                           mass=mass_matrix(settings.params))
+        # the live filter fed the whole record: the NPTS IMU first, then the floor
+        filt = AlignedKalman(system, config, hold=e.hold, mass=mass_matrix(settings.params))
+        filt.push_npts(times, npts.linear_acceleration, npts.angular_velocity,
+                       accel_covariance=npts.linear_acceleration_covariance0,
+                       gyro_covariance=npts.angular_velocity_covariance0)
+        out = KalmanOutputs.concatenate([
+            filt.push_floor(pred.stamp_ns, pred.floor, pred.outputs, period_s), filt.flush()])
+        noise = filt.noise
     else:
         npts_fs = math.nan
-        config = kalman_config(settings, floor=floor, floor_fs=floor_fs)
         out = KalmanOutputs(pred.stamp_ns, pred.outputs, pred.outputs,
                             np.zeros(len(pred), dtype=bool), np.full((len(pred), 2), np.nan),
                             ('no NPTS IMU in the bag: open loop throughout',))
@@ -73,7 +75,7 @@ def kalman_replay(pred: Predictions, npts: ImuArrays | None, settings: Settings,
         'innovation_rms': ([float(x) for x in np.sqrt(np.mean(innovation ** 2, axis=0))]
                            if len(innovation) else None),
         'innovation_names': ['npts_z_acc', 'npts_pitch_rate'],
-        'noise_densities': dataclasses.asdict(config.noise),
+        'noise_densities': dataclasses.asdict(noise),
         'events': list(out.events),
     }
     filtered = Predictions(stamp_ns=out.stamp_ns, floor=pred.floor, outputs=out.outputs)
