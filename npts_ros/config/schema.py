@@ -41,6 +41,22 @@ ROS_KEYS = ('use_sim_time', 'qos_overrides.', 'start_type_description_service')
 TimeSource = Literal['header', 'receive', 'auto']
 Value = bool | int | float | str
 
+def parse_bands(text: str) -> tuple[tuple[float, float], ...]:
+    """``'2-6, 6-10'`` -> ``((2.0, 6.0), (6.0, 10.0))`` Hz (``validation.bands_hz``)."""
+    bands = []
+    for part in str(text).split(','):
+        item = part.strip()
+        try:
+            lo, hi = (float(x) for x in item.split('-'))
+        except ValueError:
+            raise ParameterError(f'validation.bands_hz: {item!r} is not a band LO-HI in Hz '
+                                 f'(e.g. "2-6, 6-10, 10-16"), in {text!r}') from None
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo < hi):
+            raise ParameterError(f'validation.bands_hz: band {item!r} needs 0 <= LO < HI Hz')
+        bands.append((lo, hi))
+    return tuple(bands)
+
+
 @dataclasses.dataclass(frozen=True)
 class Setting:
     """
@@ -292,6 +308,21 @@ def _settings() -> tuple[Setting, ...]:
         Setting('estimation.max_wait_s', 0.25,
                 'longest wait of a floor sample for the NPTS IMU, sample time [s]; then it '
                 'goes uncorrected (counted)', range=(0.001, 10.0)),
+        Setting('validation.neonate_topic', 'neonate/imu',
+                'sensor_msgs/Imu topic of an IMU on the neonate or manikin, checked against '
+                'the model with the NPTS IMU (estimation.npts_topic) ("": none)'),
+        Setting('validation.bands_hz', '2-6, 6-10, 10-16',
+                'frequency bands of the model validation, "LO-HI, ..." [Hz]: measured '
+                'against open-loop predicted PSD and coherence per band'),
+        Setting('validation.db_threshold', 3.0,
+                'a band whose measured PSD is this far from the prediction mismatches [dB]',
+                range=(0.1, 60.0)),
+        Setting('validation.coherence_min', 0.5,
+                'bands with less mean coherence between measured and predicted are not '
+                'judged (sensor noise or unmodelled input) [1]', range=(0.0, 1.0)),
+        Setting('validation.warn_after_s', 60.0,
+                'a mismatch lasting this long (sample time) is a WARN "model does not fit '
+                'this vehicle" on /diagnostics [s]', range=(0.0, 86400.0)),
         Setting('diagnostics.period_s', 1.0,
                 'period of /diagnostics, node clock [s]', range=(0.01, 3600.0)),
         Setting('diagnostics.stale_timeout_s', thr.stale_timeout_s,

@@ -19,6 +19,7 @@ from npts_ros.config.schema import (
     DiagnosticThresholds,
     TimeSource,
     Value,
+    parse_bands,
 )
 from npts_ros.errors import ParameterError
 from npts_ros.estimator import PSD_CHANNELS, EstimatorConfig
@@ -107,6 +108,10 @@ class Settings:
         except (ValueError, TypeError) as err:
             raise ParameterError(f'{source}: psd.window {window!r} is not a scipy.signal '
                                  f'window ({str(err).splitlines()[0]})') from None
+        try:
+            parse_bands(str(v['validation.bands_hz']))
+        except ParameterError as err:
+            raise ParameterError(f'{source}: {err}') from None
         full_scale = float(v['input.full_scale_m_s2'])
         detrend = str(v['psd.detrend'])
         try:

@@ -297,6 +297,11 @@ class RollingWelch:
         return self._samples
 
     @property
+    def to_next_segment(self) -> int:
+        """Samples still to push before the next segment completes."""
+        return self._to_next
+
+    @property
     def window_length(self) -> int:
         """Samples a full ring covers, ``nperseg + (n_segments - 1) * hop``."""
         return self._nperseg + (self._n_segments - 1) * self._hop
