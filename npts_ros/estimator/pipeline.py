@@ -97,6 +97,11 @@ class Estimator:
         return self._period_in_use
 
     @property
+    def time_source(self) -> str | None:
+        """The sample-time source in use, ``'header'`` or ``'receive'`` (None while deciding)."""
+        return self._gate.time_source
+
+    @property
     def newest_stamp_ns(self) -> int | None:
         """Sample time of the newest prediction, ns."""
         return self._newest_stamp_ns

@@ -22,6 +22,7 @@ __all__ = [
     'NEONATE_ACCEL_TOPIC',
     'NEONATE_IMU_FRAME_ID',
     'NEONATE_IMU_TOPIC',
+    'NEONATE_OPEN_LOOP_TOPIC',
     'NEONATE_OUT_TOPIC',
     'NPTS_ACCEL_TOPIC',
     'NPTS_IMU_FRAME_ID',
@@ -52,6 +53,8 @@ MEASURED_IMU_TOPICS = (NPTS_IMU_TOPIC, NEONATE_IMU_TOPIC)
 #: The predictions (geometry_msgs/msg/AccelStamped, one per accepted sample).
 NPTS_ACCEL_TOPIC = 'npts/accel'
 NEONATE_ACCEL_TOPIC = 'neonate/accel'
+#: The open-loop neonate beside the Kalman-filtered one (estimation.mode kalman only).
+NEONATE_OPEN_LOOP_TOPIC = 'neonate/accel_open_loop'
 #: The rolling PSD (std_msgs/msg/Float64MultiArray).
 PSD_TOPIC = 'psd'
 #: Absolute by convention (diagnostic_aggregator and rqt read /diagnostics).

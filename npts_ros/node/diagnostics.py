@@ -316,6 +316,110 @@ def events_status(name: str, *, events: Sequence[VibrationEvent], total: int,
     return _status(OK, name, message, 'events', values)
 
 
+def estimation_status(name: str, *, measured: Any, topics: Mapping[str, str],
+                      messages: Mapping[str, int],
+                      since_s: Mapping[str, float]) -> DiagnosticStatus:
+    """
+    The Kalman correction (``estimation.mode``) and the measured IMUs it and the validation use.
+
+    ``measured`` is the node's :class:`~npts_ros.estimation.live.MeasuredImus`. In kalman
+    mode: WARN while the filter runs open loop because the NPTS stream has stopped (or has
+    not started); the counts of :attr:`~npts_ros.estimation.aligned.AlignedKalman.counts`
+    (``corrected``, ``uncorrected``, ``waited_out``, ``npts_late``, ``restarts``). In either
+    mode: messages and refused samples of each measured IMU (a refused sample is a WARN).
+
+    :param topics: measured IMU topic per source (``npts``, ``neonate``).
+    :param messages: messages taken per source. :param since_s: seconds since the last
+        message per source.
+    """
+    level, reasons = OK, []
+    values: dict[str, object] = {'mode': measured.mode}
+    kalman = measured.kalman
+    if kalman is None:
+        reasons.append('open loop (estimation.mode open_loop)')
+    else:
+        counts = kalman.counts
+        npts = topics.get('npts', 'the NPTS IMU')
+        if kalman.correcting:
+            reasons.append(f'Kalman correction on ({counts["corrected"]} samples corrected)')
+        elif counts['corrected']:
+            level = WARN
+            reasons.append(f'{npts} stream stopped: open loop (no Kalman correction) until it '
+                           'is back')
+        elif counts['uncorrected'] or kalman.waiting:
+            level = WARN
+            reasons.append(f'no {npts} data yet: open loop (no Kalman correction)')
+        else:
+            reasons.append(f'waiting for floor samples and {npts}')
+        for key in ('corrected', 'uncorrected', 'waited_out', 'npts_late', 'restarts'):
+            values[key] = counts[key]
+        values.update({'waiting': kalman.waiting, 'npts_rate_hz': kalman.npts_rate_hz})
+        rms = measured.innovation_rms
+        values.update({'innovation_rms_npts_z_acc': rms[0], 'innovation_rms_npts_pitch_rate': rms[1]})
+        values.update({f'noise.{k}': v for k, v in dataclasses.asdict(kalman.noise).items()})
+        values['last_events'] = ' | '.join(measured.events)
+    for source, topic in topics.items():
+        bad = measured.bad[source]
+        values[f'{source}.topic'] = topic
+        values[f'{source}.messages'] = messages.get(source, 0)
+        values[f'{source}.received'] = measured.received[source]
+        values[f'{source}.bad'] = sum(bad.values())
+        values[f'{source}.seconds_since_last_message'] = since_s.get(source, math.nan)
+        values.update({f'{source}.bad: {r}': n for r, n in sorted(bad.items())})
+        if bad:
+            level = max(level, WARN)
+            reasons.append(f'{sum(bad.values())} {topic} samples refused (' + ', '.join(
+                f'{n} {r}' for r, n in sorted(bad.items())) + ')')
+    values['units'] = ('innovation_rms_npts_z_acc m/s^2, innovation_rms_npts_pitch_rate '
+                       'rad/s, noise densities per sqrt(Hz)')
+    return _status(level, name, '; '.join(reasons), 'estimation', values)
+
+
+def validation_status(name: str, *, snapshot: Any, config: Any,
+                      topics: Mapping[str, str]) -> DiagnosticStatus:
+    """
+    The model validation (:mod:`npts_ros.estimation.validation`): per channel and band the
+    measured-over-predicted PSD error (dB), the coherence and how long it has mismatched;
+    WARN "model does not fit this vehicle: ..." once a mismatch has lasted
+    ``validation.warn_after_s``.
+    """
+    values: dict[str, object] = {
+        'bands_hz': ', '.join(f'{lo:g}-{hi:g}' for lo, hi in config.bands_hz),
+        'db_threshold': config.db_threshold, 'coherence_min': config.coherence_min,
+        'warn_after_s': config.warn_after_s, 'evaluations': snapshot.evaluations,
+        'time_ns': snapshot.time_ns,
+    }
+    values.update({f'{source}.aligned_samples': n for source, n in snapshot.sources.items()})
+    for figure in snapshot.figures:
+        values[f'{figure.key} error_db'] = figure.error_db
+        values[f'{figure.key} coherence'] = figure.coherence
+        values[f'{figure.key} mismatch_s'] = figure.mismatch_s
+    values['units'] = 'error_db dB (measured / predicted band power), coherence 1, mismatch_s s'
+    if snapshot.warning is not None:
+        return _status(WARN, name, snapshot.warning, 'model', values)
+    if not topics:
+        message = 'no NPTS or neonate IMU topic configured: nothing to check'
+    elif not snapshot.sources:
+        message = 'waiting for ' + ' or '.join(topics.values()) + ' to check the model'
+    elif not snapshot.figures:
+        message = 'collecting aligned samples for the first spectra'
+    else:
+        mismatched = [f for f in snapshot.figures if f.mismatch]
+        judged = [f for f in snapshot.figures if f.judged]
+        if mismatched:
+            worst = max(mismatched, key=lambda f: f.mismatch_s)
+            message = (f'{worst.key}: {worst.error_db:+.1f} dB for {worst.mismatch_s:.0f} s '
+                       f'(a WARN after {config.warn_after_s:g} s)')
+        elif judged:
+            message = (f'model fits: within {config.db_threshold:g} dB in {len(judged)} of '
+                       f'{len(snapshot.figures)} bands (the others: coherence below '
+                       f'{config.coherence_min:g})')
+        else:
+            message = (f'not judged: coherence below {config.coherence_min:g} in every band '
+                       '(sensor noise or input the model does not have)')
+    return _status(OK, name, message, 'model', values)
+
+
 def diagnostic_array(stamp_ns: int, statuses: Sequence[DiagnosticStatus]) -> DiagnosticArray:
     """A DiagnosticArray stamped with the node clock's time (ns)."""
     msg = DiagnosticArray()

@@ -14,7 +14,14 @@ Topics (relative names, remappable with ``--ros-args -r``):
   sample, reliable keep-last 2000;
 * ``psd`` out, std_msgs/msg/Float64MultiArray (layout: :mod:`npts_ros.node.messages`), at
   ``psd.rate_hz`` when new samples arrived;
-* ``/diagnostics`` out, diagnostic_msgs/msg/DiagnosticArray, every ``diagnostics.period_s``.
+* ``/diagnostics`` out, diagnostic_msgs/msg/DiagnosticArray, every ``diagnostics.period_s``;
+* ``estimation.npts_topic`` (``npts/imu``) and ``validation.neonate_topic`` (``neonate/imu``)
+  in, sensor_msgs/msg/Imu, the same QoS as ``floor/imu``: the NPTS IMU corrects the model in
+  ``estimation.mode: kalman`` (:class:`~npts_ros.estimation.aligned.AlignedKalman`; then
+  ``npts/accel`` and ``neonate/accel`` carry the filtered estimate and
+  ``neonate/accel_open_loop`` the open-loop neonate), and both are checked against the
+  open-loop model in either mode (:mod:`npts_ros.estimation.validation`), all through
+  :class:`~npts_ros.estimation.live.MeasuredImus`.
 
 Every topic's history, depth, reliability and durability can be overridden at start-up
 with rclpy's QoS overriding parameters, e.g.
@@ -67,10 +74,12 @@ from std_msgs.msg import Float64MultiArray
 
 from npts_ros.config import NODE_NAME, Settings, read_params_document, settings_table
 from npts_ros.errors import NptsError, ParameterError
-from npts_ros.estimator import Estimator
+from npts_ros.estimation.live import MeasuredImus
+from npts_ros.estimator import Estimator, Predictions
 from npts_ros.estimator.events import PredictionEvents
 from npts_ros.msgs.topics import (DIAGNOSTICS_TOPIC, FLOOR_IMU_TOPIC as IMU_TOPIC,
                                   NEONATE_ACCEL_TOPIC as NEONATE_TOPIC,
+                                  NEONATE_OPEN_LOOP_TOPIC,
                                   NPTS_ACCEL_TOPIC as NPTS_TOPIC, PSD_TOPIC)
 from npts_ros.node import diagnostics, messages
 from npts_ros.node.intake import Intake, PolledGroup
@@ -119,6 +128,10 @@ class EstimatorNode(Node):
         self._unlogged_events = 0
         self._discrete = PredictionEvents()
         self._lock = threading.Lock()           # intake thread vs executor (timers, params)
+        self._measured = MeasuredImus(self._settings)
+        self._pending_measured: dict[str, list[tuple[bytes, int]]] = {}
+        self._measured_messages: dict[str, int] = {}
+        self._measured_arrival: dict[str, float] = {}
 
         overrides = QoSOverridingOptions(_QOS_OVERRIDES)
         self._npts_pub = self.create_publisher(AccelStamped, NPTS_TOPIC, copy.copy(ACCEL_QOS),
@@ -135,7 +148,22 @@ class EstimatorNode(Node):
         self._imu_sub = self.create_subscription(
             Imu, IMU_TOPIC, _never_called, copy.copy(IMU_QOS), qos_overriding_options=overrides,
             raw=True, callback_group=PolledGroup())
-        self._intake = Intake(self._imu_sub, self.context, self._on_ready)
+        self._open_loop_pub = (self.create_publisher(
+            AccelStamped, NEONATE_OPEN_LOOP_TOPIC, copy.copy(ACCEL_QOS),
+            qos_overriding_options=overrides) if self._measured.kalman is not None else None)
+        self._measured_subs: dict[str, Any] = {}
+        used = settings.values()
+        for source, topic in (('npts', str(used['estimation.npts_topic'])),
+                              ('neonate', str(used['validation.neonate_topic']))):
+            if topic and topic not in [IMU_TOPIC, *[s.topic_name.lstrip('/') for s in
+                                                    self._measured_subs.values()]]:
+                self._measured_subs[source] = self.create_subscription(
+                    Imu, topic, _never_called, copy.copy(IMU_QOS),
+                    qos_overriding_options=overrides, raw=True, callback_group=PolledGroup())
+                self._pending_measured[source] = []
+                self._measured_messages[source] = 0
+        self._intake = Intake([self._imu_sub, *self._measured_subs.values()], self.context,
+                              self._on_ready)
         if settings.psd_rate_hz > 0:
             self.create_timer(1.0 / settings.psd_rate_hz, self._publish_psd)
         # Steady clock: /diagnostics keeps coming even with use_sim_time and no /clock.
@@ -184,6 +212,7 @@ class EstimatorNode(Node):
         if staged.params != self._estimator.params:
             old, new = self._estimator.params.as_dict(), staged.params.as_dict()
             self._estimator.set_parameters(staged.params)
+            self._measured.set_parameters(staged.params)
             changed = ', '.join(f'{k} {old[k]!r} -> {new[k]!r}' for k in new if old[k] != new[k])
             self.get_logger().info(f'model parameters changed ({changed}): re-discretised')
         self._settings = staged
@@ -196,12 +225,52 @@ class EstimatorNode(Node):
         A full block (input.max_batch) is processed at once; a backlog comes back at once.
         """
         self._take_waiting()
+        self._take_measured()
         settings = self._settings
         if len(self._pending_raw) < settings.max_batch and \
                 self._intake.hold(int(settings.batch_period_s * 1e9)):
             self._take_waiting()
+            self._take_measured()
         with self._lock:
+            self._process_measured()
             self._process_pending()
+
+    def _take_measured(self) -> None:
+        """Take the waiting NPTS / neonate IMU messages (up to ``input.max_batch`` each)."""
+        for source, sub in self._measured_subs.items():
+            pending = self._pending_measured[source]
+            handle = sub.handle
+            with handle:
+                while len(pending) < self._settings.max_batch:
+                    taken = handle.take_message(Imu, True)
+                    if taken is None:
+                        break
+                    pending.append((taken[0], int(taken[1].get('received_timestamp', 0))))
+            if pending:
+                self._measured_arrival[source] = time.monotonic()
+
+    def _process_measured(self) -> None:
+        """Decode the measured IMUs' messages into the Kalman and the validation; never raise."""
+        for source, pending in self._pending_measured.items():
+            if not pending:
+                continue
+            self._pending_measured[source] = []
+            try:
+                system_now = time.time_ns()
+                node_now = self.get_clock().now().nanoseconds
+                receive = np.array([r for _, r in pending], dtype=np.int64)
+                receive = np.where(receive > 0, receive, system_now) + (node_now - system_now)
+                rows = messages.imu_arrays_from_raw([raw for raw, _ in pending], receive)
+                self._measured_messages[source] += len(pending)
+                undecodable = len(pending) - len(rows)
+                if undecodable:
+                    self._measured.bad[source]['undecodable'] += undecodable
+                self._measured.push_measured(source, rows, self._estimator.time_source)
+            except Exception as err:  # noqa: BLE001 - a bad batch must not kill the node
+                self._counters.processing_errors += 1
+                self.get_logger().error(f'could not process {len(pending)} {source} IMU '
+                                        f'messages: {type(err).__name__}: {err}',
+                                        throttle_duration_sec=5.0)
 
     def _take_waiting(self) -> int:
         """Take waiting messages (up to ``input.max_batch`` pending); return how many."""
@@ -259,8 +328,28 @@ class EstimatorNode(Node):
         self._log_events(predictions.events)
         self._counters.add_events(predictions.events)
         self._discrete.push(predictions, self._estimator.period_s)
+        if self._measured_subs:
+            self._measured.decided(self._estimator.time_source)
+        released = self._measured.push_predictions(predictions, self._estimator.period_s)
+        if released is not None:        # kalman: the filtered estimate, once aligned
+            self._log_events(released.predictions.events)
+            self._counters.add_events(released.predictions.events)
+            self._publish(released.predictions)
+            if self._open_loop_pub is not None and len(released.predictions):
+                _, open_loop = messages.accel_stamped_raw(
+                    Predictions(stamp_ns=released.predictions.stamp_ns,
+                                floor=released.predictions.floor, outputs=released.open_loop),
+                    frame_id=settings.frame_id)
+                for data in open_loop:
+                    self._open_loop_pub.publish(data)
+        else:
+            self._publish(predictions)
+
+    def _publish(self, predictions: Predictions) -> None:
+        """``npts/accel`` and ``neonate/accel`` of ``predictions``."""
         if len(predictions):
-            npts, neonate = messages.accel_stamped_raw(predictions, frame_id=settings.frame_id)
+            npts, neonate = messages.accel_stamped_raw(predictions,
+                                                       frame_id=self._settings.frame_id)
             for data in npts:
                 self._npts_pub.publish(data)
             for data in neonate:
@@ -328,6 +417,16 @@ class EstimatorNode(Node):
         statuses.append(diagnostics.model_status(
             f'{name}: model', params=self._estimator.params.as_dict(),
             period_s=self._estimator.period_s, hold=settings.estimator.hold))
+        now = time.monotonic()
+        statuses.append(diagnostics.estimation_status(
+            f'{name}: estimation', measured=self._measured,
+            topics={k: sub.topic_name for k, sub in self._measured_subs.items()},
+            messages=dict(self._measured_messages),
+            since_s={k: now - t for k, t in self._measured_arrival.items()}))
+        statuses.append(diagnostics.validation_status(
+            f'{name}: model validation', snapshot=self._measured.validation.snapshot(),
+            config=self._measured.validation.config,
+            topics={k: sub.topic_name for k, sub in self._measured_subs.items()}))
         statuses.append(diagnostics.events_status(
             f'{name}: events', events=self._discrete.events, total=self._discrete.total,
             origin_ns=self._discrete.origin_ns, settings=self._discrete.settings))
@@ -373,7 +472,13 @@ class EstimatorNode(Node):
                 f'depth {qos.depth}, stamps: {s.stamp_source}); publishing '
                 f'{self._npts_pub.topic_name}, {self._neonate_pub.topic_name} '
                 f'(frame {s.frame_id!r}), {self._psd_pub.topic_name} at {s.psd_rate_hz:g} Hz, '
-                f'{DIAGNOSTICS_TOPIC} every {s.diagnostics_period_s:g} s; model '
+                f'{DIAGNOSTICS_TOPIC} every {s.diagnostics_period_s:g} s; '
+                f'estimation {self._measured.mode}'
+                + (f' (NPTS IMU {self._measured_subs["npts"].topic_name})'
+                   if 'npts' in self._measured_subs else '')
+                + (', validation with ' + ', '.join(sub.topic_name for sub in
+                                                    self._measured_subs.values())
+                   if self._measured_subs else '') + '; model '
                 + ', '.join(f'{k}={v:g}' for k, v in s.params.as_dict().items()))
 
     def summary(self) -> str:

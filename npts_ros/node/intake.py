@@ -1,16 +1,17 @@
 """
-The live node's intake: a thread waiting on its own wait set that holds only the IMU input.
+The live node's intake: a thread waiting on its own wait set that holds only the IMU inputs.
 
 The executor rebuilds its wait set from every entity of the node (timers, services,
 subscriptions, guard conditions) on each wake-up; at 1 kHz that rebuild and its ``rcl_wait``
 were most of the node's time. :class:`Intake` instead waits, in a thread of its own, on an
-rcl wait set holding one raw subscription and one guard condition (rclpy's
+rcl wait set holding the raw IMU subscriptions (the floor IMU, and the NPTS and neonate IMUs
+of the Kalman correction and the model validation) and one guard condition (rclpy's
 ``wait_for_message`` pattern): a wake-up costs one ``rcl_wait``. Each wake-up hands control
 to ``on_ready`` (the node takes everything waiting and processes it as one block);
 :meth:`Intake.hold` lets it wait, at most a given time, for more messages to arrive first
 (adaptive batching: a trickle is processed in blocks of a few messages, a backlog at once).
 
-The subscription must be in a callback group the executor never runs
+The subscriptions must be in a callback group the executor never runs
 (:class:`PolledGroup`), so that only this thread takes its messages. The node's timers and
 services keep running in the executor, in the thread that spins it.
 """
@@ -18,7 +19,8 @@ services keep running in the executor, in the thread that spins it.
 from __future__ import annotations
 
 import threading
-from collections.abc import Callable
+from contextlib import ExitStack
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from rclpy.callback_groups import CallbackGroup
@@ -54,25 +56,28 @@ class PolledGroup(CallbackGroup):
 
 class Intake:
     """
-    Wait for ``subscription``'s messages in a thread; call ``on_ready`` when some wait.
+    Wait for the subscriptions' messages in a thread; call ``on_ready`` when some wait.
 
-    :param subscription: the raw IMU subscription (in a :class:`PolledGroup`).
+    :param subscription: the raw IMU subscription (in a :class:`PolledGroup`), or several.
     :param context: its node's context.
-    :param on_ready: called in the intake thread after each wake-up with messages; it takes
-        them (``subscription.handle.take_message``). Exceptions end the thread: catch them.
+    :param on_ready: called in the intake thread after each wake-up with messages on any of
+        them; it takes them (``subscription.handle.take_message``). Exceptions end the
+        thread: catch them.
     """
 
-    def __init__(self, subscription: Subscription, context: Context,
+    def __init__(self, subscription: Subscription | Sequence[Subscription], context: Context,
                  on_ready: Callable[[], None]) -> None:
         """Prepare the wait set; :meth:`start` starts the thread."""
-        self._subscription = subscription
+        self._subscriptions = (tuple(subscription) if isinstance(subscription, Sequence)
+                               else (subscription,))
         self._context = context
         self._on_ready = on_ready
         self._guard = GuardCondition(None, None, context=context)
         self._stopping = False
         self._stopped = threading.Event()
         with context.handle:
-            self._wait_set = _rclpy.WaitSet(1, 1, 0, 0, 0, 0, context.handle)
+            self._wait_set = _rclpy.WaitSet(len(self._subscriptions), 1, 0, 0, 0, 0,
+                                            context.handle)
         self._thread = threading.Thread(target=self._run, name='npts-intake', daemon=True)
 
     def start(self) -> None:
@@ -94,13 +99,18 @@ class Intake:
         """Wait until a message waits, a stop or ``timeout_ns``; True if messages wait."""
         wait_set = self._wait_set
         wait_set.clear_entities()
-        subscription, guard = self._subscription.handle, self._guard.handle
-        with subscription, guard:
-            wait_set.add_subscription(subscription)
+        handles = [s.handle for s in self._subscriptions]
+        guard = self._guard.handle
+        with ExitStack() as stack:
+            for handle in handles:
+                stack.enter_context(handle)
+            stack.enter_context(guard)
+            for handle in handles:
+                wait_set.add_subscription(handle)
             wait_set.add_guard_condition(guard)
             wait_set.wait(timeout_ns)
             ready = wait_set.get_ready_entities('subscription')
-            return bool(ready) and subscription.pointer in ready
+            return bool(ready) and any(h.pointer in ready for h in handles)
 
     def hold(self, timeout_ns: int) -> bool:
         """From ``on_ready``: sleep ``timeout_ns`` (one wake-up, whatever arrives meanwhile).

@@ -19,6 +19,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from npts_ros.config import Settings
 from npts_ros.estimator import Predictions
 from npts_ros.imu import GRAVITY_CUTOFF_HZ, estimate_mounting, remove_gravity
 from npts_ros.imu.samples import NS_PER_S, ImuArrays
@@ -162,3 +163,32 @@ def _time_rmse(pred_ns: NDArray[np.int64], predicted: NDArray[np.float64],
         return None
     values = np.interp(tp[inside], tm, measured[order])
     return float(np.sqrt(np.mean((predicted[inside] - values) ** 2)))
+
+
+def validate_measured(topics: Sequence[MeasuredTopic], pred: Predictions, settings: Settings,
+                      *, period_s: float, time_source: str) -> dict[str, object] | None:
+    """
+    The model validation of the live node (:mod:`npts_ros.estimation.validation`) over the
+    whole record: the NPTS IMU (``estimation.npts_topic``) and the neonate IMU
+    (``validation.neonate_topic``) against the *open-loop* predictions ``pred`` at
+    ``period_s``; None when the bag has neither. The figures for ``metrics.json``.
+    """
+    from npts_ros.estimation.validation import ModelValidation, validation_config
+    used = settings.values()
+    names = {str(used['estimation.npts_topic']).lstrip('/'): 'npts',
+             str(used['validation.neonate_topic']).lstrip('/'): 'neonate'}
+    names.pop('', None)
+    found = [(names[item.topic.lstrip('/')], item) for item in topics
+             if item.chunks and item.topic.lstrip('/') in names]
+    if not found or not len(pred) or not math.isfinite(period_s):
+        return None
+    check = ModelValidation(validation_config(settings))
+    for source, item in found:
+        arrays = ImuArrays.concatenate(item.chunks)
+        check.push_measured(source, arrays.time_ns(time_source),  # type: ignore[arg-type]
+                            arrays.linear_acceleration, arrays.angular_velocity)
+    check.push_predictions(pred.stamp_ns, pred.outputs, period_s)
+    check.flush()
+    summary = check.summary()
+    summary['topics'] = {source: item.topic for source, item in found}
+    return summary

@@ -39,7 +39,12 @@ from npts_ros.imu.samples import NS_PER_S, ImuArrays
 from npts_ros.imu.stamps import analyse_stamps
 from npts_ros.offline.figures import PLOTS, plot_replay_psds
 from npts_ros.offline.inputs import Mounting, check_rate, time_source_of, with_overrides
-from npts_ros.offline.measured import MEASURED_KEYS, MeasuredTopic, analyse_measured
+from npts_ros.offline.measured import (
+    MEASURED_KEYS,
+    MeasuredTopic,
+    analyse_measured,
+    validate_measured,
+)
 from npts_ros.offline.outbag import OutputBag, measured_out_topic
 from npts_ros.offline.outputs import BAG, METRICS_JSON, PREDICTED_CSV, check_output
 from npts_ros.offline.predicted import predicted_spectra
@@ -193,6 +198,7 @@ class _Session:
         # estimation.mode kalman: predictions are filtered at the end, CSV and bag then
         self.kalman = settings.values()['estimation.mode'] == 'kalman'
         self.estimation: dict[str, object] | None = None
+        self.validation: dict[str, object] | None = None
 
     # --- streaming ----------------------------------------------------------------------
 
@@ -324,6 +330,10 @@ class _Session:
             if failure is None:
                 self._emit(self.estimator.flush())
             self.discrete.close()
+            # the open-loop predictions, before a Kalman filter replaces them
+            self.validation = validate_measured(
+                list(self.measured.values()), Predictions.concatenate(self.parts),
+                self.settings, period_s=self.estimator.period_s, time_source=self.time_source)
             if self.kalman:
                 self._filter()
             if damage is None and self.stop_signal is None:
@@ -449,6 +459,7 @@ class _Session:
             measured=analysis.measured or None,
             comparison=analysis.comparison if analysis.measured else None,
             estimation=self.estimation,
+            validation=self.validation,
             exposure_indices=ExposureIndices(EXPOSURE_INDEX_NOTE, est.config.exposure_s,
                                              guidance),
             health=health, events=tuple(self.events), events_total=self.events_total,

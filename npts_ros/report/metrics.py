@@ -360,6 +360,8 @@ UNITS: Mapping[str, str | Mapping[str, str]] = {
     'vdv_bounds': 'm/s^1.75', 'roll_rad': 'rad', 'pitch_rad': 'rad', 'yaw_rad': 'rad',
     'gravity_from_up_deg': 'deg', 'header_minus_bag_s': 's', 'time_s': 's',
     'peak_time_s': 's', 'threshold': 'm/s^2',
+    'validation': 'error_db dB (10 log10 measured / predicted band power), coherence 1, '
+                  'mismatch_s and longest_mismatch_s s, band_hz Hz',
     'parameters': {name: unit for name, (unit, _) in PARAMETER_INFO.items()},
     'csv': dict(zip(CSV_COLUMNS, CSV_UNITS, strict=True)),
 }
@@ -375,7 +377,8 @@ class ReplayMetrics:
     bursts, drops, gaps, rate changes); ``settings`` every setting used (params-file names);
     ``skipped_samples`` floor samples without a prediction (bad, duplicate, implausible);
     ``duration_s`` first to last prediction, s; ``measured`` and ``comparison`` only when
-    the bag has measured IMUs; ``events`` the estimator's notes (time source, mounting,
+    the bag has measured IMUs; ``validation`` the model validation of the NPTS / neonate
+    IMUs (:mod:`npts_ros.estimation.validation`) when the bag has them; ``events`` the estimator's notes (time source, mounting,
     rate changes), ``discrete_events`` the shocks and transients found; ``complete`` False when the report covers only part of the
     bag (stopped, damaged, failed); ``interrupted_by`` the stop signal (``'SIGTERM'``) of an
     interrupted run.
@@ -397,6 +400,8 @@ class ReplayMetrics:
         default=None, metadata=OMIT_IF_NONE)
     comparison: Comparison | None = dataclasses.field(default=None, metadata=OMIT_IF_NONE)
     estimation: Mapping[str, JsonValue] | None = dataclasses.field(
+        default=None, metadata=OMIT_IF_NONE)
+    validation: Mapping[str, JsonValue] | None = dataclasses.field(
         default=None, metadata=OMIT_IF_NONE)
     exposure_indices: ExposureIndices
     health: Health

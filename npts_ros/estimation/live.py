@@ -1,0 +1,170 @@
+"""
+The measured IMUs of the live node, ROS-free: guards, the Kalman correction, the validation.
+
+The node hands :class:`MeasuredImus` the decoded rows of the NPTS IMU
+(``estimation.npts_topic``) and of the neonate / manikin IMU (``validation.neonate_topic``),
+and every block of the estimator's predictions. It does what ``replay`` does with the same
+data, in the same order of ideas:
+
+* each measured row is checked by the input stage's guards
+  (:func:`~npts_ros.imu.guards.sample_problems`, the limits of ``input.*``) at the floor's
+  sample time source, and refused rows are counted by reason (``replay`` refuses the same
+  rows, :meth:`npts_ros.offline.session._Session._plausible`);
+* in ``estimation.mode: kalman`` the NPTS rows and the predictions feed one
+  :class:`~npts_ros.estimation.aligned.AlignedKalman`, whose released samples (aligned, or
+  waited out: open loop) are what the node publishes;
+* in either mode both IMUs and the open-loop predictions feed one
+  :class:`~npts_ros.estimation.validation.ModelValidation`.
+
+Until the floor's time source is decided (``input.stamp_source: auto``), measured rows are
+held (at most :data:`MAX_HELD_ROWS`, the oldest dropped and counted beyond).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections import Counter
+
+import numpy as np
+from numpy.typing import NDArray
+
+from npts_ros.config import Settings
+from npts_ros.estimation.aligned import AlignedKalman
+from npts_ros.estimation.settings import kalman_config
+from npts_ros.estimation.validation import ModelValidation, validation_config
+from npts_ros.estimator import Predictions
+from npts_ros.imu.guards import sample_problems
+from npts_ros.imu.samples import ImuArrays
+from npts_ros.physics.model import mass_matrix, state_space
+from npts_ros.physics.params import NptsParameters
+
+#: Measured rows held while the floor's time source is being decided.
+MAX_HELD_ROWS = 20_000
+
+
+@dataclasses.dataclass(frozen=True)
+class KalmanRelease:
+    """Released samples: filtered ``predictions`` and the open-loop ``open_loop`` (k, 3)."""
+
+    predictions: Predictions
+    open_loop: NDArray[np.float64]
+
+
+class MeasuredImus:
+    """
+    The NPTS and neonate IMUs for the node (module docstring).
+
+    :param settings: the node's settings (``estimation.*``, ``validation.*``, ``input.*``).
+    """
+
+    def __init__(self, settings: Settings) -> None:
+        """No measured row yet."""
+        v = settings.values()
+        self.mode = str(v['estimation.mode'])
+        self._settings = settings
+        e = settings.estimator
+        self._kalman = (AlignedKalman(state_space(settings.params, imu_x_m=e.imu_position_m[0]),
+                                      kalman_config(settings), hold=e.hold,
+                                      mass=mass_matrix(settings.params))
+                        if self.mode == 'kalman' else None)
+        self.validation = ModelValidation(validation_config(settings))
+        self.received: Counter[str] = Counter()
+        self.bad: dict[str, Counter[str]] = {'npts': Counter(), 'neonate': Counter()}
+        self.newest_ns: dict[str, int] = {}
+        self.events: list[str] = []
+        self._held: list[tuple[str, ImuArrays]] = []
+        self._innovation_sq = np.zeros(2)
+        self._innovations = 0
+
+    @property
+    def kalman(self) -> AlignedKalman | None:
+        """The filter (kalman mode), None in open loop."""
+        return self._kalman
+
+    @property
+    def innovation_rms(self) -> tuple[float, float]:
+        """R.m.s. innovation of the corrected samples so far: (m/s^2, rad/s); NaN before."""
+        if not self._innovations:
+            return (math.nan, math.nan)
+        rms = np.sqrt(self._innovation_sq / self._innovations)
+        return (float(rms[0]), float(rms[1]))
+
+    def set_parameters(self, params: NptsParameters) -> None:
+        """New model parameters: the filter's gains re-derived, its state kept."""
+        self._settings = dataclasses.replace(self._settings, params=params)
+        if self._kalman is not None:
+            self._kalman.set_system(
+                state_space(params, imu_x_m=self._settings.estimator.imu_position_m[0]),
+                mass_matrix(params))
+
+    def push_measured(self, source: str, rows: ImuArrays, time_source: str | None) -> None:
+        """
+        Decoded rows of the ``'npts'`` or ``'neonate'`` IMU; ``time_source`` the floor's
+        (``'header'``/``'receive'``, None while it is being decided: rows are held).
+        """
+        self.received[source] += len(rows)
+        if time_source is None:
+            self._held.append((source, rows))
+            while sum(len(r) for _, r in self._held) > MAX_HELD_ROWS:
+                dropped_source, dropped = self._held.pop(0)
+                self.bad[dropped_source]['held too long (time source undecided)'] += \
+                    len(dropped)
+            return
+        held, self._held = self._held, []
+        for held_source, held_rows in held:
+            self._take(held_source, held_rows, time_source)
+        self._take(source, rows, time_source)
+
+    def decided(self, time_source: str | None) -> None:
+        """The floor's time source (after each estimator block): release held rows once known."""
+        if time_source is None or not self._held:
+            return
+        held, self._held = self._held, []
+        for source, rows in held:
+            self._take(source, rows, time_source)
+
+    def _take(self, source: str, rows: ImuArrays, time_source: str) -> None:
+        if not len(rows):
+            return
+        e = self._settings.estimator
+        times = rows.time_ns(time_source)  # type: ignore[arg-type]
+        problems = sample_problems(times, rows.linear_acceleration, rows.angular_velocity,
+                                   full_scale_m_s2=e.full_scale_m_s2,
+                                   max_specific_force_m_s2=e.max_specific_force_m_s2,
+                                   max_angular_velocity_rad_s=e.max_angular_velocity_rad_s)
+        keep = np.ones(len(rows), dtype=bool)
+        for index, reason in problems.items():
+            keep[index] = False
+            self.bad[source][reason] += 1
+        if not np.any(keep):
+            return
+        times = times[keep]
+        acc, gyro = rows.linear_acceleration[keep], rows.angular_velocity[keep]
+        self.newest_ns[source] = max(int(times.max()), self.newest_ns.get(source, int(times[0])))
+        self.validation.push_measured(source, times, acc, gyro)
+        if source == 'npts' and self._kalman is not None:
+            self._kalman.push_npts(times, acc, gyro,
+                                   accel_covariance=rows.linear_acceleration_covariance0[keep],
+                                   gyro_covariance=rows.angular_velocity_covariance0[keep])
+
+    def push_predictions(self, predictions: Predictions, period_s: float) -> KalmanRelease | None:
+        """
+        A block of the estimator's predictions at ``period_s``: into the validation, and in
+        kalman mode into the filter; returns what the filter released (None in open loop).
+        """
+        if len(predictions):
+            self.validation.push_predictions(predictions.stamp_ns, predictions.outputs,
+                                             period_s)
+        if self._kalman is None:
+            return None
+        out = self._kalman.push_floor(predictions.stamp_ns, predictions.floor,
+                                      predictions.outputs, period_s)
+        self.events = (self.events + list(out.events))[-5:]
+        innovation = out.innovation[out.corrected]
+        if len(innovation):
+            self._innovation_sq += np.sum(innovation ** 2, axis=0)
+            self._innovations += len(innovation)
+        return KalmanRelease(Predictions(stamp_ns=out.stamp_ns, floor=np.zeros((len(out), 3)),
+                                         outputs=out.outputs, events=out.events),
+                             out.open_loop)
