@@ -175,3 +175,44 @@ def test_settings_and_the_warning_wording():
     assert warning_text([fig], 60.0) == ('model does not fit this vehicle: NPTS vertical '
                                          '6.1 dB above prediction 6-10 Hz for 60 s')
     assert warning_text([fig], 61.0) is None
+
+
+def _replay(tmp_path, name, true_params, mode='open_loop'):
+    import json
+
+    import yaml
+
+    from npts_ros import cli
+    from npts_ros.tools.synth import write_bag
+    rec = synthesize_recording(duration_s=60.0, fs=FS, seed=2, with_measured=True,
+                               params=true_params, start_time_s=100.0, stamp_jitter_s=20e-6)
+    bag = tmp_path / f'{name}_bag'
+    write_bag(bag, rec, compress=False)
+    params = tmp_path / f'{name}.yaml'
+    params.write_text(yaml.safe_dump({'estimator': {'ros__parameters': {
+        'validation': {'warn_after_s': 10.0}, 'estimation': {'mode': mode}}}}))
+    out = tmp_path / name
+    assert cli.main(['replay', str(bag), '-o', str(out), '--params', str(params),
+                     '--quiet']) == 0
+    return json.loads((out / 'metrics.json').read_text()), (out / 'report.html').read_text()
+
+
+def test_replay_writes_the_validation_to_metrics_json_and_the_report(tmp_path):
+    metrics, html = _replay(tmp_path, 'mattress', P.replace(k=P.k * 0.6, c=P.c * 1.5))
+    v = metrics['validation']
+    assert v['topics'] == {'npts': '/npts/imu', 'neonate': '/neonate/imu'}
+    assert v['warn_after_s'] == 10.0 and v['warnings']
+    assert all('neonate vertical' in w['text'] for w in v['warnings'])
+    bands = {tuple(b['band_hz']): b for b in v['channels']['neonate_vertical']['bands']}
+    assert bands[(10.0, 16.0)]['warned'] and bands[(10.0, 16.0)]['error_db'] < -3.0
+    assert not any(b['warned'] for ch in ('npts_vertical', 'npts_pitch')
+                   for b in v['channels'][ch]['bands'])
+    assert any('model does not fit this vehicle' in w for w in metrics['warnings'])
+    assert 'id="validation"' in html and 'model does not fit this vehicle' in html
+    # the same core the node runs, fed the same record: the same figures
+    # kalman mode checks the open-loop model too (not the filtered one)
+    kalman, _ = _replay(tmp_path, 'mattress_k', P.replace(k=P.k * 0.6, c=P.c * 1.5), 'kalman')
+    assert kalman['validation']['channels'] == v['channels']
+    matching, html = _replay(tmp_path, 'matching', P)
+    assert matching['validation']['warnings'] == []
+    assert 'the model fits' in html

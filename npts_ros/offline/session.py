@@ -334,6 +334,9 @@ class _Session:
             self.validation = validate_measured(
                 list(self.measured.values()), Predictions.concatenate(self.parts),
                 self.settings, period_s=self.estimator.period_s, time_source=self.time_source)
+            if self.validation:
+                self.warnings.extend(f'{w["text"]} (at {w["time_s"]:.1f} s)'
+                                     for w in self.validation['warnings'])  # type: ignore
             if self.kalman:
                 self._filter()
             if damage is None and self.stop_signal is None:

@@ -177,6 +177,38 @@ def _iso(doc: Mapping[str, Any]) -> str:
         f'<p class="note"><b>Exposure index for the neonate:</b> {_e(exposure["note"])}</p>')
 
 
+def _validation(doc: Mapping[str, Any]) -> str:
+    """The model validation (metrics.json ``validation``): a row per channel and band."""
+    found = doc.get('validation')
+    if not found:
+        return ''
+    head = ('channel', 'band (Hz)', 'error now (dB)', 'median error (dB)', 'coherence now',
+            'median coherence', 'judged (fraction)', 'mismatched (s)', 'longest mismatch (s)',
+            'warned')
+    body = []
+    for channel, entry in found['channels'].items():
+        for i, band in enumerate(entry['bands']):
+            key = f'validation.channels.{channel}.bands.{i}'
+            cells = [_num(f'{key}.{k}', band[k]) for k in (
+                'error_db', 'median_error_db', 'coherence', 'median_coherence',
+                'judged_fraction', 'mismatch_s', 'longest_mismatch_s')]
+            cells.append(_num(f'{key}.warned', band['warned'],
+                              'num exceeds' if band['warned'] else 'num'))
+            lo, hi = band['band_hz']
+            body.append(f'<tr><th>{_e(channel)} ({_e(entry["unit"])})</th>'
+                        f'<td>{_e(_fmt(lo))}-{_e(_fmt(hi))}</td>{"".join(cells)}</tr>')
+    warnings = ''.join(f'<li class="warn">at {_e(_fmt(w["time_s"]))} s: {_e(w["text"])}</li>'
+                       for w in found['warnings'])
+    return ('<h2 id="validation">Model validation: measured against the open-loop model</h2>'
+            f'{_table("".join(body), head)}'
+            f'<ul>{warnings or "<li>the model fits: no band mismatched for long</li>"}</ul>'
+            f'<p class="note">{_e(found["note"])}. Thresholds: '
+            f'{_e(_fmt(found["db_threshold"]))} dB, coherence '
+            f'{_e(_fmt(found["coherence_min"]))}, for {_e(_fmt(found["warn_after_s"]))} s. '
+            'The NPTS IMU shows errors of the stretcher interface (K1, K2, C1, C2); a wrong '
+            'mattress (k, c) only shows on a neonate / manikin IMU.</p>')
+
+
 def _figures(figures: Sequence[Figure]) -> str:
     out = ['<h2 id="figures">Figures</h2>']
     for fig in figures:
@@ -238,7 +270,8 @@ def render_report(document: Mapping[str, Any], figures: Sequence[Figure], *,
         f'<title>{_e(title)}: {_e(bag)}</title><style>{_CSS}</style></head><body>',
         f'<h1>{_e(title)}</h1><p>Bag <b>{_e(bag)}</b>, floor IMU '
         f'{_e(document["input"]["floor_topic"])}; schema {_e(document["schema"])}.</p>',
-        complete, _analysed(document), _iso(document), _figures(figures),
+        complete, _analysed(document), _iso(document), _validation(document),
+        _figures(figures),
         _events(document), _settings(document), _notes(document), '</body></html>',
     ]
     return '\n'.join(parts) + '\n'
