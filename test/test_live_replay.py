@@ -394,3 +394,139 @@ def test_node_and_replay_with_one_non_default_params_file_give_the_same_numbers(
     np.testing.assert_allclose(snapshot.f_hz, f_hz, rtol=1e-12)
     np.testing.assert_allclose(np.vstack([snapshot.psd[c] for c in PSD_CHANNELS]), psd,
                                rtol=1e-9, atol=1e-15)
+
+
+# --- kalman mode and the model validation, live and offline -----------------------------------
+
+def _synth_bag(path: Path, params, *, seed: int, drop_npts_s=None, duration_s=40.0):
+    """A synth road bag with npts/imu and neonate/imu; npts/imu silent over ``drop_npts_s``."""
+    import dataclasses
+
+    from npts_ros.sim.synth import synthesize_recording
+    from npts_ros.tools.synth import write_bag
+    rec = synthesize_recording(duration_s=duration_s, fs=200.0, seed=seed, with_measured=True,
+                               params=params, start_time_s=100.0, stamp_jitter_s=20e-6)
+    if drop_npts_s is not None:
+        t = rec.npts.header_stamp_ns / 1e9 - 100.0
+        keep = ~((t >= drop_npts_s[0]) & (t < drop_npts_s[1]))
+        npts = dataclasses.replace(rec.npts, **{
+            f.name: getattr(rec.npts, f.name)[keep] for f in dataclasses.fields(rec.npts)
+            if isinstance(getattr(rec.npts, f.name), np.ndarray)})
+        rec = dataclasses.replace(rec, npts=npts)
+    write_bag(path, rec, compress=False)
+    return rec
+
+
+def _statuses(listener, suffix):
+    from npts_ros.node.diagnostics import status_values
+    return [(s.level, s.message, status_values(s)) for msg in listener.received['/diagnostics']
+            for s in msg.status if s.name.endswith(suffix)]
+
+
+def _run_node_on(tmp_path, listener, bag, params_file, topics, outputs):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import AccelStamped
+    estimator = start('estimator', '--ros-args', '--params-file', str(params_file), '-p',
+                      'use_sim_time:=true', '-p', 'diagnostics.period_s:=0.2')
+    try:
+        def ready() -> bool:
+            return (listener.node.count_subscribers('/floor/imu') > 0
+                    and listener.node.count_subscribers('/npts/imu') > 0
+                    and bool(listener.node.get_publishers_info_by_topic('/neonate/accel')))
+
+        assert listener.spin_until(ready, 60.0), 'estimator node never came up'
+        for topic in outputs:
+            listener.listen(AccelStamped, topic, QoSProfile(
+                depth=20000, reliability=ReliabilityPolicy.RELIABLE))
+        listener.listen(DiagnosticArray, '/diagnostics', QoSProfile(
+            depth=2000, reliability=ReliabilityPolicy.RELIABLE))
+        listener.spin_until(lambda: False, 1.0)
+        live = start('replay', str(bag), '--live', '--rate', '2', '--topics', *topics,
+                     '--wait-for', '/floor/imu')
+        listener.spin_until(lambda: live.poll() is not None, 120.0)   # receive meanwhile
+        out, err = live.communicate(timeout=30)
+        assert live.returncode == 0, err
+        listener.spin_until(lambda: False, 1.5)          # the last outputs and diagnostics
+    finally:
+        node_out, node_err = stop(estimator)
+    assert 'Traceback' not in node_err, node_err
+
+
+def test_kalman_node_equals_replay_and_falls_back_while_the_npts_imu_is_silent(
+        tmp_path, listener):
+    from npts_ros.config import load_settings
+    bag = tmp_path / 'bag'
+    _synth_bag(bag, None, seed=4, drop_npts_s=(15.0, 22.0))
+    params_file = tmp_path / 'params.yaml'
+    params_file.write_text('estimator:\n  ros__parameters:\n'
+                           '    estimation: {mode: kalman}\n'
+                           '    psd: {nperseg: 400}\n'
+                           '    validation: {warn_after_s: 5.0}\n')
+    offline = replay_offline(bag, tmp_path / 'offline', settings=load_settings(params_file),
+                             plots=False)
+    assert offline.error is None
+    expected = read_predicted_csv(tmp_path / 'offline' / 'predicted.csv')
+    metrics = offline.metrics.to_json()
+    count = len(expected['time_s'])
+    _run_node_on(tmp_path, listener, bag, params_file, ('/floor/imu', '/npts/imu'),
+                 ('/npts/accel', '/neonate/accel', '/neonate/accel_open_loop'))
+    npts, neonate = listener.received['/npts/accel'], listener.received['/neonate/accel']
+    open_loop = listener.received['/neonate/accel_open_loop']
+    n = len(neonate)
+    # live, the last floor samples after the NPTS IMU's last stamp wait for it (no flush)
+    assert count - 3 <= n <= count and len(npts) == len(open_loop) == n, (n, count)
+    csv_ns = np.round(expected['time_s'][:n] * 1e9).astype(np.int64)
+    np.testing.assert_allclose([stamp_ns(m) for m in neonate], csv_ns, atol=1e3, rtol=0)
+    for got, column in (([m.accel.linear.z for m in npts], 'npts_z_acc'),
+                        ([m.accel.angular.y for m in npts], 'npts_pitch_acc'),
+                        ([m.accel.linear.z for m in neonate], 'neonate_z_acc'),
+                        ([m.accel.linear.z for m in open_loop], 'neonate_z_acc_open_loop')):
+        np.testing.assert_allclose(got, expected[column][:n], rtol=1e-9, atol=1e-12)
+    filtered = np.array([m.accel.linear.z for m in neonate])
+    assert np.max(np.abs(filtered - expected['neonate_z_acc_open_loop'][:n])) > 1e-3
+    # /diagnostics: WARN while the NPTS IMU was silent, OK again after it came back
+    estimation = _statuses(listener, ': estimation')
+    warned = [m for level, m, _ in estimation if level == b'\x01']
+    assert any('stream stopped: open loop' in m for m in warned), warned
+    level, message, values = estimation[-1]
+    assert level == b'\x00' and message.startswith('Kalman correction on'), message
+    assert int(values['corrected']) + int(values['uncorrected']) == n
+    assert int(values['uncorrected']) == metrics['estimation']['uncorrected_samples']
+    assert int(values['waited_out']) > 0            # live, the gap's samples waited it out
+    # the model validation stays silent on a vehicle that matches the model
+    validation = _statuses(listener, ': model validation')
+    assert validation and all(level == b'\x00' for level, _, _ in validation)
+    assert validation[-1][1].startswith('model fits'), validation[-1][1]
+    assert metrics['validation']['warnings'] == []
+
+
+def test_validation_warns_live_on_a_wrong_mattress_as_replay_does(tmp_path, listener):
+    from npts_ros.config import load_settings
+    from npts_ros.physics.params import PAPER_PARAMETERS as P
+    bag = tmp_path / 'bag'
+    _synth_bag(bag, P.replace(k=P.k * 0.6, c=P.c * 1.5), seed=6)
+    params_file = tmp_path / 'params.yaml'
+    params_file.write_text('estimator:\n  ros__parameters:\n'
+                           '    psd: {nperseg: 400}\n'
+                           '    validation: {warn_after_s: 10.0}\n')
+    offline = replay_offline(bag, tmp_path / 'offline', settings=load_settings(params_file),
+                             plots=False)
+    metrics = offline.metrics.to_json()
+    assert metrics['validation']['warnings']
+    _run_node_on(tmp_path, listener, bag, params_file,
+                 ('/floor/imu', '/npts/imu', '/neonate/imu'), ('/neonate/accel',))
+    validation = _statuses(listener, ': model validation')
+    warned = [m for level, m, _ in validation if level == b'\x01']
+    assert warned and warned[-1].startswith('model does not fit this vehicle: neonate '
+                                            'vertical'), warned
+    # the figures are replay's: the same core on the same stamps
+    _, _, values = validation[-1]
+    assert int(values['evaluations']) == metrics['validation']['evaluations']
+    for channel, entry in metrics['validation']['channels'].items():
+        for band in entry['bands']:
+            lo, hi = band['band_hz']
+            key = f'{channel} {lo:g}-{hi:g} Hz'
+            assert float(values[f'{key} error_db']) == pytest.approx(band['error_db'],
+                                                                      rel=1e-9, abs=1e-9)
+            assert float(values[f'{key} coherence']) == pytest.approx(band['coherence'],
+                                                                       rel=1e-9)

@@ -453,8 +453,10 @@ class EstimatorNode(Node):
             self._graph_hint = ''
             return
         topic = self._imu_sub.topic_name
+        ours = {topic, *(sub.topic_name for sub in self._measured_subs.values())}
         imu_topics = sorted(name for name, types in self.get_topic_names_and_types()
-                            if 'sensor_msgs/msg/Imu' in types and name != topic)
+                            if 'sensor_msgs/msg/Imu' in types and name not in ours
+                            and self.count_publishers(name) > 0)
         if imu_topics:
             self._graph_hint = (f'Imu topics present: {", ".join(imu_topics)}; remap with '
                                 f'--ros-args -r floor/imu:={imu_topics[0]}')
