@@ -180,3 +180,105 @@ def test_intake_counters_count_frames_orientation_and_blocks():
                                   '': 2}
     counters.add_events(['a', 'b', 'c', 'd', 'e', 'f'])
     assert counters.event_count == 6 and counters.events == ['b', 'c', 'd', 'e', 'f']
+
+
+# --- the Kalman correction and the model validation -------------------------------------------
+
+def _kalman_feed():
+    """A kalman-mode MeasuredImus and a record to feed it: (live, npts rows, predictions)."""
+    import dataclasses
+
+    from npts_ros.config import Settings
+    from npts_ros.estimation.live import MeasuredImus
+    from npts_ros.estimator import Estimator, Predictions
+    from npts_ros.physics.params import PAPER_PARAMETERS as P
+    from npts_ros.sim.synth import synthesize_recording
+    rec = synthesize_recording(duration_s=12.0, fs=200.0, seed=1, with_measured=True,
+                               start_time_s=10.0)
+    settings = Settings.from_values({'estimation.mode': 'kalman'})
+    est = Estimator(P, settings.estimator)
+    f = rec.floor
+    pred = Predictions.concatenate([est.process(f.header_stamp_ns, f.linear_acceleration,
+                                                f.angular_velocity), est.flush()])
+
+    def rows(sel):
+        return dataclasses.replace(rec.npts, **{
+            fl.name: getattr(rec.npts, fl.name)[sel] for fl in dataclasses.fields(rec.npts)
+            if isinstance(getattr(rec.npts, fl.name), np.ndarray)})
+    return MeasuredImus(settings), rows, pred, est.period_s
+
+
+def _estimation(live):
+    return diagnostics.estimation_status('estimator: estimation', measured=live,
+                                         topics={'npts': '/npts/imu'}, messages={},
+                                         since_s={})
+
+
+def test_estimation_warns_while_the_npts_imu_is_silent_and_clears_when_it_is_back():
+    from npts_ros.estimator import Predictions
+    live, rows, pred, period = _kalman_feed()
+    assert _estimation(live).level == diagnostics.OK
+    assert 'waiting for floor samples' in _estimation(live).message
+
+    def upto(t_s):
+        i = int(np.searchsorted(pred.stamp_ns, 10e9 + t_s * 1e9))
+        return Predictions(pred.stamp_ns[:i], pred.floor[:i], pred.outputs[:i])
+
+    def part(a_s, b_s):
+        i, j = (int(np.searchsorted(pred.stamp_ns, 10e9 + t * 1e9)) for t in (a_s, b_s))
+        return Predictions(pred.stamp_ns[i:j], pred.floor[i:j], pred.outputs[i:j])
+
+    live.push_predictions(upto(6.0), period)            # nothing from the NPTS IMU yet
+    status = _estimation(live)
+    assert status.level == diagnostics.WARN and 'no /npts/imu data yet' in status.message
+    live, rows, pred, period = _kalman_feed()
+    stamps = rows(slice(None)).header_stamp_ns
+    live.push_measured('npts', rows(stamps < 10e9 + 4e9), 'header')
+    live.push_predictions(upto(4.0), period)
+    status = _estimation(live)
+    assert status.level == diagnostics.OK and status.message.startswith('Kalman correction on')
+    live.push_predictions(part(4.0, 8.0), period)        # the NPTS IMU stops at 4 s
+    status = _estimation(live)
+    assert status.level == diagnostics.WARN
+    assert '/npts/imu stream stopped: open loop' in status.message
+    values = diagnostics.status_values(status)
+    assert int(values['waited_out']) > 0 and int(values['uncorrected']) > 0
+    live.push_measured('npts', rows((stamps >= 10e9 + 8e9)), 'header')   # back at 8 s
+    live.push_predictions(part(8.0, 12.0), period)
+    assert _estimation(live).level == diagnostics.OK
+
+
+def test_refused_npts_samples_are_a_warning_naming_the_reason():
+    live, rows, pred, period = _kalman_feed()
+    bad = rows(slice(0, 50))
+    acc = bad.linear_acceleration.copy()
+    acc[3, 1] = np.nan
+    import dataclasses
+    live.push_measured('npts', dataclasses.replace(bad, linear_acceleration=acc), 'header')
+    status = _estimation(live)
+    assert status.level == diagnostics.WARN
+    assert '1 /npts/imu samples refused (1 ' in status.message
+    assert diagnostics.status_values(status)['npts.bad'] == '1'
+
+
+def test_validation_status_carries_the_warning_and_the_band_figures():
+    from npts_ros.estimation.validation import BandFigure, ValidationConfig, ValidationSnapshot
+    cfg = ValidationConfig(warn_after_s=60.0)
+    fits = ValidationSnapshot((BandFigure('npts_vertical', (6.0, 10.0), 0.4, 0.99, True,
+                                          False, 0.0),), None, 5, 3, {'npts': 1000})
+    status = diagnostics.validation_status('v', snapshot=fits, config=cfg,
+                                           topics={'npts': '/npts/imu'})
+    assert status.level == diagnostics.OK and status.message.startswith('model fits')
+    values = diagnostics.status_values(status)
+    assert float(values['npts_vertical 6-10 Hz error_db']) == 0.4
+    off = BandFigure('npts_vertical', (6.0, 10.0), 6.1, 0.99, True, True, 60.0)
+    from npts_ros.estimation.validation import warning_text
+    bad = ValidationSnapshot((off,), warning_text([off], 60.0), 5, 3, {'npts': 1000})
+    status = diagnostics.validation_status('v', snapshot=bad, config=cfg,
+                                           topics={'npts': '/npts/imu'})
+    assert status.level == diagnostics.WARN
+    assert status.message == ('model does not fit this vehicle: NPTS vertical 6.1 dB above '
+                              'prediction 6-10 Hz for 60 s')
+    none = ValidationSnapshot((), None, None, 0, {})
+    assert 'waiting for /npts/imu' in diagnostics.validation_status(
+        'v', snapshot=none, config=cfg, topics={'npts': '/npts/imu'}).message
