@@ -40,6 +40,12 @@ estimator:
     metrics:
       tau_s: 1.0                # s, ISO 2631-1 running r.m.s. (MTVV)
       exposure_s: 28800.0       # s, daily exposure for the Annex B caution zones
+    validation:                 # NPTS / neonate IMUs against the model, either estimation.mode
+      neonate_topic: neonate/imu   # '' for none (the NPTS IMU is estimation.npts_topic)
+      bands_hz: 2-6, 6-10, 10-16   # Hz
+      db_threshold: 3.0         # dB, a judged band further off mismatches
+      coherence_min: 0.5        # bands with less coherence are not judged
+      warn_after_s: 60.0        # s of mismatch, then WARN "model does not fit this vehicle"
     diagnostics:
       period_s: 1.0             # s
     # QoS overrides (read at start-up), e.g. for a bridge that publishes reliable:

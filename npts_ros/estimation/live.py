@@ -68,7 +68,7 @@ class MeasuredImus:
                                       kalman_config(settings), hold=e.hold,
                                       mass=mass_matrix(settings.params))
                         if self.mode == 'kalman' else None)
-        self.validation = ModelValidation(validation_config(settings))
+        self.validation = ModelValidation(validation_config(settings), history=False)
         self.received: Counter[str] = Counter()
         self.bad: dict[str, Counter[str]] = {'npts': Counter(), 'neonate': Counter()}
         self.newest_ns: dict[str, int] = {}

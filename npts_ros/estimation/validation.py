@@ -160,8 +160,9 @@ class ValidationSnapshot:
 class _Check:
     """One measured IMU against the prediction of what it measures."""
 
-    def __init__(self, source: str, config: ValidationConfig) -> None:
+    def __init__(self, source: str, config: ValidationConfig, *, history: bool) -> None:
         self.source = source
+        self._keep_history = history
         self.channels = SOURCES[source]
         self._config = config
         position = (config.npts_x_m if source == 'npts' else 0.0, 0.0, 0.0)
@@ -293,7 +294,8 @@ class _Check:
                 any_mismatch |= mismatch
                 self.figures[key] = BandFigure(channel, (lo, hi), error, coh, judged, mismatch,
                                                duration)
-        self.history.append((t, errors, coherences))
+        if self._keep_history:
+            self.history.append((t, errors, coherences))
         self.evaluations += 1
         return any_mismatch
 
@@ -304,14 +306,16 @@ class ModelValidation:
     samples); the node and ``replay`` feed it the same way.
 
     :param config: settings.
+    :param history: keep every evaluation for :meth:`summary` (the node, which runs for
+        days, keeps only the latest figures and the mismatch timers).
     """
 
-    def __init__(self, config: ValidationConfig | None = None) -> None:
+    def __init__(self, config: ValidationConfig | None = None, *, history: bool = True) -> None:
         """No IMU seen yet."""
         self._config = config or ValidationConfig()
+        self._history = history
         self._checks: dict[str, _Check] = {}
         self._newest: int | None = None
-        self._warn_since: int | None = None     # sample time the warning first held
 
     @property
     def config(self) -> ValidationConfig:
@@ -328,7 +332,8 @@ class ModelValidation:
             return
         check = self._checks.get(source)
         if check is None:
-            check = self._checks[source] = _Check(source, self._config)
+            check = self._checks[source] = _Check(source, self._config,
+                                                  history=self._history)
         check.push_measured(stamp_ns, specific_force, angular_velocity)
 
     def push_predictions(self, stamp_ns: ArrayLike, outputs: ArrayLike, period_s: float) -> None:
