@@ -468,7 +468,8 @@ def test_kalman_node_equals_replay_and_falls_back_while_the_npts_imu_is_silent(
     expected = read_predicted_csv(tmp_path / 'offline' / 'predicted.csv')
     metrics = offline.metrics.to_json()
     count = len(expected['time_s'])
-    _run_node_on(tmp_path, listener, bag, params_file, ('/floor/imu', '/npts/imu'),
+    _run_node_on(tmp_path, listener, bag, params_file,
+                 ('/floor/imu', '/npts/imu', '/neonate/imu'),
                  ('/npts/accel', '/neonate/accel', '/neonate/accel_open_loop'))
     npts, neonate = listener.received['/npts/accel'], listener.received['/neonate/accel']
     open_loop = listener.received['/neonate/accel_open_loop']
@@ -496,7 +497,8 @@ def test_kalman_node_equals_replay_and_falls_back_while_the_npts_imu_is_silent(
     # the model validation stays silent on a vehicle that matches the model
     validation = _statuses(listener, ': model validation')
     assert validation and all(level == b'\x00' for level, _, _ in validation)
-    assert validation[-1][1].startswith('model fits'), validation[-1][1]
+    assert validation[-1][1].startswith('model fits: within 3 dB in 9 of 9 bands'), \
+        validation[-1][1]
     assert metrics['validation']['warnings'] == []
 
 
