@@ -67,7 +67,12 @@ class OutputWorker:
         self._process: Any = context.Process(target=_serve, args=(child_conn, self._conn,
                                                                    writer),
                                              name='npts-output', daemon=True)
-        self._process.start()
+        # stop signals wait while the child starts: it ignores them before it could die of one
+        blocked = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+        try:
+            self._process.start()
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
         child_conn.close()
         writer.close()      # the parent's copy; the child's descriptor stays open
 
@@ -177,6 +182,7 @@ def _serve(conn: Connection, parent_end: Connection, writer: PredictedCsvWriter)
     """The child: write rows until ``close``, draw figures on request, end at ``stop``."""
     for signum in STOP_SIGNALS:
         signal.signal(signum, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
     parent_end.close()
     warm = threading.Thread(target=_warm_up, daemon=True)
     warm.start()
