@@ -91,13 +91,16 @@ def load_parameters(path: str | Path, *, node_name: str = NODE_NAME) -> NptsPara
 
 
 def dump_parameters(params: NptsParameters, path: str | Path, *, node_name: str = NODE_NAME,
-                    header: str = '') -> None:
-    """Write ``params`` as a ROS 2 params file that :func:`load_settings` reads back."""
+                    header: str = '', surge_moment: str = 'paper') -> None:
+    """Write ``params`` as a ROS 2 params file that :func:`load_settings` reads back
+    (``model.surge_moment`` too when it is not the default ``'paper'``)."""
     lines = [f'# {line}' for line in header.splitlines()]
     lines += [f'{node_name}:', '  ros__parameters:', '    model:']
     for name, value in params.as_dict().items():
         unit, meaning = PARAMETER_INFO[name]
         lines.append(f'      {name}: {value!r}  # {unit}, {meaning}')
+    if surge_moment != 'paper':
+        lines.append(f'      surge_moment: {surge_moment}  # the surge moment fitted with')
     Path(path).write_text('\n'.join(lines) + '\n')
 
 

@@ -21,6 +21,7 @@ from npts_ros.imu.guards import (
     MAX_ANGULAR_VELOCITY_RAD_S,
     MAX_SPECIFIC_FORCE_M_S2,
 )
+from npts_ros.physics.model import SURGE_MOMENTS
 from npts_ros.physics.params import (
     PAPER_PARAMETERS,
     PARAMETER_INFO,
@@ -165,6 +166,11 @@ def _settings() -> tuple[Setting, ...]:
         for symbol, (unit, meaning) in PARAMETER_INFO.items())
     pi = math.pi
     return model + (
+        Setting('model.surge_moment', cfg.surge_moment,
+                'surge moment per floor surge acceleration: paper (Iy x\'\' / r, Eq. 29 '
+                'linearised) or dalembert ((M r + m h) x\'\', the inertial forces of a body '
+                'pivoting at the floor; 4.6 dB less on every surge path with Table I) '
+                '(docs/kalman_and_options.md)', choices=SURGE_MOMENTS),
         Setting('input.stamp_source', cfg.time_source,
                 'sample time: header (header.stamp), receive (reception time: node clock '
                 'live, bag receive time offline) or auto (header stamps unless they are '

@@ -89,7 +89,7 @@ class Settings:
                     f'known: {", ".join(PARAMETER_INFO)}')
         v = {s.name: (s.check(given[s.name], source=source) if s.name in given
                       else s.default) for s in SETTINGS}
-        model = {k: val for k, val in v.items() if k.startswith('model.')}
+        model = {f'model.{k}': v[f'model.{k}'] for k in PARAMETER_INFO}
         params = parameters_from_mapping(model, source=source)
         nperseg, noverlap = int(v['psd.nperseg']), int(v['psd.noverlap'])
         if noverlap >= nperseg:
@@ -131,7 +131,8 @@ class Settings:
                 exposure_s=float(v['metrics.exposure_s']),
                 full_scale_m_s2=full_scale if full_scale > 0 else None,
                 max_specific_force_m_s2=float(v['input.max_specific_force_m_s2']),
-                max_angular_velocity_rad_s=float(v['input.max_angular_velocity_rad_s']))
+                max_angular_velocity_rad_s=float(v['input.max_angular_velocity_rad_s']),
+                surge_moment=str(v['model.surge_moment']))
             thresholds = DiagnosticThresholds(**{
                 f.name: float(v[f'diagnostics.{f.name}'])
                 for f in dataclasses.fields(DiagnosticThresholds)})

@@ -46,7 +46,8 @@ def kalman_replay(pred: Predictions, npts: ImuArrays | None, settings: Settings,
     :param floor: floor IMU rows (their covariances give default noise levels).
     """
     e = settings.estimator
-    system = state_space(settings.params, imu_x_m=e.imu_position_m[0])
+    system = state_space(settings.params, imu_x_m=e.imu_position_m[0],
+                         surge_moment=e.surge_moment)  # type: ignore[arg-type]
     floor_fs = 1.0 / period_s
     if npts is not None and len(npts) > 2:
         times = npts.time_ns(time_source)

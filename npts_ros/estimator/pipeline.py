@@ -222,7 +222,8 @@ class Estimator:
     # --- internals ----------------------------------------------------------------------
 
     def _system(self, params: NptsParameters):  # noqa: ANN202 - LinearSystem
-        return state_space(params, imu_x_m=self._config.imu_position_m[0])
+        return state_space(params, imu_x_m=self._config.imu_position_m[0],
+                           surge_moment=self._config.surge_moment)  # type: ignore[arg-type]
 
     def _finish(self, batch: _Batch) -> Predictions:
         result = batch.finish()

@@ -58,6 +58,7 @@ from npts_ros.fit.confidence import (ParameterEstimate, Residuals, central_jacob
 from npts_ros.fit.predictor import SpectrumPredictor
 from npts_ros.fit.result import FitResult
 from npts_ros.fit.spectra import GOOD_COHERENCE, TARGETS, MeasuredSpectra, Spectrum
+from npts_ros.physics.model import SurgeMoment
 from npts_ros.physics.params import (PAPER_PARAMETERS, PARAMETER_INFO, STIFFNESS_DAMPING,
                                      NptsParameters)
 
@@ -71,7 +72,8 @@ def fit_parameters(spectra: MeasuredSpectra, *, start: NptsParameters = PAPER_PA
                    band_hz: Sequence[float] | None = None, spectrum: Spectrum = 'auto',
                    min_coherence: float = 0.5, bound_factor: float = 10.0,
                    loss: Loss = 'linear',
-                   unidentifiable: Literal['hold', 'keep'] = 'hold') -> FitResult:
+                   unidentifiable: Literal['hold', 'keep'] = 'hold',
+                   surge_moment: SurgeMoment = 'paper') -> FitResult:
     """
     Fit the free stiffness and damping parameters to measured PSDs (log-PSD least squares).
 
@@ -97,6 +99,8 @@ def fit_parameters(spectra: MeasuredSpectra, *, start: NptsParameters = PAPER_PA
         (see :class:`ParameterEstimate`) are put back to their start values and the rest is
         refitted, until every fitted parameter is identifiable; they are reported in
         :attr:`FitResult.held`. ``'keep'``: report them but keep their fitted values.
+    :param surge_moment: the model's surge moment (``model.surge_moment``), as the estimator
+        that will use the fitted parameters has it.
     :raises ParameterError: unknown or non-fittable free parameter, zero start value,
         bad band, coherence threshold, bound factor, spectrum or loss.
     :raises InputError: a requested target was not measured, has no power in the band, or
@@ -113,7 +117,8 @@ def fit_parameters(spectra: MeasuredSpectra, *, start: NptsParameters = PAPER_PA
         raise ParameterError(f'band {band[0]:g}-{band[1]:g} Hz holds {len(bins)} PSD bins of '
                              f'{spectra.resolution_hz:g} Hz; need at least 3 and more '
                              f'residuals than the {len(free)} free parameters')
-    objective = _Objective(spectra, bins, targets, start, spectrum, min_coherence)
+    objective = _Objective(spectra, bins, targets, start, spectrum, min_coherence,
+                           surge_moment)
     limit = math.log(bound_factor)
 
     held: list[ParameterEstimate] = []
@@ -147,7 +152,7 @@ def fit_parameters(spectra: MeasuredSpectra, *, start: NptsParameters = PAPER_PA
     f = spectra.f_hz
     plot_bins = np.flatnonzero((f > 0) & (f <= 2.0 * band[1])
                                & (2 * np.arange(len(f)) < spectra.nperseg))
-    plot = SpectrumPredictor(spectra, plot_bins, targets=targets)
+    plot = SpectrumPredictor(spectra, plot_bins, targets=targets, surge_moment=surge_moment)
     display = _display_scale(plot.f_hz, targets)
     used = np.zeros((len(plot_bins), len(targets)), dtype=bool)
     used[np.searchsorted(plot_bins, bins)] = objective.mask
@@ -173,8 +178,9 @@ class _Objective:
 
     def __init__(self, spectra: MeasuredSpectra, bins: NDArray[np.int64],
                  targets: tuple[str, ...], start: NptsParameters, spectrum: Spectrum,
-                 min_coherence: float) -> None:
-        self._predictor = SpectrumPredictor(spectra, bins, targets=targets)
+                 min_coherence: float, surge_moment: SurgeMoment = 'paper') -> None:
+        self._predictor = SpectrumPredictor(spectra, bins, targets=targets,
+                                            surge_moment=surge_moment)
         self._start = start
         self._spectrum = spectrum
         self._targets = targets

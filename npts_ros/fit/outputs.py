@@ -74,10 +74,12 @@ def plan_outputs(output: str | os.PathLike[str], *, targets: Sequence[str],
     return outputs
 
 
-def write_params(result: FitResult, outputs: FitOutputs, *, header: str) -> Path:
-    """The fitted params file (folders made as needed)."""
+def write_params(result: FitResult, outputs: FitOutputs, *, header: str,
+                 surge_moment: str = 'paper') -> Path:
+    """The fitted params file (folders made as needed), with the surge moment fitted with."""
     return _replace(outputs.params,
-                    lambda path: dump_parameters(result.fitted, path, header=header))
+                    lambda path: dump_parameters(result.fitted, path, header=header,
+                                                 surge_moment=surge_moment))
 
 
 def write_report(document: Mapping[str, object], outputs: FitOutputs) -> Path:

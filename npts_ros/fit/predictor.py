@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from npts_ros.errors import InputError, ParameterError
 from npts_ros.fit.spectra import MeasuredSpectra, Spectrum, coherent_output_psd
-from npts_ros.physics.model import STATE_NAMES, LinearSystem, state_space
+from npts_ros.physics.model import STATE_NAMES, LinearSystem, SurgeMoment, state_space
 from npts_ros.physics.params import NptsParameters
 
 #: Largest memory the Welch kernels of one predictor may take, bytes (1 GiB).
@@ -65,11 +65,14 @@ class SpectrumPredictor:
     :param spectra: the measured spectra (their floor input matrix drives the model).
     :param bins: indices into ``spectra.f_hz`` (0 < bin < nperseg / 2).
     :param targets: targets to predict (default: all measured ones).
+    :param surge_moment: the model's surge moment (``model.surge_moment``).
     """
 
     def __init__(self, spectra: MeasuredSpectra, bins: ArrayLike, *,
-                 targets: Sequence[str] | None = None) -> None:
+                 targets: Sequence[str] | None = None,
+                 surge_moment: SurgeMoment = 'paper') -> None:
         """Build the bin kernels and the kernel-smoothed input matrix."""
+        self._surge_moment: SurgeMoment = surge_moment
         self._bins = np.asarray(bins, dtype=int)
         if self._bins.ndim != 1 or np.any(self._bins < 1) or np.any(
                 self._bins >= spectra.nperseg / 2):
@@ -109,7 +112,7 @@ class SpectrumPredictor:
         return out.reshape((len(self._bins),) + fine.shape[1:])
 
     def _response(self, params: NptsParameters) -> NDArray[np.complex128]:
-        system = state_space(params)
+        system = state_space(params, surge_moment=self._surge_moment)
         c_matrix = np.vstack([system.C, np.eye(system.A.shape[0])[_PITCH_RATE_STATE]])
         d_matrix = np.vstack([system.D, np.zeros((1, system.B.shape[1]))])
         targets = LinearSystem(system.A, system.B, c_matrix[self._rows], d_matrix[self._rows])

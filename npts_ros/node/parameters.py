@@ -26,7 +26,7 @@ def descriptor(setting: Setting) -> ParameterDescriptor:
     """The ParameterDescriptor a setting is declared with."""
     result = ParameterDescriptor(description=setting.description,
                                  read_only=setting.read_only)
-    if setting.name.startswith('model.'):
+    if setting.name.startswith('model.') and isinstance(setting.default, float):
         result.dynamic_typing = True    # '8000' (an integer) in a params file is fine too
     if setting.range is not None and isinstance(setting.default, float):
         result.floating_point_range = [FloatingPointRange(

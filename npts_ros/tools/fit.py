@@ -34,7 +34,7 @@ from npts_ros.fit import TARGET_INFO, TARGETS, check_free, fit_parameters, measu
 from npts_ros.fit.bagdata import read_fit_data
 from npts_ros.fit.outputs import (params_header, plan_outputs, report_document,
                                   write_params, write_plots, write_report)
-from npts_ros.config import load_parameters
+from npts_ros.config import load_settings
 from npts_ros.physics.params import PAPER_PARAMETERS, STIFFNESS_DAMPING
 from npts_ros.tools.replay import TILT_WARNING_DEG, parse_mounting
 
@@ -98,7 +98,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Read the bag, fit, write the params file and the report, print the summary."""
     t_start = time.perf_counter()
-    start = load_parameters(args.params) if args.params else PAPER_PARAMETERS
+    start_settings = load_settings(args.params) if args.params else None
+    start = start_settings.params if start_settings else PAPER_PARAMETERS
+    surge_moment = start_settings.estimator.surge_moment if start_settings else 'paper'
     targets = _names(args.targets, TARGETS, 'target')
     free = check_free(args.free, start)
     outputs = plan_outputs(args.output, targets=targets, report_dir=args.report,
@@ -117,11 +119,12 @@ def run(args: argparse.Namespace) -> int:
         spectra, start=start, free=free, targets=targets, band_hz=args.band,
         spectrum=args.spectrum, min_coherence=args.min_coherence,
         bound_factor=args.bound_factor, loss=args.loss,
-        unidentifiable='keep' if args.keep_unidentifiable else 'hold')
+        unidentifiable='keep' if args.keep_unidentifiable else 'hold',
+        surge_moment=surge_moment)  # type: ignore[arg-type]
     timing['spectra'] = time.perf_counter() - t_start - timing['read_bag'] - result.runtime_s
     timing['fit'] = result.runtime_s
 
-    write_params(result, outputs, header=params_header(
+    write_params(result, outputs, surge_moment=surge_moment, header=params_header(
         result, data, bag=str(args.bag), start=args.params or 'paper Tables I, III',
         report_path=outputs.report))
     plots = write_plots(result, outputs)

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from npts_ros.bag.writer import BagWriter
-from npts_ros.config import load_parameters
+from npts_ros.config import load_settings
 from npts_ros.imu.samples import NS_PER_S, ImuArrays
 from npts_ros.msgs.cdr import imu_cdr
 from npts_ros.msgs.topics import IMU_TYPE
@@ -65,7 +65,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--with-measured', action='store_true',
                         help='add npts/imu and neonate/imu simulated from the NPTS model')
     parser.add_argument('--params', metavar='FILE',
-                        help='params file for the measured IMUs (default the paper\'s)')
+                        help='params file for the measured IMUs: model.* and model.surge_moment '
+                        '(default the paper\'s)')
     parser.add_argument('--brake', type=float, nargs=3, action='append', default=[],
                         metavar=('START_S', 'DURATION_S', 'DELTA_KMH'),
                         help='a speed change (repeatable), e.g. --brake 20 6 -20')
@@ -84,7 +85,8 @@ def run(args: argparse.Namespace) -> int:
     output = Path(args.output)
     samples = check_arguments(args)
     check_bag_path(output, overwrite=args.overwrite)
-    params = load_parameters(args.params) if args.params else PAPER_PARAMETERS
+    settings = load_settings(args.params) if args.params else None
+    params = settings.params if settings else PAPER_PARAMETERS
     events = tuple(SpeedEvent(start_s=s, duration_s=d, delta_speed_kmh=v)
                    for s, d, v in args.brake)
     try:
@@ -92,7 +94,8 @@ def run(args: argparse.Namespace) -> int:
             duration_s=args.duration, fs=args.rate, road_class=args.road_class,
             speed_kmh=args.speed_kmh, seed=args.seed, with_measured=args.with_measured,
             params=params, events=events, stamp_jitter_s=args.stamp_jitter,
-            start_time_s=args.start_time)
+            start_time_s=args.start_time,
+            surge_moment=settings.estimator.surge_moment if settings else 'paper')
         _check_stamps(recording, args.start_time)
         if args.overwrite:
             remove_earlier_bag(output)
