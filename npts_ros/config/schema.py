@@ -17,6 +17,7 @@ import numpy as np
 
 from npts_ros.errors import ParameterError
 from npts_ros.estimator import EstimatorConfig
+from npts_ros.estimator.options import HOLDS
 from npts_ros.imu.guards import (
     MAX_ANGULAR_VELOCITY_RAD_S,
     MAX_SPECIFIC_FORCE_M_S2,
@@ -199,8 +200,11 @@ def _settings() -> tuple[Setting, ...]:
                 'plausibility limit of |angular_velocity| per axis; beyond it a sample is '
                 'skipped and counted [rad/s]', range=(0.1, 1e4)),
         Setting('input.hold', cfg.hold,
-                'input interpolation between samples for the exact discretisation: '
-                'foh (first-order hold) or zoh', choices=('foh', 'zoh')),
+                'input interpolation between samples for the exact discretisation: foh '
+                '(first-order hold, -1.2 dB at fs/5), zoh, or compensated (foh with an '
+                'inverse-sinc^2 equaliser on the samples: within 0.1 dB of the continuous '
+                'model up to fs/5; outputs 3 samples later, stamped with their own sample '
+                'time) (docs/kalman_and_options.md)', choices=HOLDS),
         Setting('input.gravity_cutoff_hz', cfg.gravity_cutoff_hz,
                 'cutoff of the gravity tracker removed from the specific force [Hz]',
                 range=(0.001, 0.5)),

@@ -107,6 +107,10 @@ class Settings:
         except (ValueError, TypeError) as err:
             raise ParameterError(f'{source}: psd.window {window!r} is not a scipy.signal '
                                  f'window ({str(err).splitlines()[0]})') from None
+        if v['input.hold'] == 'compensated' and v['estimation.mode'] == 'kalman':
+            raise ParameterError(f'{source}: input.hold compensated is not available with '
+                                 'estimation.mode kalman (the filter steps the plain '
+                                 'first-order hold); use input.hold foh')
         full_scale = float(v['input.full_scale_m_s2'])
         detrend = str(v['psd.detrend'])
         try:

@@ -16,6 +16,8 @@ from npts_ros.imu.stamps import DEFAULT_GAP_FACTOR
 from npts_ros.physics.model import SURGE_MOMENTS
 
 _IDENTITY = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+#: ``hold`` choices: the discretisation's two, and FOH with the inverse-sinc^2 equaliser.
+HOLDS = ('foh', 'zoh', 'compensated')
 
 
 @dataclasses.dataclass(frozen=True)
@@ -33,7 +35,10 @@ class EstimatorConfig:
         mounting rotation is reported (upside down or tilted), deg.
     :param time_source: ``'header'``, ``'receive'`` or ``'auto'`` (:mod:`npts_ros.imu.stage`).
     :param gravity_cutoff_hz: cutoff of the gravity tracker, Hz.
-    :param hold: input interpolation between samples, ``'foh'`` or ``'zoh'``.
+    :param hold: input interpolation between samples, ``'foh'``, ``'zoh'`` or
+        ``'compensated'`` (FOH with the inverse-sinc^2 equaliser of
+        :mod:`npts_ros.physics.equaliser`: outputs 3 samples later, stamped with their own
+        sample's time).
     :param gap_factor: a sample later than the stamp line predicts by this many periods
         (beyond the stamp pattern's own spread) is a gap.
     :param period_tolerance: relative move of the period estimate that changes the period in
@@ -97,8 +102,9 @@ class EstimatorConfig:
         if not 0.0 < self.period_tolerance < 0.5:
             raise ParameterError(f'period_tolerance must be in (0, 0.5), got '
                                  f'{self.period_tolerance}')
-        if self.hold not in ('foh', 'zoh'):
-            raise ParameterError(f"hold must be 'foh' or 'zoh', got {self.hold!r}")
+        if self.hold not in HOLDS:
+            raise ParameterError(f"hold must be 'foh', 'zoh' or 'compensated', got "
+                                 f'{self.hold!r}')
         if self.surge_moment not in SURGE_MOMENTS:
             raise ParameterError(f"surge_moment must be 'paper' or 'dalembert', got "
                                  f'{self.surge_moment!r}')

@@ -27,6 +27,7 @@ from npts_ros.imu.mounting import estimate_mounting, gravity_tilt_deg
 from npts_ros.imu.samples import NS_PER_S
 from npts_ros.imu.stage import GatedSamples, SampleGate
 from npts_ros.imu.stamps import SampleClock, StampReport
+from npts_ros.physics.equaliser import HoldEqualiser
 from npts_ros.physics.model import state_space
 from npts_ros.physics.params import NptsParameters
 from npts_ros.physics.stepper import ModelStepper
@@ -59,8 +60,12 @@ class Estimator:
                                 max_angular_velocity_rad_s=cfg.max_angular_velocity_rad_s)
         self._clock = SampleClock(gap_factor=cfg.gap_factor, warmup_samples=cfg.warmup_samples)
         # 'modal': a refined period re-discretises in ~50 us (expm: ~100 us, ms with threads)
-        self._stepper = ModelStepper(self._system(params), hold=cfg.hold,  # type: ignore[arg-type]
+        hold = 'foh' if cfg.hold == 'compensated' else cfg.hold
+        self._stepper = ModelStepper(self._system(params), hold=hold,  # type: ignore[arg-type]
                                      discretisation='modal')
+        # input.hold compensated: the FOH stepper's state driven by equalised samples, the
+        # outputs 3 samples late with their own stamps (physics/equaliser.py)
+        self._equaliser = HoldEqualiser() if cfg.hold == 'compensated' else None
         self._rotation: NDArray[np.float64] | None = (
             np.asarray(cfg.mounting) if cfg.mounting_mode == 'fixed' else None)
         self._mounting_note = ('as configured' if cfg.mounting_mode == 'fixed'
@@ -164,6 +169,7 @@ class Estimator:
             if math.isnan(period):
                 period = self._clock.summary().period_s
             self._release(batch, period)
+        self._drain(batch)
         return self._finish(batch)
 
     # --- results ------------------------------------------------------------------------
@@ -297,6 +303,7 @@ class Estimator:
                                 'kept)')
             return
         self._release_or_drop(batch)
+        self._drain(batch)
         self._stepper.reset()
         if self._psd is not None:
             self._psd.reset()
@@ -424,12 +431,43 @@ class Estimator:
         """Process accepted, contiguous samples at the period in use (vectorised)."""
         if self._unusable is not None:
             self._lost['sample rate unusable'] += len(rows)
+            if self._equaliser is not None and self._equaliser.held:
+                return self._predictions(*self._step_equalised(self._equaliser.drain()))
             return empty_predictions()
         assert self._floor_stream is not None and self._psd is not None
         floor = self._floor_stream.update(rows.specific_force, rows.angular_velocity,
                                           periods=rows.periods)
-        outputs = self._stepper.run(floor, self._period_in_use, periods=rows.periods)
-        stamps = rows.stamp_ns
+        if self._equaliser is None:
+            outputs = self._stepper.run(floor, self._period_in_use, periods=rows.periods)
+            return self._predictions(rows.stamp_ns, floor, outputs)
+        periods = (np.ones(len(rows), np.int64) if rows.periods is None
+                   else np.asarray(rows.periods))
+        return self._predictions(*self._step_equalised(self._equaliser.push(
+            floor, rows.stamp_ns, periods, np.full(len(rows), self._period_in_use))))
+
+    def _drain(self, batch: _Batch) -> None:
+        """A run ends: the samples the hold equaliser still holds go through the model."""
+        if self._equaliser is None or not self._equaliser.held:
+            return
+        batch.flush()
+        batch.parts.append(self._predictions(*self._step_equalised(self._equaliser.drain())))
+
+    def _step_equalised(self, parts: tuple[NDArray, ...]) -> tuple[NDArray, NDArray, NDArray]:
+        """The equaliser's ``(ue, u, stamps, periods, period_s)`` through the stepper, each
+        stretch at the period its samples came at: ``(stamps, u, outputs)``."""
+        equalised, floor, stamps, periods, period_s = parts
+        if not len(stamps):
+            return stamps, np.empty((0, 3)), np.empty((0, 3))
+        cuts = (np.flatnonzero(np.diff(period_s)) + 1).tolist()
+        outputs = [self._stepper.run(equalised[a:b], float(period_s[a]), periods=periods[a:b],
+                                     direct=floor[a:b])
+                   for a, b in zip([0, *cuts], [*cuts, len(stamps)])]
+        return stamps, floor, outputs[0] if len(outputs) == 1 else np.vstack(outputs)
+
+    def _predictions(self, stamps: NDArray[np.int64], floor: NDArray[np.float64],
+                     outputs: NDArray[np.float64]) -> Predictions:
+        """Model outputs of samples into the PSD, the meters and the counts."""
+        assert self._floor_stream is not None and self._psd is not None
         if not np.isfinite(outputs).all():
             good = int(np.argmin(np.isfinite(outputs).all(axis=1)))
             self._lost['model state not finite'] += len(stamps) - good
@@ -438,6 +476,9 @@ class Estimator:
             self._stepper.reset()
             self._psd.reset()
             self._floor_stream.new_run()
+            if self._equaliser is not None:
+                self._lost['model state not finite'] += self._equaliser.held
+                self._equaliser.reset()
         if not len(stamps):
             return empty_predictions()
         meters = self._meters
@@ -465,6 +506,9 @@ class Estimator:
         self._pending.clear()
         self._clock.reset()
         self._stepper.reset()
+        if self._equaliser is not None:
+            self._lost['run too short for a period'] += self._equaliser.held
+            self._equaliser.reset()
         self._period_in_use = math.nan
         if self._psd is None or self._floor_stream is None:
             self._fs_applied = math.nan

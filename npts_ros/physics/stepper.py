@@ -301,25 +301,31 @@ class ModelStepper:
             self._cache.move_to_end(key)
         return model
 
-    def step(self, u: ArrayLike, dt_s: float) -> NDArray[np.float64]:
+    def step(self, u: ArrayLike, dt_s: float, *,
+             direct: ArrayLike | None = None) -> NDArray[np.float64]:
         """
         Advance by one sample period ``dt_s`` (s) to the new input ``u`` and return the outputs.
 
         :param u: ``[floor_z_acc (m/s^2), floor_pitch_rate (rad/s), floor_x_acc (m/s^2)]``.
+        :param direct: the input of the direct term ``D u`` if it is not ``u`` (the
+            compensated hold drives the state with equalised samples and ``D`` with the raw
+            ones, :mod:`npts_ros.physics.equaliser`).
         :returns: ``[npts_z_acc (m/s^2), npts_pitch_acc (rad/s^2), neonate_z_acc (m/s^2)]``.
         """
         u = np.asarray(u, dtype=float)
         if self._last_input is None:
-            return self._start(u)
+            return self._start(u, direct)
         model = self.discrete(dt_s)
         n = self._system.A.shape[0]
         out = model.step @ np.concatenate([self._state, self._last_input, u])
         self._state = out[:n]
         self._last_input = u
+        if direct is not None:
+            return out[n:] + model.D @ (np.asarray(direct, dtype=float) - u)
         return out[n:]
 
-    def run(self, u: ArrayLike, dt_s: float, *,
-            periods: ArrayLike | None = None) -> NDArray[np.float64]:
+    def run(self, u: ArrayLike, dt_s: float, *, periods: ArrayLike | None = None,
+            direct: ArrayLike | None = None) -> NDArray[np.float64]:
         """
         Run a whole array of inputs ``u`` (n, 3) at the constant period ``dt_s`` (s).
 
@@ -332,13 +338,17 @@ class ModelStepper:
             normally; ``m + 1`` after ``m`` dropped samples): such a sample is reached in one
             step of ``periods * dt_s``, the first-order hold bridging the hole, so the
             model's time stays the samples' time. None: all 1.
+        :param direct: (n, 3) inputs of the direct term ``D u`` if they are not ``u``
+            (:meth:`step`).
         """
         if periods is not None:
             long = np.flatnonzero(np.asarray(periods) > 1)
             if len(long):
-                return self._run_with_holes(np.asarray(u, dtype=float), dt_s,
-                                            np.asarray(periods), long)
+                return self._run_with_holes(
+                    np.asarray(u, dtype=float), dt_s, np.asarray(periods), long,
+                    None if direct is None else np.asarray(direct, dtype=float))
         u = np.asarray(u, dtype=float)
+        d_in = u if direct is None else np.asarray(direct, dtype=float)
         if u.ndim != 2 or u.shape[1] != self._system.B.shape[1]:
             raise InputError(f'inputs must have shape (n, {self._system.B.shape[1]}), '
                              f'got {u.shape}')
@@ -347,47 +357,55 @@ class ModelStepper:
         outputs = np.empty((len(u), self._system.C.shape[0]))
         first = 0
         if self._last_input is None:
-            outputs[0] = self._start(u[0])
+            outputs[0] = self._start(u[0], None if direct is None else d_in[0])
             first = 1
         if first == len(u):
             return outputs
         if len(u) - first <= _SHORT_RUN:         # a few samples: the fused product is faster
             for k in range(first, len(u)):
-                outputs[k] = self.step(u[k], dt_s)
+                outputs[k] = self.step(u[k], dt_s,
+                                       direct=None if direct is None else d_in[k])
             return outputs
         model = self.discrete(dt_s)
         previous = np.vstack([self._last_input, u[first:-1]])
         if model.modal is not None:
             outputs[first:], self._state = _modal_run(model.modal, self._state, previous,
                                                       u[first:])
-            outputs[first:] += u[first:] @ model.D.T
+            outputs[first:] += d_in[first:] @ model.D.T
         else:
             drive = previous @ model.gamma_prev.T + u[first:] @ model.gamma_next.T
             states = _linear_recursion(model, self._state, drive)
-            outputs[first:] = states @ model.C.T + u[first:] @ model.D.T
+            outputs[first:] = states @ model.C.T + d_in[first:] @ model.D.T
             self._state = states[-1].copy()
         self._last_input = u[-1].copy()
         return outputs
 
     def _run_with_holes(self, u: NDArray[np.float64], dt_s: float, periods: NDArray[np.int64],
-                        long: NDArray[np.intp]) -> NDArray[np.float64]:
+                        long: NDArray[np.intp],
+                        direct: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
         """:meth:`run` split at the samples after holes, each reached in one longer step."""
         parts, start = [], 0
+        d_in = u if direct is None else direct
         for j in long.tolist():
             if j > start:
-                parts.append(self.run(u[start:j], dt_s))
-            parts.append(self.step(u[j], float(periods[j]) * dt_s)[np.newaxis])
+                parts.append(self.run(u[start:j], dt_s,
+                                      direct=None if direct is None else d_in[start:j]))
+            parts.append(self.step(u[j], float(periods[j]) * dt_s,
+                                   direct=None if direct is None else d_in[j])[np.newaxis])
             start = j + 1
         if start < len(u):
-            parts.append(self.run(u[start:], dt_s))
+            parts.append(self.run(u[start:], dt_s,
+                                  direct=None if direct is None else d_in[start:]))
         return np.vstack(parts)
 
-    def _start(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
+    def _start(self, u: NDArray[np.float64],
+               direct: ArrayLike | None = None) -> NDArray[np.float64]:
         if self._state is None:
             self._state = (self._steady_gain @ u if self._initial == 'steady'
                            else np.zeros(self._system.A.shape[0]))
         self._last_input = u
-        return self._system.C @ self._state + self._system.D @ u
+        return self._system.C @ self._state + self._system.D @ (
+            u if direct is None else np.asarray(direct, dtype=float))
 
 
 def _modal_run(modal: ModalForm, x0: NDArray[np.float64], previous: NDArray[np.float64],
