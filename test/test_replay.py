@@ -30,8 +30,10 @@ from replay_bags import (
 from npts_ros import cli
 from npts_ros.bag import BagReader
 from npts_ros.bag.writer import RELIABLE_QOS, BagWriter
+from npts_ros.config import load_settings
 from npts_ros.imu import mounting_rotation
 from npts_ros.offline import replay_offline
+from npts_ros.physics.model import state_space
 from npts_ros.physics.params import PAPER_PARAMETERS
 from npts_ros.report import CSV_COLUMNS, read_predicted_csv
 from npts_ros.tools.replay import parse_mounting
@@ -461,3 +463,66 @@ def test_synth_round_trip_predicted_matches_the_simulated_imus(tmp_path, capsys)
     assert m['comparison']['npts_z_acc']['psd_rmse_db'] < 1.0
     assert m['neonate']['psd_peak_hz'] == pytest.approx(m['measured']['neonate']['psd_peak_hz'],
                                                         abs=0.5)
+
+
+# --- model.surge_moment ---------------------------------------------------------------------
+
+def _params_file(path: Path, surge_moment: str) -> Path:
+    path.write_text('estimator:\n  ros__parameters:\n    model:\n'
+                    f'      surge_moment: {surge_moment}\n')
+    return path
+
+
+def test_replay_params_surge_moment_dalembert_is_lsim_of_that_model(tmp_path, capsys,
+                                                                     road_bag):
+    # replay --params with model.surge_moment: dalembert; truth: scipy's lsim of the
+    # d'Alembert state space driven by the inputs the replay used (its CSV floor columns)
+    out = tmp_path / 'dalembert'
+    code, _, err = run_cli(capsys, road_bag, '-o', out, '--no-plots', '--params',
+                           _params_file(tmp_path / 'p.yaml', 'dalembert'))
+    assert code == 0, err
+    csv_ = read_predicted_csv(out / 'predicted.csv')
+    u = np.column_stack([csv_['floor_z_acc'], csv_['floor_pitch_rate'], csv_['floor_x_acc']])
+    t = np.arange(len(u)) / FS                 # the bag's uniform 400 Hz stamps
+    for moment, tolerance in (('dalembert', 1e-9), ('paper', None)):
+        system = state_space(PAPER_PARAMETERS, surge_moment=moment)
+        x0 = -np.linalg.solve(system.A, system.B @ u[0])
+        _, y, _ = scipy.signal.lsim((system.A, system.B, system.C, system.D), u, t, X0=x0)
+        pitch = csv_['npts_pitch_acc']
+        if tolerance is not None:
+            for j, name in enumerate(('npts_z_acc', 'npts_pitch_acc', 'neonate_z_acc')):
+                scale = np.abs(y[:, j]).max()
+                np.testing.assert_allclose(csv_[name], y[:, j], rtol=0,
+                                           atol=tolerance * scale, err_msg=name)
+        else:                        # the paper's moment is another model: far from it
+            assert np.abs(pitch - y[:, 1]).max() > 0.05 * np.abs(y[:, 1]).max()
+    settings = json.loads((out / 'metrics.json').read_text())['settings']
+    assert settings['model.surge_moment'] == 'dalembert'
+
+
+def test_surge_paths_drop_by_the_lever_ratio_with_dalembert(tmp_path, road_data):
+    # Surge alone: every output is linear in the surge lever, so the PSDs differ by
+    # ((Iy / r) / (M r + m h))^2 at every frequency (4.63 dB with Table I).
+    data = dict(road_data)
+    data['u'] = road_data['u'] * np.array([0.0, 0.0, 1.0])
+    rng = np.random.default_rng(5)
+    data['u'][:, 2] += 0.3 * rng.standard_normal(len(data['u'])) * np.clip(
+        road_data['t'] / 2.0, 0.0, 1.0) ** 2          # broadband surge, faded in
+    bag = write_road_bag(tmp_path / 'surge', data, measured=False)
+    p = PAPER_PARAMETERS
+    expected_db = 20 * np.log10((p.Iy / p.r) / (p.M * p.r + p.m * p.h))
+    assert expected_db == pytest.approx(4.63, abs=0.01)
+    spectra = {}
+    for moment in ('paper', 'dalembert'):
+        out = tmp_path / moment
+        result = replay_offline(bag, out, plots=False, settings=load_settings(
+            _params_file(tmp_path / f'{moment}.yaml', moment)))
+        assert result.error is None
+        csv_ = read_predicted_csv(out / 'predicted.csv')
+        f, psd = scipy.signal.welch(np.column_stack([csv_['npts_pitch_acc'],
+                                                     csv_['neonate_z_acc']]).T, FS,
+                                    nperseg=1024)
+        spectra[moment] = psd
+    band = (f >= 0.5) & (f <= 40.0)
+    ratio_db = 10 * np.log10(spectra['paper'][:, band] / spectra['dalembert'][:, band])
+    np.testing.assert_allclose(ratio_db, expected_db, atol=0.01)

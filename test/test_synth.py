@@ -138,3 +138,42 @@ def test_sigterm_while_writing_removes_the_half_written_bag(tmp_path):
     assert proc.returncode == 128 + signal.SIGTERM
     assert stderr.decode().strip().splitlines() == ['npts_ros synth: interrupted by SIGTERM']
     assert not out.exists()
+
+
+def test_the_estimators_surge_input_is_the_truths_specific_force():
+    # One meaning for synth, the estimator and the docs: the surge input is the floor's
+    # longitudinal specific force x'' - g sin(theta). The estimator, fed the synthetic floor
+    # IMU, must give the truth's input (RoadRecording.inputs) through its gravity tracker,
+    # to the accelerometer's noise, across 0.5-20 Hz (10x the tracker's 0.05 Hz and up).
+    from npts_ros.estimator import Estimator, Predictions
+    from npts_ros.physics.params import PAPER_PARAMETERS
+    from npts_ros.sim.sensor import TYPICAL_ACCEL_NOISE_DENSITY
+    fs = 400.0
+    rec = synthesize_recording(duration_s=120, fs=fs, road_class='D', speed_kmh=60, seed=4,
+                               with_measured=True, surge_rms_mps2=0.1, start_time_s=100.0)
+    floor = rec.floor
+    estimator = Estimator(PAPER_PARAMETERS)
+    pred = Predictions.concatenate([
+        estimator.process(floor.header_stamp_ns, floor.linear_acceleration,
+                          floor.angular_velocity), estimator.flush()])
+    assert len(pred) == len(floor)
+    surge = pred.floor[:, 2]
+
+    def tracked(column):             # the tracker's high-pass, on a truth column alone
+        zeros = np.zeros_like(column)
+        return remove_gravity(np.column_stack([column, zeros, zeros]), fs=fs)[:, 0]
+
+    specific_force = tracked(rec.inputs[:, 2])
+    kinematic = tracked(rec.motion.floor_x_acc)
+    f, residual = welch_psd(np.vstack([surge - specific_force, surge - kinematic]), fs,
+                            nperseg=4000)
+    band = (f >= 0.5) & (f <= 20.0)
+    noise = TYPICAL_ACCEL_NOISE_DENSITY ** 2              # one-sided, (m/s^2)^2/Hz
+    # white at the noise density: over the band, and in every 1 Hz of it (10 bins averaged)
+    assert residual[0, band].mean() == pytest.approx(noise, rel=0.1)
+    per_hz = residual[0, band][:190].reshape(19, 10).mean(axis=1)
+    assert per_hz.max() < 1.5 * noise and per_hz.min() > 0.6 * noise
+    # the other meaning (kinematic x'') misses the tilt term: far above the noise where the
+    # van pitches (body modes ~1.6 Hz)
+    pitch_band = (f >= 1.0) & (f <= 2.5)
+    assert residual[1, pitch_band].min() > 100 * noise
