@@ -18,12 +18,14 @@ estimator:
       d1: 0.99       # m, CoM to foot of stretcher (Table I)
       d2: 1.04       # m, CoM to head of stretcher (Table I)
       f: 0.335       # m, forward offset of the neonate from the CoM (Table I)
+      surge_moment: paper   # paper (Iy x''/r) | dalembert ((M r + m h) x''), docs/kalman_and_options.md
     # Node settings of `estimator` (these are the defaults; `python -m npts_ros estimator
     # --help` lists every parameter with its unit and range).
     input:
       stamp_source: auto        # header | receive | auto (reception time where a stamp is 0)
       expected_frame_id: ''     # IMU frame_id to expect ('' checks nothing)
       batch_period_s: 0.001     # s, let more messages arrive this long before processing (0: at once)
+      hold: foh                 # foh | zoh | compensated (inverse-sinc^2 equaliser, 3 samples later)
     mounting:                   # sensor frame in the vehicle frame (REP 103, URDF rpy), rad
       roll_rad: 0.0
       pitch_rad: 0.0
