@@ -47,7 +47,7 @@ def test_defaults_are_the_core_defaults_and_the_shipped_file_holds_them():
 
 def test_every_section_of_the_file_reaches_the_estimator(tmp_path):
     path = _write(tmp_path, {
-        'model': {'k': 6000, 'c': 75.5},
+        'model': {'k': 6000, 'c': 75.5, 'surge_moment': 'dalembert'},
         'input': {'stamp_source': 'header', 'full_scale_m_s2': 156.9, 'hold': 'zoh'},
         'mounting': {'roll_rad': 3.141592653589793, 'pitch_rad': 0.1, 'x_m': 0.4,
                      'z_m': 0.05, 'tilt_warn_deg': 20.0},
@@ -59,6 +59,7 @@ def test_every_section_of_the_file_reaches_the_estimator(tmp_path):
     e = s.estimator
     assert s.params == PAPER_PARAMETERS.replace(k=6000.0, c=75.5)
     assert e.time_source == 'header' and e.full_scale_m_s2 == 156.9 and e.hold == 'zoh'
+    assert e.surge_moment == 'dalembert'
     np.testing.assert_allclose(e.mounting, mounting_rotation(np.pi, 0.1, 0.0), atol=1e-15)
     assert e.imu_position_m == (0.4, 0.0, 0.05) and e.tilt_warn_deg == 20.0
     assert (e.psd_nperseg, e.psd_noverlap, e.psd_segments) == (512, 128, 4)
@@ -87,6 +88,9 @@ def test_every_section_of_the_file_reaches_the_estimator(tmp_path):
     ({'mounting.mode': 'upside_down'}, 'mounting.mode must be one of'),
     ({'psd.nperseg': 'many'}, 'psd.nperseg expected a number'),
     ({'psd.nperseg': 100.5}, 'psd.nperseg must be a whole number'),
+    ({'model.surge_moment': 'newton'}, 'model.surge_moment must be one of paper, dalembert'),
+    ({'input.hold': 'compensated', 'estimation.mode': 'kalman'},
+     'input.hold compensated is not available with estimation.mode kalman'),
 ])
 def test_invalid_settings_are_refused_at_start_with_the_name(values, match):
     with pytest.raises(ParameterError, match=match):

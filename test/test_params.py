@@ -36,6 +36,11 @@ def test_dump_and_load_round_trip(tmp_path):
     path = tmp_path / 'fitted.yaml'
     dump_parameters(changed, path, header='fitted\nsecond line')
     assert load_parameters(path) == changed
+    from npts_ros.config import load_settings
+    assert load_settings(path).estimator.surge_moment == 'paper'
+    dump_parameters(changed, path, surge_moment='dalembert')    # what fit writes with it
+    assert load_settings(path).estimator.surge_moment == 'dalembert'
+    assert load_parameters(path) == changed
 
 
 def test_partial_file_keeps_paper_values_for_the_rest(tmp_path):

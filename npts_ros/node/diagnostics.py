@@ -272,10 +272,11 @@ def vibration_status(name: str, channel: str, *, metrics: WbvMetrics,
 
 
 def model_status(name: str, *, params: Mapping[str, float], period_s: float,
-                 hold: str) -> DiagnosticStatus:
-    """The model in use: parameters (paper symbols, SI) and the sample period it steps at."""
+                 hold: str, surge_moment: str = 'paper') -> DiagnosticStatus:
+    """The model in use: parameters (paper symbols, SI), its surge moment, the hold and the
+    sample period it steps at."""
     values: dict[str, object] = {f'model.{k}': v for k, v in params.items()}
-    values.update({'period_s': period_s, 'hold': hold})
+    values.update({'model.surge_moment': surge_moment, 'period_s': period_s, 'hold': hold})
     message = ('waiting for the sample period' if math.isnan(period_s)
                else f'stepping at {1.0 / period_s:.3f} Hz')
     return _status(OK, name, message, 'model', values)

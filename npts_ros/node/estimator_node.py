@@ -327,7 +327,8 @@ class EstimatorNode(Node):
                                                    thresholds=settings.thresholds)
         statuses.append(diagnostics.model_status(
             f'{name}: model', params=self._estimator.params.as_dict(),
-            period_s=self._estimator.period_s, hold=settings.estimator.hold))
+            period_s=self._estimator.period_s, hold=settings.estimator.hold,
+            surge_moment=settings.estimator.surge_moment))
         statuses.append(diagnostics.events_status(
             f'{name}: events', events=self._discrete.events, total=self._discrete.total,
             origin_ns=self._discrete.origin_ns, settings=self._discrete.settings))
