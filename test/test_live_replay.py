@@ -394,3 +394,64 @@ def test_node_and_replay_with_one_non_default_params_file_give_the_same_numbers(
     np.testing.assert_allclose(snapshot.f_hz, f_hz, rtol=1e-12)
     np.testing.assert_allclose(np.vstack([snapshot.psd[c] for c in PSD_CHANNELS]), psd,
                                rtol=1e-9, atol=1e-15)
+
+
+# --- the compensated hold, live and offline -------------------------------------------------
+
+def test_node_and_replay_with_the_compensated_hold_give_the_same_numbers(tmp_path, listener):
+    # input.hold: compensated holds each output until 3 more samples came; the node publishes
+    # it then, with its own sample's stamp; offline the end of the record drains the last 3.
+    from geometry_msgs.msg import AccelStamped
+
+    from npts_ros.config import load_settings
+    from npts_ros.physics.equaliser import EQUALISER_DELAY
+
+    params_file = tmp_path / 'params.yaml'
+    params_file.write_text('estimator:\n  ros__parameters:\n    input: {hold: compensated, '
+                           'stamp_source: header}\n    model: {surge_moment: dalembert}\n')
+    count, fs = 2000, 100.0
+    rng = np.random.default_rng(12)
+    t = np.arange(count) / fs
+    stamps = T0_NS + np.round(t * 1e9).astype(np.int64)
+    acc = rng.normal(0.0, 0.4, (count, 3)) + [0.0, 0.0, STANDARD_GRAVITY_MPS2]
+    gyro = rng.normal(0.0, 0.02, (count, 3))
+    bag = tmp_path / 'bag'
+    with BagWriter(bag) as writer:
+        writer.add_topic('floor/imu', IMU, qos=[profile(QosReliability.RELIABLE, depth=1000)])
+        writer.write_many('floor/imu', stamps, imu_cdr(stamps, acc, gyro, frame_id='floor_imu'))
+    offline = replay_offline(bag, tmp_path / 'offline', settings=load_settings(params_file),
+                             plots=False)
+    assert offline.error is None
+    expected = read_predicted_csv(tmp_path / 'offline' / 'predicted.csv')
+    assert len(expected['time_s']) == count
+    n = count - EQUALISER_DELAY                   # live: the last 3 wait for samples to come
+
+    estimator = start('estimator', '--ros-args', '--params-file', str(params_file), '-p',
+                      'use_sim_time:=true', '-p',
+                      'qos_overrides./floor/imu.subscription.reliability:=reliable')
+    try:
+        def ready() -> bool:
+            return (listener.node.count_subscribers('/floor/imu') > 0
+                    and bool(listener.node.get_publishers_info_by_topic('/neonate/accel')))
+
+        assert listener.spin_until(ready, 60.0), 'estimator node never came up'
+        for topic in ('/npts/accel', '/neonate/accel'):
+            listener.listen(AccelStamped, topic, QoSProfile(
+                depth=10000, reliability=ReliabilityPolicy.RELIABLE))
+        listener.spin_until(lambda: False, 1.0)
+        live = start('replay', str(bag), '--live', '--topics', '/floor/imu', '--wait-for',
+                     '/floor/imu')
+        listener.spin_until(lambda: len(listener.received['/neonate/accel']) >= n, 60.0)
+        listener.spin_until(lambda: False, 0.5)
+        out, err = live.communicate(timeout=30)
+        assert live.returncode == 0, err
+    finally:
+        _, node_err = stop(estimator)
+    assert 'Traceback' not in node_err, node_err
+    npts, neonate = listener.received['/npts/accel'], listener.received['/neonate/accel']
+    assert len(npts) == len(neonate) == n
+    np.testing.assert_array_equal([stamp_ns(m) for m in neonate], stamps[:n])
+    for got, column in (([m.accel.linear.z for m in npts], 'npts_z_acc'),
+                        ([m.accel.angular.y for m in npts], 'npts_pitch_acc'),
+                        ([m.accel.linear.z for m in neonate], 'neonate_z_acc')):
+        np.testing.assert_allclose(got, expected[column][:n], rtol=1e-9, atol=1e-12)
