@@ -202,9 +202,10 @@ def _settings() -> tuple[Setting, ...]:
         Setting('input.hold', cfg.hold,
                 'input interpolation between samples for the exact discretisation: foh '
                 '(first-order hold, -1.2 dB at fs/5), zoh, or compensated (foh with an '
-                'inverse-sinc^2 equaliser on the samples: within 0.1 dB of the continuous '
-                'model up to fs/5; outputs 3 samples later, stamped with their own sample '
-                'time) (docs/kalman_and_options.md)', choices=HOLDS),
+                'inverse-sinc^2 equaliser on the samples: 0.07 dB from the continuous model '
+                'up to fs/5 at 100 Hz, 0.11 dB at 200 Hz; outputs 3 samples later, stamped '
+                'with their own sample time; not with estimation.mode kalman) '
+                '(docs/kalman_and_options.md)', choices=HOLDS),
         Setting('input.gravity_cutoff_hz', cfg.gravity_cutoff_hz,
                 'cutoff of the gravity tracker removed from the specific force [Hz]',
                 range=(0.001, 0.5)),

@@ -507,7 +507,8 @@ class Estimator:
         self._clock.reset()
         self._stepper.reset()
         if self._equaliser is not None:
-            self._lost['run too short for a period'] += self._equaliser.held
+            self._lost['held by the hold equaliser when a block failed'] += \
+                self._equaliser.held
             self._equaliser.reset()
         self._period_in_use = math.nan
         if self._psd is None or self._floor_stream is None:
