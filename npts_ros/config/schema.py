@@ -17,10 +17,12 @@ import numpy as np
 
 from npts_ros.errors import ParameterError
 from npts_ros.estimator import EstimatorConfig
+from npts_ros.estimator.options import HOLDS
 from npts_ros.imu.guards import (
     MAX_ANGULAR_VELOCITY_RAD_S,
     MAX_SPECIFIC_FORCE_M_S2,
 )
+from npts_ros.physics.model import SURGE_MOMENTS
 from npts_ros.physics.params import (
     PAPER_PARAMETERS,
     PARAMETER_INFO,
@@ -181,6 +183,11 @@ def _settings() -> tuple[Setting, ...]:
         for symbol, (unit, meaning) in PARAMETER_INFO.items())
     pi = math.pi
     return model + (
+        Setting('model.surge_moment', cfg.surge_moment,
+                'surge moment per floor surge acceleration: paper (Iy x\'\' / r, Eq. 29 '
+                'linearised) or dalembert ((M r + m h) x\'\', the inertial forces of a body '
+                'pivoting at the floor; 4.6 dB less on every surge path with Table I) '
+                '(docs/kalman_and_options.md)', choices=SURGE_MOMENTS),
         Setting('input.stamp_source', cfg.time_source,
                 'sample time: header (header.stamp), receive (reception time: node clock '
                 'live, bag receive time offline) or auto (header stamps unless they are '
@@ -209,8 +216,12 @@ def _settings() -> tuple[Setting, ...]:
                 'plausibility limit of |angular_velocity| per axis; beyond it a sample is '
                 'skipped and counted [rad/s]', range=(0.1, 1e4)),
         Setting('input.hold', cfg.hold,
-                'input interpolation between samples for the exact discretisation: '
-                'foh (first-order hold) or zoh', choices=('foh', 'zoh')),
+                'input interpolation between samples for the exact discretisation: foh '
+                '(first-order hold, -1.2 dB at fs/5), zoh, or compensated (foh with an '
+                'inverse-sinc^2 equaliser on the samples: 0.07 dB from the continuous model '
+                'up to fs/5 at 100 Hz, 0.11 dB at 200 Hz; outputs 3 samples later, stamped '
+                'with their own sample time; not with estimation.mode kalman) '
+                '(docs/kalman_and_options.md)', choices=HOLDS),
         Setting('input.gravity_cutoff_hz', cfg.gravity_cutoff_hz,
                 'cutoff of the gravity tracker removed from the specific force [Hz]',
                 range=(0.001, 0.5)),

@@ -13,8 +13,11 @@ from npts_ros.errors import ParameterError
 from npts_ros.imu.gravity import GRAVITY_CUTOFF_HZ
 from npts_ros.imu.guards import MAX_ANGULAR_VELOCITY_RAD_S, MAX_SPECIFIC_FORCE_M_S2
 from npts_ros.imu.stamps import DEFAULT_GAP_FACTOR
+from npts_ros.physics.model import SURGE_MOMENTS
 
 _IDENTITY = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+#: ``hold`` choices: the discretisation's two, and FOH with the inverse-sinc^2 equaliser.
+HOLDS = ('foh', 'zoh', 'compensated')
 
 
 @dataclasses.dataclass(frozen=True)
@@ -32,7 +35,10 @@ class EstimatorConfig:
         mounting rotation is reported (upside down or tilted), deg.
     :param time_source: ``'header'``, ``'receive'`` or ``'auto'`` (:mod:`npts_ros.imu.stage`).
     :param gravity_cutoff_hz: cutoff of the gravity tracker, Hz.
-    :param hold: input interpolation between samples, ``'foh'`` or ``'zoh'``.
+    :param hold: input interpolation between samples, ``'foh'``, ``'zoh'`` or
+        ``'compensated'`` (FOH with the inverse-sinc^2 equaliser of
+        :mod:`npts_ros.physics.equaliser`: outputs 3 samples later, stamped with their own
+        sample's time).
     :param gap_factor: a sample later than the stamp line predicts by this many periods
         (beyond the stamp pattern's own spread) is a gap.
     :param period_tolerance: relative move of the period estimate that changes the period in
@@ -48,6 +54,8 @@ class EstimatorConfig:
     :param full_scale_m_s2: accelerometer full scale; samples at it are refused (clipped).
     :param max_specific_force_m_s2: plausibility limit per component, m/s^2.
     :param max_angular_velocity_rad_s: plausibility limit per component, rad/s.
+    :param surge_moment: the model's surge moment, ``'paper'`` (``Iy x'' / r``) or
+        ``'dalembert'`` (``(M r + m h) x''``), :func:`npts_ros.physics.model.state_space`.
     """
 
     mounting: tuple[tuple[float, float, float], ...] = _IDENTITY
@@ -71,6 +79,7 @@ class EstimatorConfig:
     full_scale_m_s2: float | None = None
     max_specific_force_m_s2: float = MAX_SPECIFIC_FORCE_M_S2
     max_angular_velocity_rad_s: float = MAX_ANGULAR_VELOCITY_RAD_S
+    surge_moment: str = 'paper'
 
     def __post_init__(self) -> None:
         """Check the settings that the pipeline's parts do not check themselves."""
@@ -93,8 +102,12 @@ class EstimatorConfig:
         if not 0.0 < self.period_tolerance < 0.5:
             raise ParameterError(f'period_tolerance must be in (0, 0.5), got '
                                  f'{self.period_tolerance}')
-        if self.hold not in ('foh', 'zoh'):
-            raise ParameterError(f"hold must be 'foh' or 'zoh', got {self.hold!r}")
+        if self.hold not in HOLDS:
+            raise ParameterError(f"hold must be 'foh', 'zoh' or 'compensated', got "
+                                 f'{self.hold!r}')
+        if self.surge_moment not in SURGE_MOMENTS:
+            raise ParameterError(f"surge_moment must be 'paper' or 'dalembert', got "
+                                 f'{self.surge_moment!r}')
         for name in ('exposure_s', 'mounting_auto_s', 'tilt_warn_deg',
                      'max_specific_force_m_s2', 'max_angular_velocity_rad_s'):
             value = getattr(self, name)

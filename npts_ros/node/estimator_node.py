@@ -418,7 +418,8 @@ class EstimatorNode(Node):
                                                    thresholds=settings.thresholds)
         statuses.append(diagnostics.model_status(
             f'{name}: model', params=self._estimator.params.as_dict(),
-            period_s=self._estimator.period_s, hold=settings.estimator.hold))
+            period_s=self._estimator.period_s, hold=settings.estimator.hold,
+            surge_moment=settings.estimator.surge_moment))
         now = time.monotonic()
         statuses.append(diagnostics.estimation_status(
             f'{name}: estimation', measured=self._measured,
