@@ -462,31 +462,6 @@ def test_kalman_node_equals_replay_and_falls_back_while_the_npts_imu_is_silent(
                            '    estimation: {mode: kalman}\n'
                            '    psd: {nperseg: 400}\n'
                            '    validation: {warn_after_s: 5.0}\n')
-
-
-# --- the compensated hold, live and offline -------------------------------------------------
-
-def test_node_and_replay_with_the_compensated_hold_give_the_same_numbers(tmp_path, listener):
-    # input.hold: compensated holds each output until 3 more samples came; the node publishes
-    # it then, with its own sample's stamp; offline the end of the record drains the last 3.
-    from geometry_msgs.msg import AccelStamped
-
-    from npts_ros.config import load_settings
-    from npts_ros.physics.equaliser import EQUALISER_DELAY
-
-    params_file = tmp_path / 'params.yaml'
-    params_file.write_text('estimator:\n  ros__parameters:\n    input: {hold: compensated, '
-                           'stamp_source: header}\n    model: {surge_moment: dalembert}\n')
-    count, fs = 2000, 100.0
-    rng = np.random.default_rng(12)
-    t = np.arange(count) / fs
-    stamps = T0_NS + np.round(t * 1e9).astype(np.int64)
-    acc = rng.normal(0.0, 0.4, (count, 3)) + [0.0, 0.0, STANDARD_GRAVITY_MPS2]
-    gyro = rng.normal(0.0, 0.02, (count, 3))
-    bag = tmp_path / 'bag'
-    with BagWriter(bag) as writer:
-        writer.add_topic('floor/imu', IMU, qos=[profile(QosReliability.RELIABLE, depth=1000)])
-        writer.write_many('floor/imu', stamps, imu_cdr(stamps, acc, gyro, frame_id='floor_imu'))
     offline = replay_offline(bag, tmp_path / 'offline', settings=load_settings(params_file),
                              plots=False)
     assert offline.error is None
@@ -559,6 +534,33 @@ def test_validation_warns_live_on_a_wrong_mattress_as_replay_does(tmp_path, list
                                                                        rel=1e-9)
 
 
+# --- the compensated hold, live and offline -------------------------------------------------
+
+def test_node_and_replay_with_the_compensated_hold_give_the_same_numbers(tmp_path, listener):
+    # input.hold: compensated holds each output until 3 more samples came; the node publishes
+    # it then, with its own sample's stamp; offline the end of the record drains the last 3.
+    from geometry_msgs.msg import AccelStamped
+
+    from npts_ros.config import load_settings
+    from npts_ros.physics.equaliser import EQUALISER_DELAY
+
+    params_file = tmp_path / 'params.yaml'
+    params_file.write_text('estimator:\n  ros__parameters:\n    input: {hold: compensated, '
+                           'stamp_source: header}\n    model: {surge_moment: dalembert}\n')
+    count, fs = 2000, 100.0
+    rng = np.random.default_rng(12)
+    t = np.arange(count) / fs
+    stamps = T0_NS + np.round(t * 1e9).astype(np.int64)
+    acc = rng.normal(0.0, 0.4, (count, 3)) + [0.0, 0.0, STANDARD_GRAVITY_MPS2]
+    gyro = rng.normal(0.0, 0.02, (count, 3))
+    bag = tmp_path / 'bag'
+    with BagWriter(bag) as writer:
+        writer.add_topic('floor/imu', IMU, qos=[profile(QosReliability.RELIABLE, depth=1000)])
+        writer.write_many('floor/imu', stamps, imu_cdr(stamps, acc, gyro, frame_id='floor_imu'))
+    offline = replay_offline(bag, tmp_path / 'offline', settings=load_settings(params_file),
+                             plots=False)
+    assert offline.error is None
+    expected = read_predicted_csv(tmp_path / 'offline' / 'predicted.csv')
     assert len(expected['time_s']) == count
     n = count - EQUALISER_DELAY                   # live: the last 3 wait for samples to come
 
