@@ -27,7 +27,11 @@ import time
 from array import array
 from pathlib import Path
 
-import numpy as np
+if sys.argv[1:2] == ['replay-timed']:        # the replay's process as `python -m npts_ros`
+    from npts_ros.cli import single_threaded_blas   # sets it up: before numpy is imported
+    single_threaded_blas()
+
+import numpy as np  # noqa: E402
 
 from npts_ros.msgs.topics import FLOOR_IMU_TOPIC
 

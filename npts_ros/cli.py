@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import signal
 import sys
 from collections.abc import Sequence
@@ -65,9 +66,29 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(2, f'{self.error_prefix}: error: {" ".join(message.split())} (see --help)\n')
 
 
+#: BLAS thread pools set to one thread unless the environment says otherwise (see
+#: :func:`single_threaded_blas`).
+BLAS_THREAD_VARIABLES = ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS')
+
+
+def single_threaded_blas() -> None:
+    """
+    One BLAS thread for this process, unless the environment sets one of
+    :data:`BLAS_THREAD_VARIABLES` (it must happen before numpy is imported to count).
+
+    The tools' matrix products are small (the model's 6 x 3 input matrices against a block of
+    samples): a BLAS thread pool has nothing to share, and on a loaded 2-core machine its
+    threads spin for each product. Measured on the estimator's blocks, 300 k samples:
+    1.1 s of CPU with OpenBLAS's default pool, 0.38 s with one thread.
+    """
+    for variable in BLAS_THREAD_VARIABLES:
+        os.environ.setdefault(variable, '1')
+
+
 def run_tool(name: str, argv: Sequence[str]) -> int:
     """Parse ``argv`` for tool ``name`` and run it with the one-line error policy."""
     module_name, help_ = TOOLS[name]
+    single_threaded_blas()
     module = importlib.import_module(module_name)
     if hasattr(module, 'main') and not hasattr(module, 'run'):
         return int(module.main(list(argv)) or 0)

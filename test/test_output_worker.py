@@ -126,3 +126,24 @@ def test_a_replay_writes_the_same_outputs_with_and_without_the_child(tmp_path, m
             got = got.replace(b'forked', b'alone')
         assert got == want, name
     assert partial_reason(tmp_path / 'forked' / 'predicted.csv') is None
+
+
+def _pid_and_sum(values, *, scale):
+    return os.getpid(), float(np.sum(values)) * scale
+
+
+def _fails():
+    raise RuntimeError('no')
+
+
+def test_the_figure_worker_calls_in_the_child_and_reports_failures():
+    from npts_ros.offline.output_worker import FigureWorker
+    worker = FigureWorker()
+    worker.call(_pid_and_sum, np.arange(10.0), scale=2.0)
+    pid, total = worker.result()
+    assert pid != os.getpid() and total == 90.0
+    worker.call(_fails)
+    assert worker.result() is None          # the caller then does the work itself
+    worker.stop()
+    worker.stop()
+    assert worker.result() is None

@@ -1,9 +1,9 @@
 """
 The Kalman correction of an offline replay: the record's predictions and its NPTS IMU.
 
-:func:`kalman_replay` runs :class:`~npts_ros.estimation.aligned.AlignedKalman` (the live
-filter, as the node runs it) fed the whole record over the estimator's predictions and the NPTS IMU's rows, and
-returns the filtered predictions (the same columns; the neonate column is the filtered
+:func:`kalman_replay` runs :class:`~npts_ros.estimation.aligned.AlignedKalman` (the live filter,
+as the node runs it) fed the whole record over the estimator's predictions and the NPTS IMU's
+rows, and returns the filtered predictions (the same columns; the neonate column is the filtered
 estimate) with the open-loop neonate beside them, and the figures for ``metrics.json``.
 """
 

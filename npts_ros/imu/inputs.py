@@ -24,9 +24,10 @@ def model_inputs(floor_accel_vehicle: ArrayLike,
     """
     Arrange vehicle-frame floor motion as the model's inputs, REP 103 axes.
 
-    Columns :data:`npts_ros.physics.model.INPUT_NAMES`: ``floor_z_acc`` (m/s^2, up +), ``floor_pitch_rate``
-    (rad/s about +y, which points left, so positive is nose down), ``floor_x_acc`` (m/s^2,
-    forward +) - the inputs ``u = [z'', theta', x'']`` of the model (docs/model.md), REP 103.
+    Columns :data:`npts_ros.physics.model.INPUT_NAMES`: ``floor_z_acc`` (m/s^2, up +),
+    ``floor_pitch_rate`` (rad/s about +y, which points left, so positive is nose down),
+    ``floor_x_acc`` (m/s^2, forward +) - the inputs ``u = [z'', theta', x'']`` of the model
+    (docs/model.md), REP 103.
 
     :param floor_accel_vehicle: (3,) or (n, 3) specific force with gravity removed, m/s^2.
     :param angular_velocity_vehicle: same shape, gyro in the vehicle frame, rad/s.

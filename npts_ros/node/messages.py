@@ -1,8 +1,8 @@
 """
 ROS-side conversions of the estimator node: IMU messages in, predictions and PSD out.
 
-The node (:mod:`npts_ros.node.estimator_node`) is glue; what it converts lives here, so it can be tested
-without a running graph:
+The node (:mod:`npts_ros.node.estimator_node`) is glue; what it converts lives here, so it
+can be tested without a running graph:
 
 * raw ``sensor_msgs/msg/Imu`` messages (CDR bytes, as a raw subscription takes them) ->
   :class:`~npts_ros.imu.samples.ImuArrays` (:func:`imu_arrays_from_raw`), decoded in one

@@ -20,8 +20,10 @@ has, as the in-process writer would have left them.
 from __future__ import annotations
 
 import multiprocessing
+import queue
 import signal
 import threading
+from collections.abc import Callable
 from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
@@ -36,10 +38,12 @@ from npts_ros.report.csv import PredictedCsvWriter
 from npts_ros.report.html import Figure
 from npts_ros.report.metrics import ReplayMetrics
 
-__all__ = ['OutputWorker', 'fork_available']
+__all__ = ['FigureWorker', 'OutputWorker', 'fork_available']
 
 #: Longest wait for the child to finish the file or the figures, s.
 _REPLY_TIMEOUT_S = 300.0
+#: Blocks of rows queued for the child at most (memory stays flat).
+_QUEUED = 8
 
 
 def fork_available() -> bool:
@@ -47,7 +51,96 @@ def fork_available() -> bool:
     return 'fork' in multiprocessing.get_all_start_methods()
 
 
-class OutputWorker:
+class _Child:
+    """A forked child on a pipe, with a sender thread; see :class:`OutputWorker`."""
+
+    def __init__(self, writer: PredictedCsvWriter | None, name: str) -> None:
+        self._failure: str | None = None
+        context = multiprocessing.get_context('fork')
+        self._conn, child_conn = context.Pipe()
+        self._process: Any = context.Process(target=_serve, args=(child_conn, self._conn,
+                                                                   writer),
+                                             name=name, daemon=True)
+        # stop signals wait while the child starts: it ignores them before it could die of one
+        blocked = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+        try:
+            self._process.start()
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
+        child_conn.close()
+        # a thread sends (pipe writes release the GIL): the replay never waits for the child
+        self._outbox: queue.Queue[tuple[Any, ...] | None] = queue.Queue(maxsize=_QUEUED)
+        self._sender = threading.Thread(target=self._pump, name=f'{name}-send', daemon=True)
+        self._sender.start()
+
+    def stop(self) -> None:
+        """End the child (idempotent)."""
+        if self._process is None:
+            return
+        self._send(('stop',))
+        self._outbox.put(None)
+        self._sender.join()
+        process, self._process = self._process, None
+        self._conn.close()
+        process.join(5.0)
+        if process.is_alive():
+            process.kill()
+            process.join()
+
+    def _send(self, message: tuple[Any, ...]) -> None:
+        """Queue ``message`` for the child (waits only while :data:`_QUEUED` are queued)."""
+        if self._failure is None:
+            self._outbox.put(message)
+
+    def _pump(self) -> None:
+        """The sender thread: queued messages to the child, in order, until None."""
+        while (message := self._outbox.get()) is not None:
+            try:
+                if self._failure is None:
+                    self._conn.send(message)
+            except (BrokenPipeError, ConnectionResetError, OSError):
+                self._failure = 'the output process ended'
+            finally:
+                self._outbox.task_done()
+        self._outbox.task_done()
+
+    def _reply(self, expected: str, *, timeout_s: float = _REPLY_TIMEOUT_S) -> Any:
+        """The child's answer ``expected`` (None after noting its error as the failure)."""
+        self._outbox.join()                     # everything queued is sent
+        try:
+            if not self._conn.poll(timeout_s):
+                self._failure = self._failure or f'no answer from the output process in ' \
+                    f'{timeout_s:g} s'
+                return None
+            kind, detail = self._conn.recv()
+        except (EOFError, OSError):
+            self._failure = self._failure or 'the output process ended unexpectedly'
+            return None
+        if kind == 'error':     # the child's reason, not the broken pipe it left
+            self._failure = str(detail)
+            return None
+        return detail if kind == expected else None
+
+
+class FigureWorker(_Child):
+    """A child that imports matplotlib at once and later draws: :meth:`call`, :meth:`result`."""
+
+    def __init__(self) -> None:
+        super().__init__(None, 'npts-figures')
+
+    def call(self, function: Callable[..., Any], *args: Any, **kwargs: Any) -> None:
+        """Start ``function(*args, **kwargs)`` in the child (picklable, by reference)."""
+        if self._process is not None:
+            self._send(('call', function, args, kwargs))
+
+    def result(self) -> Any:
+        """The result of :meth:`call` (None: the child failed; the caller does it then)."""
+        if self._failure is not None or self._process is None:
+            return None
+        return self._reply('result')
+
+
+class OutputWorker(_Child):
     """
     :class:`~npts_ros.report.csv.PredictedCsvWriter`'s interface, the writing in a child,
     and :meth:`time_figures` drawn there; :meth:`stop` ends the child.
@@ -61,19 +154,7 @@ class OutputWorker:
         self.path = writer.path
         self.rows = 0
         self._csv_open = True
-        self._failure: str | None = None
-        context = multiprocessing.get_context('fork')
-        self._conn, child_conn = context.Pipe()
-        self._process: Any = context.Process(target=_serve, args=(child_conn, self._conn,
-                                                                   writer),
-                                             name='npts-output', daemon=True)
-        # stop signals wait while the child starts: it ignores them before it could die of one
-        blocked = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
-        try:
-            self._process.start()
-        finally:
-            signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
-        child_conn.close()
+        super().__init__(writer, 'npts-output')
         writer.close()      # the parent's copy; the child's descriptor stays open
 
     # --- the writer's interface --------------------------------------------------------
@@ -107,10 +188,10 @@ class OutputWorker:
 
     # --- figures and the end -------------------------------------------------------------
 
-    def draw_time_figures(self, metrics: ReplayMetrics) -> None:
-        """Ask the child for the report's time figures of the rows written (it draws now)."""
+    def draw_time_figures(self, metrics: ReplayMetrics, which: tuple[str, ...]) -> None:
+        """Ask the child for the report's time figures ``which`` of the rows written."""
         if self._process is not None:
-            self._send(('figures', metrics))
+            self._send(('figures', metrics, which))
 
     def time_figures(self) -> list[Figure] | None:
         """The figures :meth:`draw_time_figures` asked for (None: the child failed)."""
@@ -120,50 +201,17 @@ class OutputWorker:
 
     def stop(self) -> None:
         """End the child (idempotent); the file is closed first if it is not yet."""
-        if self._process is None:
-            return
-        if self._csv_open:
+        if self._process is not None and self._csv_open:
             self._csv_open = False
             self._send(('close',))
             self._reply('closed')
-        self._send(('stop',))
-        process, self._process = self._process, None
-        self._conn.close()
-        process.join(5.0)
-        if process.is_alive():
-            process.kill()
-            process.join()
+        super().stop()
 
     # --- internals -------------------------------------------------------------------------
 
     def _check_open(self) -> None:
         if not self._csv_open:
             raise InputError(f'{self.path} is closed')
-
-    def _send(self, message: tuple[Any, ...]) -> None:
-        if self._failure is not None:
-            return
-        try:
-            self._conn.send(message)
-        except (BrokenPipeError, ConnectionResetError, OSError):
-            self._failure = 'the output process ended'
-            self._reply('error', timeout_s=1.0)
-
-    def _reply(self, expected: str, *, timeout_s: float = _REPLY_TIMEOUT_S) -> Any:
-        """The child's answer ``expected`` (None after noting its error as the failure)."""
-        try:
-            if not self._conn.poll(timeout_s):
-                self._failure = self._failure or f'no answer from the output process in ' \
-                    f'{timeout_s:g} s'
-                return None
-            kind, detail = self._conn.recv()
-        except (EOFError, OSError):
-            self._failure = self._failure or 'the output process ended unexpectedly'
-            return None
-        if kind == 'error':
-            self._failure = str(detail)
-            return None
-        return detail if kind == expected else None
 
 
 def _warm_up() -> None:
@@ -178,7 +226,8 @@ def _warm_up() -> None:
     fig.savefig(io.BytesIO(), format='png')
 
 
-def _serve(conn: Connection, parent_end: Connection, writer: PredictedCsvWriter) -> None:
+def _serve(conn: Connection, parent_end: Connection,
+           writer: PredictedCsvWriter | None) -> None:
     """The child: write rows until ``close``, draw figures on request, end at ``stop``."""
     for signum in STOP_SIGNALS:
         signal.signal(signum, signal.SIG_IGN)
@@ -194,7 +243,13 @@ def _serve(conn: Connection, parent_end: Connection, writer: PredictedCsvWriter)
             except (EOFError, OSError):
                 break                       # the parent is gone: keep what was written
             kind = message[0]
-            if kind == 'rows':
+            if kind == 'call':
+                warm.join()
+                function, args, kwargs = message[1:]
+                conn.send(('result', function(*args, **kwargs)))
+            elif writer is None:
+                break
+            elif kind == 'rows':
                 writer.write(*message[1:])
                 parts.append(message[1:])
             elif kind == 'partial':
@@ -204,7 +259,7 @@ def _serve(conn: Connection, parent_end: Connection, writer: PredictedCsvWriter)
                 conn.send(('closed', writer.rows))
             elif kind == 'figures':
                 warm.join()
-                conn.send(('figures', _figures(message[1], parts)))
+                conn.send(('figures', _figures(message[1], message[2], parts)))
             else:
                 break
     except Exception as exc:  # noqa: BLE001 - reported to the parent, which raises it
@@ -212,13 +267,14 @@ def _serve(conn: Connection, parent_end: Connection, writer: PredictedCsvWriter)
             conn.send(('error', f'{type(exc).__name__}: {exc}'))
         except OSError:
             pass
-    writer.close()
+    if writer is not None:
+        writer.close()
 
 
-def _figures(metrics: ReplayMetrics,
+def _figures(metrics: ReplayMetrics, which: tuple[str, ...],
              parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> list[Figure]:
     from npts_ros.offline.report import replay_time_figures
     predictions = Predictions.concatenate([
         Predictions(stamp_ns=np.asarray(s, dtype=np.int64), floor=np.asarray(f, dtype=float),
                     outputs=np.asarray(o, dtype=float)) for s, f, o in parts])
-    return replay_time_figures(metrics, predictions)
+    return replay_time_figures(metrics, predictions, which=which)

@@ -10,15 +10,17 @@ with the metrics document the replay wrote. Times count from the first predictio
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from npts_ros.estimator import Predictions
 from npts_ros.imu.samples import NS_PER_S
+from npts_ros.offline.figures import plot_replay_psds
 from npts_ros.report.html import REPORT_HTML, Figure, write_report
 from npts_ros.report.metrics import ReplayMetrics
+from npts_ros.report.spectra import RecordPsd
 from npts_ros.report.timeplots import running_rms_png, spectrogram_png, time_history_png
 
 _PSD_TITLES = {
@@ -39,30 +41,48 @@ def write_replay_report(out: Path, metrics: ReplayMetrics, time_figures: Sequenc
     return write_report(out / REPORT_HTML, metrics.to_json(), figures)
 
 
-def replay_time_figures(metrics: ReplayMetrics, predictions: Predictions) -> list[Figure]:
-    """The report's time figures of ``predictions`` (none for fewer than two)."""
+#: The report's time figures, in their order.
+TIME_FIGURES = ('time', 'running_rms', 'spectrogram')
+
+
+def replay_time_figures(metrics: ReplayMetrics, predictions: Predictions, *,
+                        which: tuple[str, ...] = TIME_FIGURES) -> list[Figure]:
+    """The report's time figures ``which`` of ``predictions`` (none for fewer than two)."""
     figures: list[Figure] = []
     fs = metrics.sample_rate_hz
     if len(predictions) > 1 and np.isfinite(fs):
         t = (predictions.stamp_ns - predictions.stamp_ns[0]).astype(float) / NS_PER_S
         channels = {'floor': predictions.floor[:, 0], 'NPTS': predictions.outputs[:, 0],
                     'neonate': predictions.outputs[:, 2]}
-        figures.append(Figure('time', 'Acceleration time histories',
-                              'Vertical acceleration of the floor (the IMU, gravity removed) '
-                              'and as predicted for the NPTS and the neonate, m/s^2.',
-                              time_history_png(t, channels)))
+        if 'time' in which:
+            figures.append(Figure('time', 'Acceleration time histories',
+                                  'Vertical acceleration of the floor (the IMU, gravity removed) '
+                                  'and as predicted for the NPTS and the neonate, m/s^2.',
+                                  time_history_png(t, channels)))
         neonate = metrics.exposure_indices.channels.get('neonate')
         exposure_h = metrics.exposure_indices.exposure_s / 3600.0
-        figures.append(Figure(
-            'running_rms', 'Running r.m.s. (1 s) and caution zones',
-            f'ISO 2631-1 6.3.1 running r.m.s. of the Wk-weighted acceleration; the bands are '
-            f'the Annex B caution zone for {exposure_h:g} h (exposure indices for the '
-            'neonate, not a health verdict).',
-            running_rms_png(t, channels, fs, exposure_h=exposure_h,
-                            zone_bounds=neonate.rms_bounds if neonate else None,
-                            tau_s=float(metrics.settings.get('metrics.tau_s', 1.0)))))
-        if len(predictions) >= 32:
+        if 'running_rms' in which:
+            figures.append(Figure(
+                'running_rms', 'Running r.m.s. (1 s) and caution zones',
+                f'ISO 2631-1 6.3.1 running r.m.s. of the Wk-weighted acceleration; the bands '
+                f'are the Annex B caution zone for {exposure_h:g} h (exposure indices for the '
+                'neonate, not a health verdict).',
+                running_rms_png(t, channels, fs, exposure_h=exposure_h,
+                                zone_bounds=neonate.rms_bounds if neonate else None,
+                                tau_s=float(metrics.settings.get('metrics.tau_s', 1.0)))))
+        if 'spectrogram' in which and len(predictions) >= 32:
             figures.append(Figure('spectrogram', 'Spectrogram of the neonate acceleration',
                                   'Power spectral density over time, dB re 1 (m/s^2)^2/Hz.',
                                   spectrogram_png(predictions.outputs[:, 2], fs)))
     return figures
+
+
+def replay_figures(out: Path, spectra: RecordPsd | None, measured: Mapping[str, RecordPsd], *,
+                   floor_topic: str, measured_topics: Mapping[str, str],
+                   metrics: ReplayMetrics, predictions: Predictions,
+                   which: tuple[str, ...]) -> tuple[list[Path], list[Figure]]:
+    """The PSD plots (:func:`~npts_ros.offline.figures.plot_replay_psds`, written into
+    ``out``; none without ``spectra``) and the time figures ``which``: one job for a worker."""
+    paths = [] if spectra is None else plot_replay_psds(
+        out, spectra, measured, floor_topic=floor_topic, measured_topics=measured_topics)
+    return paths, replay_time_figures(metrics, predictions, which=which)

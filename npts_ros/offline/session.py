@@ -37,7 +37,7 @@ from npts_ros.estimator.events import EVENT_CHANNELS, PredictionEvents
 from npts_ros.imu.guards import sample_problems
 from npts_ros.imu.samples import NS_PER_S, ImuArrays
 from npts_ros.imu.stamps import analyse_stamps
-from npts_ros.offline.figures import PLOTS, plot_replay_psds
+from npts_ros.offline.figures import PLOTS
 from npts_ros.offline.inputs import Mounting, check_rate, time_source_of, with_overrides
 from npts_ros.offline.measured import (
     MEASURED_KEYS,
@@ -46,16 +46,20 @@ from npts_ros.offline.measured import (
     validate_measured,
 )
 from npts_ros.offline.outbag import OutputBag, measured_out_topic
-from npts_ros.offline.output_worker import OutputWorker, fork_available
+from npts_ros.offline.output_worker import FigureWorker, OutputWorker, fork_available
 from npts_ros.offline.outputs import BAG, METRICS_JSON, PREDICTED_CSV, check_output
 from npts_ros.offline.predicted import predicted_spectra
 from npts_ros.offline.progress import PROGRESS_MIN_MESSAGES, Progress
-from npts_ros.offline.report import replay_time_figures, write_replay_report
+from npts_ros.offline.report import (
+    TIME_FIGURES,
+    replay_figures,
+    replay_time_figures,
+    write_replay_report,
+)
 from npts_ros.offline.stop import deferred_stop
 from npts_ros.physics.model import modal_analysis
 from npts_ros.physics.params import NptsParameters
 from npts_ros.report.csv import CSV_COLUMNS, PredictedCsvWriter
-from npts_ros.report.html import Figure
 from npts_ros.report.metrics import (
     ChannelMetrics,
     DiscreteEvents,
@@ -105,9 +109,12 @@ class ReplayResult:
 
 
 #: Replays of at least this many floor IMU messages use the second core: a child process
-#: writes predicted.csv and draws the report's time figures (:mod:`npts_ros.offline.
-#: output_worker`); below it, the fork is not worth it.
+#: writes predicted.csv and draws the report's time figures, another draws the PSD plots
+#: (:mod:`npts_ros.offline.output_worker`); below it, the forks are not worth it.
 PARALLEL_MIN_ROWS = 50_000
+#: The time figures the output worker draws (the figure worker draws the PSD plots and the
+#: rest): about the same time each.
+_OUTPUT_WORKER_FIGURES = ('time', 'running_rms')
 
 
 def replay_offline(bag: str | Path, out: str | Path, *, imu_topic: str | None = None,
@@ -150,7 +157,8 @@ def replay_offline(bag: str | Path, out: str | Path, *, imu_topic: str | None = 
         stop.check()                    # stopped while the bag was opened: nothing written
         check_output(out, overwrite=overwrite)
         session = _Session(reader=reader, out=out, settings=settings,
-                           floor_topic=floor_topic, measured=measured, time_source=source)
+                           floor_topic=floor_topic, measured=measured, time_source=source,
+                           plots=plots)
         session.warnings.extend(time_notes)
         session.time_info = TimeSourceInfo(requested=settings.stamp_source, used=source,
                                            stamp_check=floor_info.stamps)
@@ -181,7 +189,8 @@ class _Session:
     """One offline replay: estimator, writers and the accumulated record."""
 
     def __init__(self, *, reader: BagReader, out: Path, settings: Settings,
-                 floor_topic: str, measured: dict[str, str], time_source: str) -> None:
+                 floor_topic: str, measured: dict[str, str], time_source: str,
+                 plots: bool = True) -> None:
         self.reader, self.out, self.settings = reader, out, settings
         self.params = settings.params
         self.floor_topic, self.time_source = floor_topic, time_source
@@ -192,6 +201,8 @@ class _Session:
         self.stop_signal: signal.Signals | None = None
         self.estimator: Estimator | None = None
         self.csv: PredictedCsvWriter | OutputWorker | None = None
+        self.plots = plots
+        self.figure_worker: FigureWorker | None = None
         self.floor_messages = reader.topic(floor_topic).message_count
         self.bag: OutputBag | None = None
         self.parts: list[Predictions] = []
@@ -260,7 +271,9 @@ class _Session:
         if self.kalman:
             self.csv = None
         elif self.floor_messages >= PARALLEL_MIN_ROWS and fork_available():
-            # before the output bag's writer thread starts: the child is forked thread-free
+            # before the output bag's writer thread starts: the children fork thread-free
+            if self.plots:
+                self.figure_worker = FigureWorker()
             self.csv = OutputWorker(self.out / PREDICTED_CSV)
         else:
             self.csv = PredictedCsvWriter(self.out / PREDICTED_CSV)
@@ -335,6 +348,8 @@ class _Session:
         finally:
             if isinstance(self.csv, OutputWorker):
                 self.csv.stop()
+            if self.figure_worker is not None:
+                self.figure_worker.stop()
 
     def _finish_outputs(self, *, plots: bool, damage: BagDamagedError | None,
                         failure: NptsError | None) -> ReplayResult:
@@ -384,16 +399,32 @@ class _Session:
                             stop_signal=self.stop_signal)
 
     def _figures(self, metrics: ReplayMetrics) -> list[Path]:
-        """The PSD plots and report.html; the output worker draws the time figures meanwhile."""
+        """The PSD plots and report.html; with workers, their figures drawn on the other core.
+
+        The output worker draws the time history and the running r.m.s. of the rows it wrote;
+        the figure worker the PSD plots and the spectrogram; whatever a worker could not do is
+        drawn here.
+        """
+        predictions = Predictions.concatenate(self.parts)
         worker = self.csv if isinstance(self.csv, OutputWorker) else None
+        theirs = _OUTPUT_WORKER_FIGURES if worker is not None else ()
+        ours = tuple(name for name in TIME_FIGURES if name not in theirs)
         if worker is not None:
-            worker.draw_time_figures(metrics)
-        psd_plots = [] if self._spectra is None else plot_replay_psds(
-            self.out, self._spectra, self._measured_psd, floor_topic=self.floor_topic,
-            measured_topics={m.key: m.topic for m in self.measured.values()})
-        figures: list[Figure] | None = worker.time_figures() if worker is not None else None
-        if figures is None:
-            figures = replay_time_figures(metrics, Predictions.concatenate(self.parts))
+            worker.draw_time_figures(metrics, theirs)
+        job = (replay_figures, self.out, self._spectra, self._measured_psd)
+        options = {'floor_topic': self.floor_topic, 'metrics': metrics,
+                   'measured_topics': {m.key: m.topic for m in self.measured.values()},
+                   'predictions': predictions, 'which': ours}
+        done = None
+        if self.figure_worker is not None:
+            self.figure_worker.call(*job, **options)
+            done = self.figure_worker.result()
+        psd_plots, figures = done if done is not None else job[0](*job[1:], **options)
+        drawn = worker.time_figures() if worker is not None else []
+        if drawn is None:
+            drawn = replay_time_figures(metrics, predictions, which=theirs)
+        order = {name: i for i, name in enumerate(TIME_FIGURES)}
+        figures = sorted([*figures, *drawn], key=lambda f: order[f.key])
         return [*psd_plots, write_replay_report(self.out, metrics, figures, psd_plots)]
 
     def _incomplete(self, damage: BagDamagedError | None, failure: NptsError | None,

@@ -115,7 +115,8 @@ def accelerations(p: NptsParameters, t: float, q: NDArray[np.float64],
     return np.linalg.solve(mass, rhs)
 
 
-def simulate_nonlinear(p: NptsParameters, floor: AnalyticFloorMotion, t_eval: NDArray[np.float64], *,
+def simulate_nonlinear(p: NptsParameters, floor: AnalyticFloorMotion,
+                       t_eval: NDArray[np.float64], *,
                        q0: NDArray[np.float64] | None = None,
                        q_rate0: NDArray[np.float64] | None = None,
                        gravity_m_s2: float = 0.0, rtol: float = 1e-10,

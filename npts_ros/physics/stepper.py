@@ -255,7 +255,8 @@ class ModelStepper:
         if initial not in ('steady', 'rest'):
             raise ParameterError(f"initial must be 'steady' or 'rest', got {initial!r}")
         if discretisation not in ('expm', 'modal'):
-            raise ParameterError(f"discretisation must be 'expm' or 'modal', got {discretisation!r}")
+            raise ParameterError(
+                f"discretisation must be 'expm' or 'modal', got {discretisation!r}")
         self._discretisation: Discretisation = discretisation
         self._hold: Hold = hold
         self._initial: InitialState = initial
@@ -272,7 +273,7 @@ class ModelStepper:
 
     @property
     def state(self) -> NDArray[np.float64] | None:
-        """Physical state (see :data:`npts_ros.physics.model.STATE_NAMES`); None before any input."""
+        """Physical state (:data:`npts_ros.physics.model.STATE_NAMES`); None before any input."""
         return None if self._state is None else self._state.copy()
 
     def set_system(self, system: LinearSystem) -> None:

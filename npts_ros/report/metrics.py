@@ -376,12 +376,12 @@ class ReplayMetrics:
     predictions; ``input_stage`` what the sample clock found (rate, jitter, stamp quantum,
     bursts, drops, gaps, rate changes); ``settings`` every setting used (params-file names);
     ``skipped_samples`` floor samples without a prediction (bad, duplicate, implausible);
-    ``duration_s`` first to last prediction, s; ``measured`` and ``comparison`` only when
-    the bag has measured IMUs; ``validation`` the model validation of the NPTS / neonate
-    IMUs (:mod:`npts_ros.estimation.validation`) when the bag has them; ``events`` the estimator's notes (time source, mounting,
-    rate changes), ``discrete_events`` the shocks and transients found; ``complete`` False when the report covers only part of the
-    bag (stopped, damaged, failed); ``interrupted_by`` the stop signal (``'SIGTERM'``) of an
-    interrupted run.
+    ``duration_s`` first to last prediction, s; ``measured`` and ``comparison`` only when the
+    bag has measured IMUs; ``validation`` the model validation of the NPTS / neonate IMUs
+    (:mod:`npts_ros.estimation.validation`) when the bag has them; ``events`` the estimator's
+    notes (time source, mounting, rate changes), ``discrete_events`` the shocks and transients
+    found; ``complete`` False when the report covers only part of the bag (stopped, damaged,
+    failed); ``interrupted_by`` the stop signal (``'SIGTERM'``) of an interrupted run.
     """
 
     schema: str = SCHEMA
