@@ -30,6 +30,9 @@ setup(
         'mcap>=1.1',
         'matplotlib>=3.7',
         'tqdm>=4.60',
+        'dask>=2024.1',
+        'distributed>=2024.1',
+        'pyarrow>=14',
     ],
     extras_require={
         'ros': [

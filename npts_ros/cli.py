@@ -29,6 +29,8 @@ TOOLS: dict[str, tuple[str, str]] = {
     'replay': ('npts_ros.tools.replay', 'replay a bag offline (report) or live (publish)'),
     'synth': ('npts_ros.tools.synth', 'synthesise a road bag (ISO 8608 road, half-car, IMU)'),
     'fit': ('npts_ros.tools.fit', 'fit stiffness and damping to measured PSDs'),
+    'batch': ('npts_ros.tools.batch',
+              'replay an archive of bags on Dask: one table, a fleet report, a joint fit'),
     'demo': ('npts_ros.tools.demo', 'the main job on the bundled sample bag'),
     'watch': ('npts_ros.tools.watch', "a terminal view of a running node's diagnostics and PSD"),
 }

@@ -55,10 +55,12 @@ from npts_ros.bag.errors import (
 )
 
 __all__ = [
+    'BAG_FILE_SUFFIXES',
     'BagSource',
     'OpenedBag',
     'Storage',
     'jazzy_typestore',
+    'is_rosbag2_folder',
     'open_source',
 ]
 
@@ -66,6 +68,8 @@ Storage = Literal['mcap', 'sqlite3', 'rosbag1']
 
 _MCAP_MAGIC = b'\x89MCAP0\r\n'
 _STORAGE_SUFFIXES = ('.mcap', '.db3')
+#: File endings of a bag given as one file (rosbag2 storage files, ROS 1 bags).
+BAG_FILE_SUFFIXES = (*_STORAGE_SUFFIXES, '.bag')
 _JAZZY: list[Typestore] = []
 
 
@@ -243,10 +247,15 @@ class _McapSalvage:
         """Nothing stays open between scans."""
 
 
+def is_rosbag2_folder(path: Path) -> bool:
+    """A rosbag2 folder: a folder holding ``metadata.yaml`` (what :func:`open_source` opens)."""
+    return path.is_dir() and (path / 'metadata.yaml').exists()
+
+
 def _storage_target(path: Path, notes: list[str]) -> Path:
     """The path rosbags should open: the folder, or its single storage file."""
     if path.is_dir():
-        if (path / 'metadata.yaml').exists():
+        if is_rosbag2_folder(path):
             return path
         files = sorted(p for p in path.iterdir() if p.suffix in _STORAGE_SUFFIXES)
         if len(files) == 1:
@@ -258,7 +267,7 @@ def _storage_target(path: Path, notes: list[str]) -> Path:
             f'(found: {found})'
         )
         raise BagFormatError(msg)
-    if path.suffix in (*_STORAGE_SUFFIXES, '.bag'):
+    if path.suffix in BAG_FILE_SUFFIXES:
         return path
     msg = (
         f'not a bag: {path} (expected a rosbag2 folder with metadata.yaml, an .mcap or .db3 '

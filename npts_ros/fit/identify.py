@@ -230,6 +230,11 @@ class _Objective:
         return found
 
 
+#: One bag's residuals for any free set: what a joint fit of several bags sums
+#: (:mod:`npts_ros.fleet.jointfit`); ``band_bins`` the bins of a band.
+Objective = _Objective
+
+
 def _check_targets(spectra: MeasuredSpectra, targets: Sequence[str] | None) -> tuple[str, ...]:
     targets = spectra.targets if targets is None else tuple(targets)
     if not targets:
@@ -260,6 +265,9 @@ def _check_options(spectrum: str, loss: str, unidentifiable: str, bound_factor: 
 
 def _band_bins(f_hz: NDArray[np.float64], band: tuple[float, float]) -> NDArray[np.int64]:
     return np.flatnonzero((f_hz >= band[0] * (1 - 1e-9)) & (f_hz <= band[1] * (1 + 1e-9)))
+
+
+band_bins = _band_bins
 
 
 def check_free(free: Sequence[str] | str,

@@ -1,0 +1,225 @@
+"""
+The whole ``batch`` run: discover, replay what is not current on Dask, gather the rows,
+write the table and the fleet report, and optionally fit across bags.
+
+:func:`run_batch` is what ``python -m npts_ros batch`` does (:mod:`npts_ros.tools.batch` is
+its command line). Output folder::
+
+    OUT/transports.parquet, OUT/transports.csv   one row per bag (npts_ros.fleet.table)
+    OUT/fleet.html                               the fleet report (npts_ros.fleet.report)
+    OUT/bags/<name>/                             each bag's replay folder + record.json
+    OUT/fit/<group>.yaml, OUT/fit/fit.json       with --fit: the fitted params file(s)
+
+Ctrl-C while the bags run stops the run, writes the table of the bags finished so far and
+re-raises; their records stay, so the next run goes on from there.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import re
+import uuid
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any, TextIO
+
+from npts_ros.config import Settings
+from npts_ros.errors import InputError, NptsError, ParameterError
+from npts_ros.fleet.digests import file_digest, model_digest, settings_digest
+from npts_ros.fleet.discovery import find_bags
+from npts_ros.fleet.engine import dask_client, run_all, worker_count
+from npts_ros.fleet.jointfit import JointFit, SpectraJob, bag_spectra, joint_fit
+from npts_ros.fleet.metadata import Metadata
+from npts_ros.fleet.report import write_fleet_report
+from npts_ros.fleet.row import failed_row
+from npts_ros.fleet.table import write_tables
+from npts_ros.fleet.task import BagJob, reusable_row, run_job
+from npts_ros.report.metrics import write_json
+
+BAGS = 'bags'
+FIT = 'fit'
+
+
+@dataclasses.dataclass(frozen=True)
+class FitOptions:
+    """``--fit``: free parameters, targets, band (None: each bag's default), grouping."""
+
+    free: tuple[str, ...]
+    targets: tuple[str, ...]
+    band_hz: tuple[float, float] | None = None
+    by: str | None = None
+    weight: str | None = None
+    nperseg: int = 1000
+
+
+@dataclasses.dataclass(frozen=True)
+class BatchResult:
+    """What a batch wrote: the rows (bag order), the fits, the paths, the counts."""
+
+    rows: tuple[dict[str, Any], ...]
+    fits: tuple[JointFit, ...]
+    paths: tuple[Path, ...]
+    replayed: int
+    reused: int
+    workers: int
+
+    def count(self, status: str) -> int:
+        """Bags with that status."""
+        return sum(r['status'] == status for r in self.rows)
+
+
+def run_batch(archives: Sequence[str | os.PathLike[str]], out: str | os.PathLike[str], *,
+              settings: Settings, params_file: str | None = None,
+              imu_topic: str | None = None, plots: bool = True, chunk_size: int = 10_000,
+              workers: int | None = None, scheduler: str | None = None,
+              metadata: Metadata | None = None, fit: FitOptions | None = None,
+              progress: TextIO | None = None) -> BatchResult:
+    """
+    Run the batch (module docstring).
+
+    :param settings: the replay's settings (``--params`` and the overrides).
+    :raises ParameterError: bad archive, output, metadata column or engine option.
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ParameterError(f'output {out} exists and is not a folder')
+    if fit is not None and metadata is None and (fit.by or fit.weight):
+        raise ParameterError('--fit-by and --fit-weight need --metadata (their columns)')
+    if fit is not None and metadata is not None:
+        for column, option in ((fit.by, '--fit-by'), (fit.weight, '--fit-weight')):
+            if column:
+                metadata.check_column(column, option)
+    found = find_bags(archives, exclude=out)
+    out.mkdir(parents=True, exist_ok=True)
+    options = {'imu_topic': imu_topic, 'plots': plots}
+    sdigest, mdigest = settings_digest(settings, options), model_digest(settings.params)
+    jobs = [BagJob(bag=str(bag.path), name=bag.name, out=str(out / BAGS / bag.name),
+                   settings=settings, imu_topic=imu_topic, plots=plots, chunk_size=chunk_size,
+                   file_digest=file_digest(bag.path), settings_digest=sdigest,
+                   model_digest=mdigest) for bag in found]
+    rows: list[dict[str, Any] | None] = [reusable_row(job) for job in jobs]
+    todo = [i for i, row in enumerate(rows) if row is None]
+    fits: list[JointFit] = []
+    run_info = {'archives': [str(a) for a in archives], 'params': params_file,
+                'settings_digest': sdigest, 'model_digest': mdigest, 'plots': plots,
+                'exposure_s': settings.values().get('metrics.exposure_s'),
+                'engine': scheduler or f'local cluster, {workers or "one per core"} workers'}
+    n_workers = 0
+    try:
+        if not todo and fit is None:        # everything current: no engine needed
+            raise _NothingToDo
+        with dask_client(workers=workers, scheduler=scheduler) as client:
+            n_workers = worker_count(client)
+            token = uuid.uuid4().hex[:8]
+            for k, result in run_all(client, run_job, [jobs[i] for i in todo],
+                                     keys=[f'replay-{token}-{i}' for i in todo],
+                                     failed=lambda r: r.get('status') == 'failed',
+                                     progress=progress):
+                i = todo[k]
+                if isinstance(result, BaseException):   # the worker itself failed
+                    result = failed_row(**jobs[i].given(), status='failed', reused=False,
+                                        reason=_one_line(f'{type(result).__name__}: {result}'))
+                rows[i] = result
+            if fit is not None:
+                fits = _fit(client, fit, jobs, rows, settings, imu_topic, metadata)
+    except _NothingToDo:
+        pass
+    except KeyboardInterrupt:
+        done = [r for r in rows if r is not None]
+        _write(out, done, metadata, run_info)
+        raise
+    final = [r for r in rows if r is not None]
+    paths = _write(out, final, metadata, run_info, fits)
+    if fits:
+        paths += _write_fits(out, fits)
+    return BatchResult(rows=tuple(final), fits=tuple(fits), paths=tuple(paths),
+                       replayed=len(todo), reused=len(jobs) - len(todo), workers=n_workers)
+
+
+class _NothingToDo(Exception):
+    """Every bag is current and no fit was asked for."""
+
+
+def _write(out: Path, rows: list[dict[str, Any]], metadata: Metadata | None,
+           run_info: Mapping[str, Any], fits: Sequence[JointFit] = ()) -> list[Path]:
+    columns = metadata.columns if metadata else ()
+    if metadata is not None:
+        for row in rows:
+            row.update(metadata.of(row['name']))
+    parquet, csv = write_tables(out, rows, metadata_columns=[f'meta_{c}' for c in columns],
+                                provenance=run_info)
+    report = write_fleet_report(out, rows, metadata_columns=columns, fits=fits, run=run_info)
+    return [parquet, csv, report]
+
+
+def _fit(client: Any, fit: FitOptions, jobs: Sequence[BagJob],
+         rows: Sequence[dict[str, Any] | None], settings: Settings, imu_topic: str | None,
+         metadata: Metadata | None) -> list[JointFit]:
+    """Spectra of every analysed bag (one task each), then one joint fit per group."""
+    values = settings.values()
+    mounting: Any = ('auto' if values['mounting.mode'] == 'auto' else
+                     (values['mounting.roll_rad'], values['mounting.pitch_rad'],
+                      values['mounting.yaw_rad']))
+    source = {'receive': 'bag'}.get(str(values['input.stamp_source']),
+                                    str(values['input.stamp_source']))
+    chosen = [j for j, r in zip(jobs, rows) if r is not None and r['status'] in ('ok', 'partial')]
+    spectra_jobs = [SpectraJob(name=j.name, bag=j.bag, targets=fit.targets, imu_topic=imu_topic,
+                               mounting=mounting, time_source=source, nperseg=fit.nperseg)
+                    for j in chosen]
+    token = uuid.uuid4().hex[:8]
+    spectra: dict[str, Any] = {}
+    excluded: dict[str, str] = {}
+    for k, result in run_all(client, bag_spectra, spectra_jobs,
+                             keys=[f'spectra-{token}-{k}' for k in range(len(spectra_jobs))]):
+        name = spectra_jobs[k].name
+        if isinstance(result, BaseException):
+            excluded[name] = _one_line(result)
+        else:
+            spectra[name] = result
+    groups: dict[str | None, list[str]] = {}
+    for name in sorted(spectra):
+        key = None if not fit.by else f'{fit.by}={metadata.values.get(name, {}).get(fit.by) or "-"}'
+        groups.setdefault(key, []).append(name)
+    names = sorted(spectra)
+    weights = metadata.weights(fit.weight, names) if (metadata and fit.weight) else None
+    if not groups:
+        reason = next(iter(excluded.values()), 'no bag was analysed')
+        raise InputError(f'--fit: no bag has the measured IMUs the targets need ({reason})')
+    futures = {key: client.submit(
+        joint_fit, {n: spectra[n] for n in members}, start=settings.params, free=fit.free,
+        targets=fit.targets, weights=weights, band_hz=fit.band_hz, group=key, pure=False,
+        key=f'jointfit-{token}-{i}') for i, (key, members) in enumerate(groups.items())}
+    fits = []
+    for key, future in futures.items():
+        try:
+            result = future.result()
+        except NptsError as err:
+            raise InputError(f'--fit {key or "all bags"}: {err}') from None
+        result = dataclasses.replace(result, excluded={**excluded, **result.excluded})
+        fits.append(result)
+    return fits
+
+
+def _write_fits(out: Path, fits: Sequence[JointFit]) -> list[Path]:
+    from npts_ros.config import dump_parameters
+
+    folder = out / FIT
+    folder.mkdir(exist_ok=True)
+    paths = []
+    for fit in fits:
+        stem = 'all' if fit.group is None else re.sub(r'[^A-Za-z0-9_.=-]+', '_', fit.group)
+        path = folder / f'{stem}.yaml'
+        flagged = ', '.join(fit.flagged) or 'none'
+        dump_parameters(fit.fitted, path, header=(
+            f'Fitted jointly by `python -m npts_ros batch --fit` to '
+            f'{sum(b.used for b in fit.bags)} bags ({fit.group or "all bags"}); flagged and '
+            f'left out: {flagged}.\nPer-bag residuals: fit.json and fleet.html.'))
+        paths.append(path)
+    paths.append(write_json(folder / 'fit.json', {'schema': 'npts_ros.fleet.fit/1',
+                                                  'fits': [f.as_dict() for f in fits]}))
+    return paths
+
+
+def _one_line(reason: object) -> str:
+    return ' '.join(str(reason).split())

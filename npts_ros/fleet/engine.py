@@ -1,0 +1,141 @@
+"""
+The engine: Dask ``distributed``, a local cluster or an existing scheduler.
+
+:func:`dask_client` gives a :class:`distributed.Client`: with a scheduler address, one
+connected to it (``dask scheduler`` and ``dask worker`` started on the machines of a
+cluster); otherwise a :class:`~distributed.LocalCluster` of worker *processes* (the replay
+holds the GIL), one thread each, ``workers`` of them (default: one per core), on loopback
+with no dashboard. Every worker process runs with ``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS``
+and ``MKL_NUM_THREADS`` at 1 (distributed's nanny sets them before the worker starts, and
+the local cluster passes them explicitly): a task is one core's work, and BLAS threads on
+top would oversubscribe the cores.
+
+:func:`run_all` submits one task per item and yields the results as they complete, with a
+progress bar (:class:`FleetProgress`: done / total, rate, failures). A task that raises, or
+whose worker dies, yields the exception in place of the result: one bag never stops the
+others.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from typing import Any, TextIO, TypeVar
+
+from tqdm import tqdm
+
+from npts_ros.errors import ParameterError
+from npts_ros.fleet.task import THREAD_VARIABLES
+
+T = TypeVar('T')
+#: Seconds to wait for a scheduler to answer.
+CONNECT_TIMEOUT_S = 20.0
+
+
+def default_workers() -> int:
+    """One worker per core this process may use."""
+    try:
+        return max(len(os.sched_getaffinity(0)), 1)
+    except AttributeError:       # not Linux
+        return max(os.cpu_count() or 1, 1)
+
+
+@contextmanager
+def dask_client(*, workers: int | None = None, scheduler: str | None = None) -> Iterator[Any]:
+    """
+    A Dask client (module docstring), closed (and its local cluster stopped) on exit.
+
+    :raises ParameterError: ``workers`` below 1, or the scheduler cannot be reached.
+    """
+    import dask
+    from distributed import Client, LocalCluster
+
+    if workers is not None and workers < 1:
+        raise ParameterError(f'--workers must be at least 1, got {workers}')
+    single = dict.fromkeys(THREAD_VARIABLES, '1')
+    with dask.config.set({'distributed.nanny.pre-spawn-environ': single,
+                          'distributed.scheduler.work-stealing': True}):
+        if scheduler:
+            try:
+                client = Client(scheduler, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
+            except (OSError, TimeoutError, ValueError) as err:
+                raise ParameterError(f'cannot reach the dask scheduler at {scheduler}: '
+                                     f'{" ".join(str(err).split()) or type(err).__name__}'
+                                     ) from None
+            try:
+                yield client
+            finally:
+                client.close()
+            return
+        cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1,
+                               processes=True, host='127.0.0.1', dashboard_address=None,
+                               silence_logs=logging.ERROR, env=single)
+        try:
+            with Client(cluster, set_as_default=False) as client:
+                yield client
+        finally:
+            cluster.close()
+
+
+def worker_count(client: Any) -> int:
+    """Workers the client's scheduler has now."""
+    return len(client.scheduler_info(n_workers=-1).get('workers', {}))
+
+
+def run_all(client: Any, function: Callable[[T], Any], items: Sequence[T], *,
+            keys: Sequence[str], failed: Callable[[Any], bool] = lambda result: False,
+            progress: TextIO | None = None, unit: str = 'bag') -> Iterator[tuple[int, Any]]:
+    """
+    ``function(item)`` for every item, one task each; yields ``(index, result)`` as they end.
+
+    An exception (from the task, or a lost worker) is yielded as the result. ``failed(result)``
+    says whether a result counts as a failure in the progress bar.
+    """
+    from distributed import as_completed
+
+    if not items:
+        return
+    futures = [client.submit(function, item, key=key, pure=False, retries=0)
+               for item, key in zip(items, keys)]
+    index = {future.key: i for i, future in enumerate(futures)}
+    bar = FleetProgress(progress, len(items), unit=unit)
+    try:
+        for future in as_completed(futures, loop=client.loop):
+            try:
+                result = future.result()
+            except Exception as err:  # noqa: BLE001 - reported as that item's result
+                result = err
+            bar.update(isinstance(result, Exception) or failed(result))
+            yield index[future.key], result
+            future.release()
+    finally:
+        bar.close()
+        for future in futures:
+            if not future.done():
+                future.cancel()
+
+
+class FleetProgress:
+    """Items done of total, rate and failures on a stream (nothing when ``stream`` is None)."""
+
+    def __init__(self, stream: TextIO | None, total: int, *, unit: str = 'bag') -> None:
+        """Start the bar."""
+        self.failures = 0
+        self._bar = None if stream is None else tqdm(
+            total=total, unit=unit, desc='batch', file=stream, mininterval=0.5,
+            dynamic_ncols=True, leave=True, postfix={'failed': 0})
+
+    def update(self, failed: bool) -> None:
+        """One more item done (``failed``: it failed)."""
+        self.failures += bool(failed)
+        if self._bar is not None:
+            if failed:
+                self._bar.set_postfix(failed=self.failures, refresh=False)
+            self._bar.update(1)
+
+    def close(self) -> None:
+        """End the bar."""
+        if self._bar is not None:
+            self._bar.close()
