@@ -32,6 +32,8 @@ from npts_ros.fleet.task import THREAD_VARIABLES
 T = TypeVar('T')
 #: Seconds to wait for a scheduler to answer.
 CONNECT_TIMEOUT_S = 20.0
+#: Seconds to wait for a scheduler's first worker.
+WORKER_WAIT_S = 60.0
 
 
 def default_workers() -> int:
@@ -65,6 +67,7 @@ def dask_client(*, workers: int | None = None, scheduler: str | None = None) -> 
                                      f'{" ".join(str(err).split()) or type(err).__name__}'
                                      ) from None
             try:
+                _wait_for_a_worker(client, scheduler)
                 yield client
             finally:
                 client.close()
@@ -77,6 +80,16 @@ def dask_client(*, workers: int | None = None, scheduler: str | None = None) -> 
                 yield client
         finally:
             cluster.close()
+
+
+def _wait_for_a_worker(client: Any, scheduler: str) -> None:
+    """:raises ParameterError: the scheduler has had no worker for :data:`WORKER_WAIT_S`."""
+    try:
+        client.wait_for_workers(1, timeout=WORKER_WAIT_S)
+    except TimeoutError:
+        raise ParameterError(f'the dask scheduler at {scheduler} has no worker after '
+                             f'{WORKER_WAIT_S:g} s: start one (dask worker {scheduler})'
+                             ) from None
 
 
 def worker_count(client: Any) -> int:

@@ -128,7 +128,7 @@ def _figure(groups: Sequence[tuple[str, str, Sequence[Mapping[str, Any]]]]) -> s
         positions = np.arange(len(groups))[::-1]
         shown = [(d, p) for d, p in zip(data, positions) if len(d)]
         if shown:
-            ax.boxplot([d for d, _ in shown], positions=[p for _, p in shown], vert=False,
+            ax.boxplot([d for d, _ in shown], positions=[p for _, p in shown], orientation='horizontal',
                        widths=0.6, showfliers=False)
             for d, p in shown:
                 ax.plot(d, np.full(len(d), p), 'o', ms=3, alpha=0.6, color='tab:blue')
