@@ -45,6 +45,8 @@ def file_digest(path: str | os.PathLike[str]) -> str | None:
     try:
         files = ([path] if path.is_file()
                  else sorted(p for p in path.rglob('*') if p.is_file()))
+        if not files:
+            return None
         for file in files:
             st = file.stat()
             name = file.name if file == path else file.relative_to(path).as_posix()

@@ -43,6 +43,10 @@ def find_bags(archives: Sequence[str | os.PathLike[str]], *,
     :raises ParameterError: an archive does not exist, or no bag was found at all.
     """
     skip = Path(exclude).resolve() if exclude is not None else None
+    resolved = [Path(a).resolve() for a in archives]
+    for i, path in enumerate(resolved):
+        if path in resolved[:i]:
+            raise ParameterError(f'archive {archives[i]} is given twice')
     labels = _labels([Path(a) for a in archives])
     found: list[FoundBag] = []
     for archive, label in zip((Path(a) for a in archives), labels):
@@ -57,10 +61,10 @@ def find_bags(archives: Sequence[str | os.PathLike[str]], *,
         where = ', '.join(str(a) for a in archives)
         raise ParameterError(f'no bag found in {where} (rosbag2 folders with metadata.yaml, '
                              f'{", ".join(BAG_FILE_SUFFIXES)} files)')
-    names = [bag.name for bag in found]
-    if len(set(names)) != len(names):       # an archive given twice
-        repeated = sorted({n for n in names if names.count(n) > 1})
-        raise ParameterError(f'bag {repeated[0]} is given twice (the same archive twice?)')
+    paths = [bag.path.resolve() for bag in found]
+    if len(set(paths)) != len(paths):       # an archive inside another one given
+        repeated = sorted({str(p) for p in paths if paths.count(p) > 1})
+        raise ParameterError(f'bag {repeated[0]} is in two of the archives given')
     return sorted(found, key=lambda bag: bag.name)
 
 
