@@ -1,7 +1,7 @@
 """
 ``python -m bench [--only SECTION ...] [--quick] [-o results.json]``: run the benchmarks.
 
-Sections run in the order core, offline, live, memory; each one's failure is recorded in
+Sections run in the order core, offline, archive, live, memory; each one's failure is recorded in
 the results (``error``) and the others still run. ``--quick`` shortens the live ramp and
 the memory feed (for trying the harness, not for quoting).
 """
@@ -16,10 +16,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-from bench import core, live, memory, offline
+from bench import archive, core, live, memory, offline
 from bench.common import ROOT, log, machine, rounded
 
-SECTIONS = ('core', 'offline', 'live', 'memory')
+SECTIONS = ('core', 'offline', 'archive', 'live', 'memory')
 #: Issue 7's targets: (section, key, comparison, value, what).
 TARGETS = (
     ('estimator', 'per_sample_us_mean', '<=', 100.0, 'live path < 100 us per 1-row call'),
@@ -58,6 +58,11 @@ def _fmt(value: float | None) -> str:
     return '-' if value is None else f'{value:.3g}'
 
 
+def _get2(results: dict[str, Any], part: str, key: str, scale: float = 1.0) -> str:
+    value = results.get('archive', {}).get(part, {}).get(key)
+    return '-' if value is None else f'{value * scale:.3g}'
+
+
 def _table(results: dict[str, Any]) -> str:
     """The printed summary: figures, baselines, ratios, targets."""
     def get(section: str, key: str, scale: float = 1.0, fmt: str = '{:.3g}') -> str:
@@ -89,6 +94,13 @@ def _table(results: dict[str, Any]) -> str:
         f'{get("offline", "replay_over_read_deserialize"):>8s}',
         f'{"replay peak RSS (MB) vs read+deserialise":46s} {get("offline", "peak_rss_mb"):>12s} '
         f'{get("offline", "read_deserialize_peak_rss_mb"):>12s} {"":>8s}',
+        f'{"batch archive (bags/s) 2 workers vs 1":46s} '
+        f'{_get2(results, "workers_2", "bags_per_s"):>12s} '
+        f'{_get2(results, "workers_1", "bags_per_s"):>12s} '
+        f'{get("archive", "speedup_2_over_1"):>8s}',
+        f'{"batch archive (k samples/s) 2 workers vs 1":46s} '
+        f'{_get2(results, "workers_2", "samples_per_s", 1e-3):>12s} '
+        f'{_get2(results, "workers_1", "samples_per_s", 1e-3):>12s} {"":>8s}',
         f'{"node zero-loss rate (Hz) vs relay":46s} {get("live", "max_zero_loss_rate_hz"):>12s} '
         f'{get("live", "relay_max_zero_loss_rate_hz"):>12s} {get("live", "rate_over_relay"):>8s}',
         f'{"node latency p50 (ms) vs relay":46s} {get("live", "latency_p50_ms"):>12s} '
@@ -152,6 +164,12 @@ def main(argv: list[str] | None = None) -> int:
         except Exception as err:  # noqa: BLE001
             log(f'offline failed: {err}')
             results['offline'] = {'error': str(err)}
+    if 'archive' in args.only:
+        try:
+            results['archive'] = archive.run()
+        except Exception as err:  # noqa: BLE001
+            log(f'archive failed: {err}')
+            results['archive'] = {'error': str(err)}
     if 'live' in args.only:
         rates = (200, 1000, 2000, 4000) if args.quick else live.RATES_HZ
         results['live'] = live.run(domain, rates=rates, step_s=1.0 if args.quick else live.STEP_S)

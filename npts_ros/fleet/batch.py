@@ -165,7 +165,8 @@ def _fit(client: Any, fit: FitOptions, jobs: Sequence[BagJob],
                                     str(values['input.stamp_source']))
     chosen = [j for j, r in zip(jobs, rows) if r is not None and r['status'] in ('ok', 'partial')]
     spectra_jobs = [SpectraJob(name=j.name, bag=j.bag, targets=fit.targets, imu_topic=imu_topic,
-                               mounting=mounting, time_source=source, nperseg=fit.nperseg)
+                               mounting=mounting, time_source=source, nperseg=fit.nperseg,
+                               tilt_warning_deg=float(values['mounting.tilt_warn_deg']))
                     for j in chosen]
     token = uuid.uuid4().hex[:8]
     spectra: dict[str, Any] = {}

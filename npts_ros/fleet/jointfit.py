@@ -57,16 +57,16 @@ class SpectraJob:
     mounting: Any
     time_source: str
     nperseg: int
+    tilt_warning_deg: float = 10.0
 
 
 def bag_spectra(job: SpectraJob) -> MeasuredSpectra:
     """The bag's IMUs on one grid and their Welch spectra (as ``fit`` computes them)."""
     from npts_ros.fit.bagdata import read_fit_data
-    from npts_ros.tools.replay import TILT_WARNING_DEG
 
     data = read_fit_data(job.bag, targets=job.targets, floor_topic=job.imu_topic,
                          mounting=job.mounting, time_source=job.time_source,
-                         tilt_warning_deg=TILT_WARNING_DEG)
+                         tilt_warning_deg=job.tilt_warning_deg)
     return measured_spectra(data.floor_inputs, data.measured, data.fs, nperseg=job.nperseg)
 
 
