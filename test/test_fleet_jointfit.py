@@ -145,3 +145,24 @@ def test_welch_noise_level_matches_the_scatter_of_scipy_welch():
     u = rng.standard_normal((n, 3))
     spectra = measured_spectra(u, {'npts': rng.standard_normal(n)}, fs, nperseg=nperseg)
     assert welch_noise_db(spectra) == pytest.approx(scatter, rel=0.05)
+
+
+@pytest.mark.slow
+def test_a_fit_without_measured_imus_is_one_line_and_keeps_the_table(tmp_path):
+    import os
+    import subprocess
+    import sys
+    synth(tmp_path / 'archive' / 'floor_only', 'B', 50.0, 200.0, 1, False)
+    out = tmp_path / 'out'
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    done = subprocess.run([sys.executable, '-m', 'npts_ros', 'batch', str(tmp_path / 'archive'),
+                           '-o', str(out), '--workers', '1', '--quiet', '--no-plots', '--fit'],
+                          capture_output=True, text=True, env=env, timeout=300)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.count('\n') == 1 and 'Traceback' not in done.stderr
+    assert "--fit: no bag has the measured IMUs" in done.stderr
+    assert "no topic 'npts/imu'" in done.stderr
+    from npts_ros.fleet.table import read_table
+    (row,) = read_table(out / 'transports.parquet')
+    assert row['name'] == 'floor_only' and row['status'] == 'ok'
+    assert (out / 'fleet.html').is_file() and not (out / 'fit').exists()

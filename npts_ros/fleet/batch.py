@@ -104,8 +104,9 @@ def run_batch(archives: Sequence[str | os.PathLike[str]], out: str | os.PathLike
     run_info = {'archives': [str(a) for a in archives], 'params': params_file,
                 'settings_digest': sdigest, 'model_digest': mdigest, 'plots': plots,
                 'exposure_s': settings.values().get('metrics.exposure_s'),
-                'engine': scheduler or f'local cluster, {workers or "one per core"} workers'}
+                'engine': 'none (every bag current)'}
     n_workers = 0
+    fit_error: NptsError | None = None
     try:
         if not todo and fit is None:        # everything current: no engine needed
             raise _NothingToDo
@@ -121,8 +122,13 @@ def run_batch(archives: Sequence[str | os.PathLike[str]], out: str | os.PathLike
                     result = failed_row(**jobs[i].given(), status='failed', reused=False,
                                         reason=_one_line(f'{type(result).__name__}: {result}'))
                 rows[i] = result
+            run_info['engine'] = (f'dask scheduler {scheduler}, {n_workers} workers' if scheduler
+                                  else f'local Dask cluster, {n_workers} worker processes')
             if fit is not None:
-                fits = _fit(client, fit, jobs, rows, settings, imu_topic, metadata)
+                try:
+                    fits = _fit(client, fit, jobs, rows, settings, imu_topic, metadata)
+                except NptsError as err:      # the table and report are still written
+                    fit_error = err
     except _NothingToDo:
         pass
     except KeyboardInterrupt:
@@ -133,6 +139,8 @@ def run_batch(archives: Sequence[str | os.PathLike[str]], out: str | os.PathLike
     paths = _write(out, final, metadata, run_info, fits)
     if fits:
         paths += _write_fits(out, fits)
+    if fit_error is not None:
+        raise type(fit_error)(f'{fit_error} (the table and fleet.html were written to {out})')
     return BatchResult(rows=tuple(final), fits=tuple(fits), paths=tuple(paths),
                        replayed=len(todo), reused=len(jobs) - len(todo), workers=n_workers)
 
