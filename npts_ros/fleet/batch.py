@@ -29,7 +29,7 @@ from npts_ros.errors import InputError, NptsError, ParameterError
 from npts_ros.fleet.digests import file_digest, model_digest, settings_digest
 from npts_ros.fleet.discovery import find_bags
 from npts_ros.fleet.engine import dask_client, run_all, worker_count
-from npts_ros.fleet.jointfit import JointFit, SpectraJob, bag_spectra, joint_fit
+from npts_ros.fleet.jointfit import JointFit, SpectraJob, bag_spectra_or_reason, joint_fit
 from npts_ros.fleet.metadata import Metadata
 from npts_ros.fleet.report import write_fleet_report
 from npts_ros.fleet.row import failed_row
@@ -179,10 +179,10 @@ def _fit(client: Any, fit: FitOptions, jobs: Sequence[BagJob],
     token = uuid.uuid4().hex[:8]
     spectra: dict[str, Any] = {}
     excluded: dict[str, str] = {}
-    for k, result in run_all(client, bag_spectra, spectra_jobs,
+    for k, result in run_all(client, bag_spectra_or_reason, spectra_jobs,
                              keys=[f'spectra-{token}-{k}' for k in range(len(spectra_jobs))]):
         name = spectra_jobs[k].name
-        if isinstance(result, BaseException):
+        if isinstance(result, (BaseException, str)):
             excluded[name] = _one_line(result)
         else:
             spectra[name] = result

@@ -74,7 +74,7 @@ def dask_client(*, workers: int | None = None, scheduler: str | None = None) -> 
             return
         cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1,
                                processes=True, host='127.0.0.1', dashboard_address=None,
-                               silence_logs=logging.ERROR, env=single)
+                               silence_logs=logging.CRITICAL, env=single)
         try:
             with Client(cluster, set_as_default=False) as client:
                 yield client

@@ -70,6 +70,15 @@ def bag_spectra(job: SpectraJob) -> MeasuredSpectra:
     return measured_spectra(data.floor_inputs, data.measured, data.fs, nperseg=job.nperseg)
 
 
+def bag_spectra_or_reason(job: SpectraJob) -> MeasuredSpectra | str:
+    """:func:`bag_spectra`, or the one-line reason a bag cannot give them (a task that
+    never fails: a bag without the measured IMUs is a reason, not a worker error)."""
+    try:
+        return bag_spectra(job)
+    except NptsError as err:
+        return ' '.join(str(err).split())
+
+
 @dataclasses.dataclass(frozen=True)
 class BagResidual:
     """One bag in a joint fit: weight, r.m.s. residual per target (dB) at start and fit."""
