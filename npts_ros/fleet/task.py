@@ -12,19 +12,20 @@ damaged bag whose first part was reported is ``partial`` with the replay's reaso
 Beside the replay's files it writes ``record.json`` (:data:`RECORD`), last: the digests
 (:mod:`npts_ros.fleet.digests`), the status and the row. :func:`reusable_row` is the
 resumption rule: an earlier record whose file and settings digests match, whose status is
-``ok`` or ``partial`` and whose outputs are all there gives its row again (``reused``);
+``ok`` or ``partial``, whose outputs are all there and whose row has the table's columns
+gives its row again (``reused``);
 anything else is redone. A killed run leaves no record for the bag in hand, so it is redone.
 
-Runs in a Dask worker process: BLAS threads are kept to one per task (the workers' own
-environment does it, see :mod:`npts_ros.fleet.engine`; :func:`run_job` sets the variables
-too for a worker started without them, before numpy is first used there).
+Runs in a Dask worker process: BLAS threads are kept to one per task by the workers' own
+environment, set before the worker process starts (:mod:`npts_ros.fleet.engine`; a worker
+started by hand should be given the same variables, docs/fleet.md). The replay's numerics
+are small matrix-vector steps, which BLAS threads would not speed up in any case.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import shutil
 import time
 from pathlib import Path
@@ -67,8 +68,6 @@ class BagJob:
 
 def run_job(job: BagJob) -> dict[str, Any]:
     """Replay one bag (module docstring); always returns its row."""
-    for name in THREAD_VARIABLES:
-        os.environ.setdefault(name, '1')
     from npts_ros.errors import NptsError
     from npts_ros.fleet.row import failed_row, row_from_metrics
     from npts_ros.offline import replay_offline
@@ -112,7 +111,10 @@ def reusable_row(job: BagJob) -> dict[str, Any] | None:
         return None
     if not all((out / name).exists() for name in record.get('outputs', ())):
         return None
+    from npts_ros.fleet.row import COLUMN_NAMES
     row = dict(record.get('row') or {})
+    if set(row) != set(COLUMN_NAMES):       # a record of another table layout: redo
+        return None
     row.update(job.given(), reused=True, wall_s=0.0)
     return row
 
