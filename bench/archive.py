@@ -9,8 +9,8 @@ local cluster's start included, without plots (``--no-plots``, as the offline se
 replay); ``replay_busy_s`` is the sum of the per-bag replay times the table records, so
 ``overhead_s = wall_s - replay_busy_s / workers`` is what the engine and the process start
 cost; on a machine shared with other work, ``load_average_1min_before`` says how busy it
-was (with 2 cores, a load above 1 leaves the second worker less than a core). ``resume_wall_s``: the same command again, every bag current (digests only, no
-cluster).
+was (with 2 cores, a load above 1 leaves the second worker less than a core).
+``resume_wall_s``: the same command again, every bag current (digests only, no cluster).
 """
 
 from __future__ import annotations

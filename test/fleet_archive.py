@@ -2,7 +2,8 @@
 A small archive of synthetic transports for the fleet tests (``python -m npts_ros synth``).
 
 Two vehicles, different roads and speeds, a bare .mcap, a truncated .mcap and a file that is
-no bag; 4 s each at 200-400 Hz (the bare and truncated copies 20 s: several MCAP chunks) so a batch over it takes seconds.
+no bag; 4 s each at 200-400 Hz (the bare and truncated copies 20 s: several MCAP chunks), so
+a batch over it takes seconds.
 """
 
 from __future__ import annotations

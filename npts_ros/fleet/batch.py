@@ -188,7 +188,8 @@ def _fit(client: Any, fit: FitOptions, jobs: Sequence[BagJob],
             spectra[name] = result
     groups: dict[str | None, list[str]] = {}
     for name in sorted(spectra):
-        key = None if not fit.by else f'{fit.by}={metadata.values.get(name, {}).get(fit.by) or "-"}'
+        value = metadata.values.get(name, {}).get(fit.by) if (fit.by and metadata) else None
+        key = f'{fit.by}={value or "-"}' if fit.by else None
         groups.setdefault(key, []).append(name)
     names = sorted(spectra)
     weights = metadata.weights(fit.weight, names) if (metadata and fit.weight) else None

@@ -12,13 +12,15 @@ the same segment length count equally per bin).
 Flagging (:data:`FLAG_FACTOR`): a PSD estimated by Welch's method from ``K`` segments
 scatters about its expectation by ``10 / ln 10 x sqrt(v / K)`` dB r.m.s. (a log-chi-square
 with ``2K / v`` degrees of freedom; ``v`` is the variance factor of the window's overlap,
-1.06 for Hann at 50 %), so a bag that agrees with the shared parameters has an r.m.s.
-residual near its own :func:`welch_noise_db`. After a fit, a bag whose residual is above
-:data:`FLAG_FACTOR` times its noise level is flagged and left out, and the rest is fitted
-again, until no further bag is flagged (:data:`MAX_ROUNDS` at most). The result reports every
-bag's residuals at the start and at the final fit, its noise level, whether it was used, and
-the flagged ones: a bag simulated (or recorded) with another mount or mattress sits at
-several times its noise level while the agreeing ones sit at about one.
+1.06 for Hann at 50 %): :func:`welch_noise_db`. A bag that agrees with the shared
+parameters has an r.m.s. residual below it (the prediction uses the bag's own measured
+floor spectra, so much of that scatter is common to both sides: 0.3-0.35 of it in the
+tests). After a fit, a bag whose residual is above :data:`FLAG_FACTOR` times its noise level
+is flagged and left out, and the rest is fitted again, until the bags within it no longer
+change (every bag is judged against each fit; :data:`MAX_ROUNDS` at most). The result
+reports every bag's residuals at the start and at the final fit, its noise level, whether it
+was used, and the flagged ones: a bag simulated with another mount sits at 3.9 times its
+noise level in the tests.
 
 Spectra are computed on the workers (:func:`bag_spectra`, one task per bag) and each joint
 fit is one task (:func:`joint_fit`; one per group of the metadata with ``--fit-by``).
@@ -193,14 +195,16 @@ def joint_fit(spectra: Mapping[str, MeasuredSpectra], *, start: NptsParameters,
         rms = {n: objectives[n].rms_db(fitted) for n in objectives}
         if not flag:
             break
-        keep = [n for n in used if rms[n] <= FLAG_FACTOR * noise[n]]
-        if len(keep) == len(used) or not keep or rounds >= MAX_ROUNDS:
+        # every bag is judged against each fit, so one left out early can come back
+        keep = [n for n in sorted(objectives) if rms[n] <= FLAG_FACTOR * noise[n]]
+        if keep == used or not keep or rounds >= MAX_ROUNDS:
             break
         used = keep
     flagged = {n for n in objectives if flag and rms[n] > FLAG_FACTOR * noise[n]}
     bags = tuple(BagResidual(
         name=n, weight=w[n], band_hz=bands[n], rms_db_start=objectives[n].rmse_db(start),
-        rms_db_fitted=objectives[n].rmse_db(fitted), rms_db=rms[n], noise_db=noise[n], used=n in used,
+        rms_db_fitted=objectives[n].rmse_db(fitted), rms_db=rms[n], noise_db=noise[n],
+        used=n in used,
         flagged=n in flagged) for n in sorted(objectives))
     return JointFit(group=group, start=start, fitted=fitted, free=free, targets=targets,
                     bags=bags, excluded=excluded, rounds=rounds,

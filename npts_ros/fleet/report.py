@@ -44,7 +44,8 @@ def write_fleet_report(out: Path, rows: Sequence[Mapping[str, Any]], *,
         '<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">',
         f'<title>NPTS fleet report</title><style>{_CSS}</style></head><body>',
         '<h1>NPTS fleet report: neonatal transport vibration across an archive</h1>',
-        _run(rows, run), _distribution(good, metadata_columns), _worst(good, bool(run.get('plots'))),
+        _run(rows, run), _distribution(good, metadata_columns),
+        _worst(good, bool(run.get('plots'))),
         _failures(rows), _fits(fits), '</body></html>']
     path = out / FLEET_HTML
     path.write_text('\n'.join(parts) + '\n', encoding='utf-8')
@@ -128,7 +129,8 @@ def _figure(groups: Sequence[tuple[str, str, Sequence[Mapping[str, Any]]]]) -> s
         positions = np.arange(len(groups))[::-1]
         shown = [(d, p) for d, p in zip(data, positions) if len(d)]
         if shown:
-            ax.boxplot([d for d, _ in shown], positions=[p for _, p in shown], orientation='horizontal',
+            ax.boxplot([d for d, _ in shown], positions=[p for _, p in shown],
+                       orientation='horizontal',
                        widths=0.6, showfliers=False)
             for d, p in shown:
                 ax.plot(d, np.full(len(d), p), 'o', ms=3, alpha=0.6, color='tab:blue')
