@@ -265,3 +265,35 @@ def test_unreachable_scheduler_and_bad_options_are_one_line_errors(tmp_path):
         assert done.returncode == 2, (args, done.stderr)
         assert done.stderr.count('\n') == 1 and expected in done.stderr, done.stderr
         assert 'Traceback' not in done.stderr
+
+
+def test_ctrl_c_keeps_the_finished_bags_and_the_next_run_goes_on(fleet_batch, tmp_path):
+    import signal
+    archive, _, rows, _ = fleet_batch
+    out = tmp_path / 'out'
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    process = subprocess.Popen(
+        [sys.executable, '-m', 'npts_ros', 'batch', str(archive), '-o', str(out),
+         '--workers', '1', '--no-plots', '--quiet'], stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True, env=env, start_new_session=True)
+    try:
+        while not list((out / 'bags').rglob('record.json')):
+            assert process.poll() is None, process.communicate()
+            time.sleep(0.05)
+        os.killpg(process.pid, signal.SIGINT)      # Ctrl-C: the whole process group
+        _, stderr = process.communicate(timeout=120)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 130
+    assert stderr.strip() == 'npts_ros batch: interrupted'   # workers stay quiet
+    kept = {str(p.parent.relative_to(out / 'bags')) for p in (out / 'bags').rglob('record.json')
+            if json.loads(p.read_text())['status'] != 'failed'}
+    done = {r['name'] for r in read_table(out / 'transports.parquet')}   # gathered rows
+    assert 1 <= len(kept) < len(rows) - 1 and done - {'vanB/unreadable.db3'} <= kept
+    status, _ = batch(archive, '-o', out, '--workers', '1', '--no-plots')
+    assert status == 0
+    final = {r['name']: r for r in read_table(out / 'transports.parquet')}
+    assert set(final) == set(rows)
+    # every bag finished before the stop is kept, every other one replayed
+    assert {n for n, r in final.items() if r['reused']} == kept

@@ -10,8 +10,9 @@ its command line). Output folder::
     OUT/bags/<name>/                             each bag's replay folder + record.json
     OUT/fit/<group>.yaml, OUT/fit/fit.json       with --fit: the fitted params file(s)
 
-Ctrl-C while the bags run stops the run, writes the table of the bags finished so far and
-re-raises; their records stay, so the next run goes on from there.
+Ctrl-C, SIGTERM or SIGHUP while the bags run (:func:`npts_ros.offline.stop.raise_on_stop`)
+stops the run, writes the table and report of the bags finished so far and re-raises (exit
+130 / 143 / 129); their records stay, so the next run goes on from there.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from npts_ros.config import Settings
-from npts_ros.errors import InputError, NptsError, ParameterError
+from npts_ros.errors import InputError, Interrupted, NptsError, ParameterError
 from npts_ros.fleet.digests import file_digest, model_digest, settings_digest
 from npts_ros.fleet.discovery import find_bags
 from npts_ros.fleet.engine import dask_client, run_all, worker_count
@@ -35,6 +36,7 @@ from npts_ros.fleet.report import write_fleet_report
 from npts_ros.fleet.row import failed_row
 from npts_ros.fleet.table import write_tables
 from npts_ros.fleet.task import BagJob, reusable_row, run_job
+from npts_ros.offline.stop import raise_on_stop
 from npts_ros.report.metrics import write_json
 
 BAGS = 'bags'
@@ -110,7 +112,7 @@ def run_batch(archives: Sequence[str | os.PathLike[str]], out: str | os.PathLike
     try:
         if not todo and fit is None:        # everything current: no engine needed
             raise _NothingToDo
-        with dask_client(workers=workers, scheduler=scheduler) as client:
+        with raise_on_stop(), dask_client(workers=workers, scheduler=scheduler) as client:
             n_workers = worker_count(client)
             token = uuid.uuid4().hex[:8]
             for k, result in run_all(client, run_job, [jobs[i] for i in todo],
@@ -131,7 +133,7 @@ def run_batch(archives: Sequence[str | os.PathLike[str]], out: str | os.PathLike
                     fit_error = err
     except _NothingToDo:
         pass
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, Interrupted):
         done = [r for r in rows if r is not None]
         _write(out, done, metadata, run_info)
         raise

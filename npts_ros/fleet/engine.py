@@ -5,7 +5,8 @@ The engine: Dask ``distributed``, a local cluster or an existing scheduler.
 connected to it (``dask scheduler`` and ``dask worker`` started on the machines of a
 cluster); otherwise a :class:`~distributed.LocalCluster` of worker *processes* (the replay
 holds the GIL), one thread each, ``workers`` of them (default: one per core), on loopback
-with no dashboard. Every worker process runs with ``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS``
+with no dashboard, whose workers leave Ctrl-C to the batch (:mod:`npts_ros.fleet.workerinit`).
+Every worker process runs with ``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS``
 and ``MKL_NUM_THREADS`` at 1 (distributed's nanny sets them before the worker starts, and
 the local cluster passes them explicitly): a task is one core's work, and BLAS threads on
 top would oversubscribe the cores.
@@ -74,7 +75,8 @@ def dask_client(*, workers: int | None = None, scheduler: str | None = None) -> 
             return
         cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1,
                                processes=True, host='127.0.0.1', dashboard_address=None,
-                               silence_logs=logging.CRITICAL, env=single)
+                               silence_logs=logging.CRITICAL, env=single,
+                               preload=['npts_ros.fleet.workerinit'])
         try:
             with Client(cluster, set_as_default=False) as client:
                 yield client
