@@ -102,53 +102,61 @@ def run_batch(archives: Sequence[str | os.PathLike[str]], out: str | os.PathLike
                    model_digest=mdigest) for bag in found]
     rows: list[dict[str, Any] | None] = [reusable_row(job) for job in jobs]
     todo = [i for i, row in enumerate(rows) if row is None]
-    fits: list[JointFit] = []
     run_info = {'archives': [str(a) for a in archives], 'params': params_file,
                 'settings_digest': sdigest, 'model_digest': mdigest, 'plots': plots,
                 'exposure_s': settings.values().get('metrics.exposure_s'),
                 'engine': 'none (every bag current)'}
-    n_workers = 0
-    fit_error: NptsError | None = None
+    engine = _Engine()
     try:
-        if not todo and fit is None:        # everything current: no engine needed
-            raise _NothingToDo
-        with raise_on_stop(), dask_client(workers=workers, scheduler=scheduler) as client:
-            n_workers = worker_count(client)
-            token = uuid.uuid4().hex[:8]
-            for k, result in run_all(client, run_job, [jobs[i] for i in todo],
-                                     keys=[f'replay-{token}-{i}' for i in todo],
-                                     failed=lambda r: r.get('status') == 'failed',
-                                     progress=progress):
-                i = todo[k]
-                if isinstance(result, BaseException):   # the worker itself failed
-                    result = failed_row(**jobs[i].given(), status='failed', reused=False,
-                                        reason=_one_line(f'{type(result).__name__}: {result}'))
-                rows[i] = result
-            run_info['engine'] = (f'dask scheduler {scheduler}, {n_workers} workers' if scheduler
-                                  else f'local Dask cluster, {n_workers} worker processes')
-            if fit is not None:
-                try:
-                    fits = _fit(client, fit, jobs, rows, settings, imu_topic, metadata)
-                except NptsError as err:      # the table and report are still written
-                    fit_error = err
-    except _NothingToDo:
-        pass
+        if todo or fit is not None:          # else every bag is current: no engine needed
+            with raise_on_stop(), dask_client(workers=workers, scheduler=scheduler) as client:
+                engine.run(client, jobs, todo, rows, progress=progress)
+                run_info['engine'] = (
+                    f'dask scheduler {scheduler}, {engine.workers} workers' if scheduler
+                    else f'local Dask cluster, {engine.workers} worker processes')
+                if fit is not None:
+                    try:
+                        engine.fits = _fit(client, fit, jobs, rows, settings, imu_topic,
+                                           metadata)
+                    except NptsError as err:      # the table and report are still written
+                        engine.fit_error = err
     except (KeyboardInterrupt, Interrupted):
-        done = [r for r in rows if r is not None]
-        _write(out, done, metadata, run_info)
+        _write(out, [r for r in rows if r is not None], metadata, run_info)
         raise
     final = [r for r in rows if r is not None]
-    paths = _write(out, final, metadata, run_info, fits)
-    if fits:
-        paths += _write_fits(out, fits)
-    if fit_error is not None:
-        raise type(fit_error)(f'{fit_error} (the table and fleet.html were written to {out})')
-    return BatchResult(rows=tuple(final), fits=tuple(fits), paths=tuple(paths),
-                       replayed=len(todo), reused=len(jobs) - len(todo), workers=n_workers)
+    paths = _write(out, final, metadata, run_info, engine.fits)
+    if engine.fits:
+        paths += _write_fits(out, engine.fits)
+    if engine.fit_error is not None:
+        raise type(engine.fit_error)(f'{engine.fit_error} (the table and fleet.html were '
+                                     f'written to {out})')
+    return BatchResult(rows=tuple(final), fits=tuple(engine.fits), paths=tuple(paths),
+                       replayed=len(todo), reused=len(jobs) - len(todo),
+                       workers=engine.workers)
 
 
-class _NothingToDo(Exception):
-    """Every bag is current and no fit was asked for."""
+class _Engine:
+    """The engine part of a run: the replays' rows (in place), the fits, what went wrong."""
+
+    def __init__(self) -> None:
+        self.workers = 0
+        self.fits: list[JointFit] = []
+        self.fit_error: NptsError | None = None
+
+    def run(self, client: Any, jobs: Sequence[BagJob], todo: Sequence[int],
+            rows: list[dict[str, Any] | None], *, progress: TextIO | None) -> None:
+        """Replay ``jobs[i]`` for ``i`` in ``todo`` (one task each) into ``rows[i]``."""
+        self.workers = worker_count(client)
+        token = uuid.uuid4().hex[:8]
+        for k, result in run_all(client, run_job, [jobs[i] for i in todo],
+                                 keys=[f'replay-{token}-{i}' for i in todo],
+                                 failed=lambda r: r.get('status') == 'failed',
+                                 progress=progress):
+            i = todo[k]
+            if isinstance(result, BaseException):   # the worker itself failed
+                result = failed_row(**jobs[i].given(), status='failed', reused=False,
+                                    reason=_one_line(f'{type(result).__name__}: {result}'))
+            rows[i] = result
 
 
 def _write(out: Path, rows: list[dict[str, Any]], metadata: Metadata | None,
