@@ -17,10 +17,12 @@ import numpy as np
 
 from npts_ros.errors import ParameterError
 from npts_ros.estimator import EstimatorConfig
+from npts_ros.estimator.options import HOLDS
 from npts_ros.imu.guards import (
     MAX_ANGULAR_VELOCITY_RAD_S,
     MAX_SPECIFIC_FORCE_M_S2,
 )
+from npts_ros.physics.model import SURGE_MOMENTS
 from npts_ros.physics.params import (
     PAPER_PARAMETERS,
     PARAMETER_INFO,
@@ -40,6 +42,22 @@ ROS_KEYS = ('use_sim_time', 'qos_overrides.', 'start_type_description_service')
 
 TimeSource = Literal['header', 'receive', 'auto']
 Value = bool | int | float | str
+
+def parse_bands(text: str) -> tuple[tuple[float, float], ...]:
+    """``'2-6, 6-10'`` -> ``((2.0, 6.0), (6.0, 10.0))`` Hz (``validation.bands_hz``)."""
+    bands = []
+    for part in str(text).split(','):
+        item = part.strip()
+        try:
+            lo, hi = (float(x) for x in item.split('-'))
+        except ValueError:
+            raise ParameterError(f'validation.bands_hz: {item!r} is not a band LO-HI in Hz '
+                                 f'(e.g. "2-6, 6-10, 10-16"), in {text!r}') from None
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo < hi):
+            raise ParameterError(f'validation.bands_hz: band {item!r} needs 0 <= LO < HI Hz')
+        bands.append((lo, hi))
+    return tuple(bands)
+
 
 @dataclasses.dataclass(frozen=True)
 class Setting:
@@ -165,6 +183,11 @@ def _settings() -> tuple[Setting, ...]:
         for symbol, (unit, meaning) in PARAMETER_INFO.items())
     pi = math.pi
     return model + (
+        Setting('model.surge_moment', cfg.surge_moment,
+                'surge moment per floor surge acceleration: paper (Iy x\'\' / r, Eq. 29 '
+                'linearised) or dalembert ((M r + m h) x\'\', the inertial forces of a body '
+                'pivoting at the floor; 4.6 dB less on every surge path with Table I) '
+                '(docs/kalman_and_options.md)', choices=SURGE_MOMENTS),
         Setting('input.stamp_source', cfg.time_source,
                 'sample time: header (header.stamp), receive (reception time: node clock '
                 'live, bag receive time offline) or auto (header stamps unless they are '
@@ -193,8 +216,12 @@ def _settings() -> tuple[Setting, ...]:
                 'plausibility limit of |angular_velocity| per axis; beyond it a sample is '
                 'skipped and counted [rad/s]', range=(0.1, 1e4)),
         Setting('input.hold', cfg.hold,
-                'input interpolation between samples for the exact discretisation: '
-                'foh (first-order hold) or zoh', choices=('foh', 'zoh')),
+                'input interpolation between samples for the exact discretisation: foh '
+                '(first-order hold, -1.2 dB at fs/5), zoh, or compensated (foh with an '
+                'inverse-sinc^2 equaliser on the samples: 0.07 dB from the continuous model '
+                'up to fs/5 at 100 Hz, 0.11 dB at 200 Hz; outputs 3 samples later, stamped '
+                'with their own sample time; not with estimation.mode kalman) '
+                '(docs/kalman_and_options.md)', choices=HOLDS),
         Setting('input.gravity_cutoff_hz', cfg.gravity_cutoff_hz,
                 'cutoff of the gravity tracker removed from the specific force [Hz]',
                 range=(0.001, 0.5)),
@@ -292,6 +319,21 @@ def _settings() -> tuple[Setting, ...]:
         Setting('estimation.max_wait_s', 0.25,
                 'longest wait of a floor sample for the NPTS IMU, sample time [s]; then it '
                 'goes uncorrected (counted)', range=(0.001, 10.0)),
+        Setting('validation.neonate_topic', 'neonate/imu',
+                'sensor_msgs/Imu topic of an IMU on the neonate or manikin, checked against '
+                'the model with the NPTS IMU (estimation.npts_topic) ("": none)'),
+        Setting('validation.bands_hz', '2-6, 6-10, 10-16',
+                'frequency bands of the model validation, "LO-HI, ..." [Hz]: measured '
+                'against open-loop predicted PSD and coherence per band'),
+        Setting('validation.db_threshold', 3.0,
+                'a band whose measured PSD is this far from the prediction mismatches [dB]',
+                range=(0.1, 60.0)),
+        Setting('validation.coherence_min', 0.5,
+                'bands with less mean coherence between measured and predicted are not '
+                'judged (sensor noise or unmodelled input) [1]', range=(0.0, 1.0)),
+        Setting('validation.warn_after_s', 60.0,
+                'a mismatch lasting this long (sample time) is a WARN "model does not fit '
+                'this vehicle" on /diagnostics [s]', range=(0.0, 86400.0)),
         Setting('diagnostics.period_s', 1.0,
                 'period of /diagnostics, node clock [s]', range=(0.01, 3600.0)),
         Setting('diagnostics.stale_timeout_s', thr.stale_timeout_s,

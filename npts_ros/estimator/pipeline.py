@@ -27,6 +27,7 @@ from npts_ros.imu.mounting import estimate_mounting, gravity_tilt_deg
 from npts_ros.imu.samples import NS_PER_S
 from npts_ros.imu.stage import GatedSamples, SampleGate
 from npts_ros.imu.stamps import SampleClock, StampReport
+from npts_ros.physics.equaliser import HoldEqualiser
 from npts_ros.physics.model import state_space
 from npts_ros.physics.params import NptsParameters
 from npts_ros.physics.stepper import ModelStepper
@@ -35,6 +36,8 @@ from npts_ros.vibration.psd import RollingWelch
 from npts_ros.vibration.wbv import WbvMeter, WbvMetrics, combine_metrics
 
 _REBUILD_TOLERANCE = 0.01   # relative rate change that restarts PSD and ISO meters
+#: Predictions that wait for the PSD and the ISO meters (see Estimator._queue_meters).
+_METER_BATCH = 64
 
 
 class ProcessingError(NptsError, RuntimeError):
@@ -59,8 +62,12 @@ class Estimator:
                                 max_angular_velocity_rad_s=cfg.max_angular_velocity_rad_s)
         self._clock = SampleClock(gap_factor=cfg.gap_factor, warmup_samples=cfg.warmup_samples)
         # 'modal': a refined period re-discretises in ~50 us (expm: ~100 us, ms with threads)
-        self._stepper = ModelStepper(self._system(params), hold=cfg.hold,  # type: ignore[arg-type]
+        hold = 'foh' if cfg.hold == 'compensated' else cfg.hold
+        self._stepper = ModelStepper(self._system(params), hold=hold,  # type: ignore[arg-type]
                                      discretisation='modal')
+        # input.hold compensated: the FOH stepper's state driven by equalised samples, the
+        # outputs 3 samples late with their own stamps (physics/equaliser.py)
+        self._equaliser = HoldEqualiser() if cfg.hold == 'compensated' else None
         self._rotation: NDArray[np.float64] | None = (
             np.asarray(cfg.mounting) if cfg.mounting_mode == 'fixed' else None)
         self._mounting_note = ('as configured' if cfg.mounting_mode == 'fixed'
@@ -70,6 +77,10 @@ class Estimator:
         self._psd: RollingWelch | None = None
         self._meters: dict[str, WbvMeter] = {}
         self._finished_metrics: dict[str, list[WbvMetrics]] = {c: [] for c in METRIC_CHANNELS}
+        # predictions not yet in the PSD and the meters: (k, 4) [floor z, npts z, neonate z,
+        # npts pitch] blocks; fed once _METER_BATCH rows wait, and before any read or change
+        self._meter_rows: list[NDArray[np.float64]] = []
+        self._meter_count = 0
         self._period_in_use = math.nan
         self._fs_applied = math.nan      # rate the gravity tracker, PSD and meters are set to
         self._structures_fs = math.nan   # rate the PSD and meters were built for
@@ -95,6 +106,11 @@ class Estimator:
     def period_s(self) -> float:
         """Sample period in use, s (NaN before the first run's warm-up completes)."""
         return self._period_in_use
+
+    @property
+    def time_source(self) -> str | None:
+        """The sample-time source in use, ``'header'`` or ``'receive'`` (None while deciding)."""
+        return self._gate.time_source
 
     @property
     def newest_stamp_ns(self) -> int | None:
@@ -164,12 +180,14 @@ class Estimator:
             if math.isnan(period):
                 period = self._clock.summary().period_s
             self._release(batch, period)
+        self._drain(batch)
         return self._finish(batch)
 
     # --- results ------------------------------------------------------------------------
 
     def psd(self) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
         """Rolling PSD ``(f_hz, psd (4, nfreq))`` of :data:`PSD_CHANNELS`, or None yet."""
+        self._feed_meters()
         if self._psd is None or self._psd.segments_ready == 0:
             return None
         return self._psd.psd()
@@ -177,10 +195,12 @@ class Estimator:
     @property
     def psd_estimator(self) -> RollingWelch | None:
         """The rolling PSD (for its settings and data window), None before data."""
+        self._feed_meters()
         return self._psd
 
     def metrics(self) -> dict[str, WbvMetrics]:
         """ISO 2631-1 Wk figures of :data:`METRIC_CHANNELS` over all accepted samples."""
+        self._feed_meters()
         out = {}
         for channel in METRIC_CHANNELS:
             parts = list(self._finished_metrics[channel])
@@ -191,6 +211,7 @@ class Estimator:
 
     def running_rms(self) -> dict[str, float]:
         """Latest 1 s running r.m.s. (m/s^2) per metric channel; NaN until known."""
+        self._feed_meters()
         return {c: (self._meters[c].running_rms if c in self._meters else math.nan)
                 for c in METRIC_CHANNELS}
 
@@ -222,7 +243,8 @@ class Estimator:
     # --- internals ----------------------------------------------------------------------
 
     def _system(self, params: NptsParameters):  # noqa: ANN202 - LinearSystem
-        return state_space(params, imu_x_m=self._config.imu_position_m[0])
+        return state_space(params, imu_x_m=self._config.imu_position_m[0],
+                           surge_moment=self._config.surge_moment)  # type: ignore[arg-type]
 
     def _finish(self, batch: _Batch) -> Predictions:
         result = batch.finish()
@@ -296,7 +318,9 @@ class Estimator:
                                 'kept)')
             return
         self._release_or_drop(batch)
+        self._drain(batch)
         self._stepper.reset()
+        self._feed_meters()
         if self._psd is not None:
             self._psd.reset()
         if self._floor_stream is not None:
@@ -383,6 +407,7 @@ class Estimator:
     def _adopt_period(self, period_s: float) -> str | None:
         """Use a new period; say so when it is a rate change (beyond 1 %), not a refinement."""
         previous_fs = self._fs_applied
+        self._feed_meters()
         self._period_in_use = float(period_s)
         fs = 1.0 / self._period_in_use
         problem = rate_problem(fs, self._params)
@@ -423,47 +448,104 @@ class Estimator:
         """Process accepted, contiguous samples at the period in use (vectorised)."""
         if self._unusable is not None:
             self._lost['sample rate unusable'] += len(rows)
+            if self._equaliser is not None and self._equaliser.held:
+                return self._predictions(*self._step_equalised(self._equaliser.drain()))
             return empty_predictions()
         assert self._floor_stream is not None and self._psd is not None
         floor = self._floor_stream.update(rows.specific_force, rows.angular_velocity,
                                           periods=rows.periods)
-        outputs = self._stepper.run(floor, self._period_in_use, periods=rows.periods)
-        stamps = rows.stamp_ns
+        if self._equaliser is None:
+            outputs = self._stepper.run(floor, self._period_in_use, periods=rows.periods)
+            return self._predictions(rows.stamp_ns, floor, outputs)
+        periods = (np.ones(len(rows), np.int64) if rows.periods is None
+                   else np.asarray(rows.periods))
+        return self._predictions(*self._step_equalised(self._equaliser.push(
+            floor, rows.stamp_ns, periods, np.full(len(rows), self._period_in_use))))
+
+    def _drain(self, batch: _Batch) -> None:
+        """A run ends: the samples the hold equaliser still holds go through the model."""
+        if self._equaliser is None or not self._equaliser.held:
+            return
+        batch.flush()
+        batch.parts.append(self._predictions(*self._step_equalised(self._equaliser.drain())))
+
+    def _step_equalised(self, parts: tuple[NDArray, ...]) -> tuple[NDArray, NDArray, NDArray]:
+        """The equaliser's ``(ue, u, stamps, periods, period_s)`` through the stepper, each
+        stretch at the period its samples came at: ``(stamps, u, outputs)``."""
+        equalised, floor, stamps, periods, period_s = parts
+        if not len(stamps):
+            return stamps, np.empty((0, 3)), np.empty((0, 3))
+        cuts = (np.flatnonzero(np.diff(period_s)) + 1).tolist()
+        outputs = [self._stepper.run(equalised[a:b], float(period_s[a]), periods=periods[a:b],
+                                     direct=floor[a:b])
+                   for a, b in zip([0, *cuts], [*cuts, len(stamps)])]
+        return stamps, floor, outputs[0] if len(outputs) == 1 else np.vstack(outputs)
+
+    def _predictions(self, stamps: NDArray[np.int64], floor: NDArray[np.float64],
+                     outputs: NDArray[np.float64]) -> Predictions:
+        """Model outputs of samples into the PSD, the meters and the counts."""
+        assert self._floor_stream is not None and self._psd is not None
         if not np.isfinite(outputs).all():
             good = int(np.argmin(np.isfinite(outputs).all(axis=1)))
             self._lost['model state not finite'] += len(stamps) - good
             self._counts['state_restarts'] += 1
             floor, outputs, stamps = floor[:good], outputs[:good], stamps[:good]
             self._stepper.reset()
+            self._feed_meters()                 # the rows before this block, then restart
             self._psd.reset()
             self._floor_stream.new_run()
+            if self._equaliser is not None:
+                self._lost['model state not finite'] += self._equaliser.held
+                self._equaliser.reset()
         if not len(stamps):
             return empty_predictions()
-        meters = self._meters
-        if len(stamps) == 1:                    # the live path: no block machinery
-            floor_z, npts_z, npts_pitch, neonate_z = (floor[0, 0], *outputs[0].tolist())
-            self._psd.push(np.array([floor_z, npts_z, neonate_z, npts_pitch]))
-            meters['floor'].push(float(floor_z))
-            meters['npts'].push(npts_z)
-            meters['neonate'].push(neonate_z)
-        else:
-            self._psd.push(np.column_stack([floor[:, 0], outputs[:, 0], outputs[:, 2],
-                                            outputs[:, 1]]))
-            WbvMeter.push_many([meters['floor'], meters['npts'], meters['neonate']],
-                        np.column_stack([floor[:, 0], outputs[:, 0], outputs[:, 2]]))
+        self._queue_meters(floor, outputs)
         self._counts['used'] += len(stamps)
         return Predictions(stamp_ns=np.asarray(stamps, dtype=np.int64), floor=floor,
                            outputs=outputs)
 
+    def _queue_meters(self, floor: NDArray[np.float64], outputs: NDArray[np.float64]) -> None:
+        """Predictions for the PSD and the ISO meters, fed once :data:`_METER_BATCH` wait.
+
+        Their per-call cost is many times their per-row cost, and they give the same figures
+        for any split of the rows, so the live path's blocks of a few rows wait; every read
+        and every change of them (:meth:`_feed_meters`) feeds what waits first.
+        """
+        self._meter_rows.append(np.column_stack([floor[:, 0], outputs[:, 0], outputs[:, 2],
+                                                 outputs[:, 1]]))
+        self._meter_count += len(floor)
+        if self._meter_count >= _METER_BATCH:
+            self._feed_meters()
+
+    def _feed_meters(self) -> None:
+        """Feed the waiting predictions to the rolling PSD and the meters (in order)."""
+        if not self._meter_rows:
+            return
+        rows = self._meter_rows[0] if len(self._meter_rows) == 1 else np.concatenate(
+            self._meter_rows)
+        self._meter_rows, self._meter_count = [], 0
+        assert self._psd is not None
+        self._psd.push(rows)
+        meters = self._meters
+        WbvMeter.push_many([meters['floor'], meters['npts'], meters['neonate']], rows[:, :3])
+
     def _recover(self) -> None:
         """After a failed block: forget the run (held samples, model, PSD), keep the counts."""
         self._counts['processing_errors'] += 1
+        try:
+            self._feed_meters()          # the predictions already given out stay in the figures
+        except Exception:  # noqa: BLE001 - the failure may lie there: those rows are lost
+            self._meter_rows, self._meter_count = [], 0
         held = sum(len(p) for p in self._pending)
         if held:
             self._lost['run too short for a period'] += held
         self._pending.clear()
         self._clock.reset()
         self._stepper.reset()
+        if self._equaliser is not None:
+            self._lost['held by the hold equaliser when a block failed'] += \
+                self._equaliser.held
+            self._equaliser.reset()
         self._period_in_use = math.nan
         if self._psd is None or self._floor_stream is None:
             self._fs_applied = math.nan

@@ -39,16 +39,23 @@ from npts_ros.imu.samples import NS_PER_S, ImuArrays
 from npts_ros.imu.stamps import analyse_stamps
 from npts_ros.offline.figures import PLOTS, plot_replay_psds
 from npts_ros.offline.inputs import Mounting, check_rate, time_source_of, with_overrides
-from npts_ros.offline.measured import MEASURED_KEYS, MeasuredTopic, analyse_measured
+from npts_ros.offline.measured import (
+    MEASURED_KEYS,
+    MeasuredTopic,
+    analyse_measured,
+    validate_measured,
+)
 from npts_ros.offline.outbag import OutputBag, measured_out_topic
+from npts_ros.offline.output_worker import OutputWorker, fork_available
 from npts_ros.offline.outputs import BAG, METRICS_JSON, PREDICTED_CSV, check_output
 from npts_ros.offline.predicted import predicted_spectra
 from npts_ros.offline.progress import PROGRESS_MIN_MESSAGES, Progress
-from npts_ros.offline.report import write_replay_report
+from npts_ros.offline.report import replay_time_figures, write_replay_report
 from npts_ros.offline.stop import deferred_stop
 from npts_ros.physics.model import modal_analysis
 from npts_ros.physics.params import NptsParameters
 from npts_ros.report.csv import CSV_COLUMNS, PredictedCsvWriter
+from npts_ros.report.html import Figure
 from npts_ros.report.metrics import (
     ChannelMetrics,
     DiscreteEvents,
@@ -95,6 +102,12 @@ class ReplayResult:
     def interrupted(self) -> bool:
         """A stop signal ended the run before the end of the bag."""
         return self.stop_signal is not None
+
+
+#: Replays of at least this many floor IMU messages use the second core: a child process
+#: writes predicted.csv and draws the report's time figures (:mod:`npts_ros.offline.
+#: output_worker`); below it, the fork is not worth it.
+PARALLEL_MIN_ROWS = 50_000
 
 
 def replay_offline(bag: str | Path, out: str | Path, *, imu_topic: str | None = None,
@@ -178,7 +191,8 @@ class _Session:
         self.time_info: TimeSourceInfo | None = None
         self.stop_signal: signal.Signals | None = None
         self.estimator: Estimator | None = None
-        self.csv: PredictedCsvWriter | None = None
+        self.csv: PredictedCsvWriter | OutputWorker | None = None
+        self.floor_messages = reader.topic(floor_topic).message_count
         self.bag: OutputBag | None = None
         self.parts: list[Predictions] = []
         self.events: list[str] = []
@@ -193,6 +207,7 @@ class _Session:
         # estimation.mode kalman: predictions are filtered at the end, CSV and bag then
         self.kalman = settings.values()['estimation.mode'] == 'kalman'
         self.estimation: dict[str, object] | None = None
+        self.validation: dict[str, object] | None = None
 
     # --- streaming ----------------------------------------------------------------------
 
@@ -242,7 +257,13 @@ class _Session:
         """First floor chunk: estimator, output files."""
         self.estimator = Estimator(self.params, self.settings.estimator)
         self.out.mkdir(parents=True, exist_ok=True)
-        self.csv = None if self.kalman else PredictedCsvWriter(self.out / PREDICTED_CSV)
+        if self.kalman:
+            self.csv = None
+        elif self.floor_messages >= PARALLEL_MIN_ROWS and fork_available():
+            # before the output bag's writer thread starts: the child is forked thread-free
+            self.csv = OutputWorker(self.out / PREDICTED_CSV)
+        else:
+            self.csv = PredictedCsvWriter(self.out / PREDICTED_CSV)
         self.bag = OutputBag(self.out / BAG, [m.key for m in self.measured.values()],
                              time_source=self.time_source)
         for pending in self.pending_measured:
@@ -309,6 +330,14 @@ class _Session:
         they are closed; metrics.json is written before the plots, so a second stop signal
         during the plots still leaves it.
         """
+        try:
+            return self._finish_outputs(plots=plots, damage=damage, failure=failure)
+        finally:
+            if isinstance(self.csv, OutputWorker):
+                self.csv.stop()
+
+    def _finish_outputs(self, *, plots: bool, damage: BagDamagedError | None,
+                        failure: NptsError | None) -> ReplayResult:
         missing: str | None = None
         incomplete: str | None = None
         try:
@@ -324,6 +353,13 @@ class _Session:
             if failure is None:
                 self._emit(self.estimator.flush())
             self.discrete.close()
+            # the open-loop predictions, before a Kalman filter replaces them
+            self.validation = validate_measured(
+                list(self.measured.values()), Predictions.concatenate(self.parts),
+                self.settings, period_s=self.estimator.period_s, time_source=self.time_source)
+            if self.validation:
+                self.warnings.extend(f'{w["text"]} (at {w["time_s"]:.1f} s)'
+                                     for w in self.validation['warnings'])  # type: ignore
             if self.kalman:
                 self._filter()
             if damage is None and self.stop_signal is None:
@@ -341,16 +377,24 @@ class _Session:
         metrics = self._metrics(damage, complete=incomplete is None)
         write_json(self.out / METRICS_JSON, metrics)
         paths = [self.out / PREDICTED_CSV, self.out / METRICS_JSON, self.out / BAG]
-        if plots and self._spectra is not None:
-            paths.extend(plot_replay_psds(
-                self.out, self._spectra, self._measured_psd, floor_topic=self.floor_topic,
-                measured_topics={m.key: m.topic for m in self.measured.values()}))
         if plots:
-            paths.append(write_replay_report(self.out, metrics,
-                                             Predictions.concatenate(self.parts), paths[3:]))
+            paths.extend(self._figures(metrics))
         return ReplayResult(out=self.out, metrics=metrics, paths=tuple(paths),
                             error=self._error(metrics, damage, failure, missing),
                             stop_signal=self.stop_signal)
+
+    def _figures(self, metrics: ReplayMetrics) -> list[Path]:
+        """The PSD plots and report.html; the output worker draws the time figures meanwhile."""
+        worker = self.csv if isinstance(self.csv, OutputWorker) else None
+        if worker is not None:
+            worker.draw_time_figures(metrics)
+        psd_plots = [] if self._spectra is None else plot_replay_psds(
+            self.out, self._spectra, self._measured_psd, floor_topic=self.floor_topic,
+            measured_topics={m.key: m.topic for m in self.measured.values()})
+        figures: list[Figure] | None = worker.time_figures() if worker is not None else None
+        if figures is None:
+            figures = replay_time_figures(metrics, Predictions.concatenate(self.parts))
+        return [*psd_plots, write_replay_report(self.out, metrics, figures, psd_plots)]
 
     def _incomplete(self, damage: BagDamagedError | None, failure: NptsError | None,
                     missing: str | None) -> str | None:
@@ -449,6 +493,7 @@ class _Session:
             measured=analysis.measured or None,
             comparison=analysis.comparison if analysis.measured else None,
             estimation=self.estimation,
+            validation=self.validation,
             exposure_indices=ExposureIndices(EXPOSURE_INDEX_NOTE, est.config.exposure_s,
                                              guidance),
             health=health, events=tuple(self.events), events_total=self.events_total,
