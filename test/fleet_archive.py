@@ -20,10 +20,12 @@ ROADS = {
     'vanB/c90': ('C', 90.0, 400.0, 3, False),
     'vanB/d40': ('D', 40.0, 200.0, 4, True),
 }
+#: A bag long enough (52 000 samples) for the replay's own output process.
+LONG = ('vanB/long', 'C', 60.0, 400.0, 6, 130.0)
 #: vehicle of each bag name in the metadata table
 VEHICLE = {'vanA/2026-01/b50': 'A', 'vanA/2026-01/c70': 'A', 'vanB/c90': 'B',
            'vanB/d40': 'B', 'vanB/bare.mcap': 'B', 'vanB/truncated.mcap': 'B',
-           'vanB/unreadable.db3': 'B'}
+           'vanB/unreadable.db3': 'B', 'vanB/long': 'B'}
 
 
 def synth(path: Path, road: str, speed: float, rate: float, seed: int, measured: bool,
@@ -44,6 +46,8 @@ def build_archive(root: Path) -> Path:
     archive = root / 'archive'
     for name, (road, speed, rate, seed, measured) in ROADS.items():
         synth(archive / name, road, speed, rate, seed, measured)
+    name, road, speed, rate, seed, duration = LONG
+    synth(archive / name, road, speed, rate, seed, False, duration=duration)
     spare = synth(root / 'spare', 'B', 60.0, 200.0, 5, False, duration=20.0)
     (mcap,) = spare.glob('*.mcap')
     shutil.copy(mcap, archive / 'vanB' / 'bare.mcap')

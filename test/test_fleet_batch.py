@@ -20,14 +20,14 @@ from pathlib import Path
 
 import pytest
 
-from fleet_archive import ROADS, synth
+from fleet_archive import LONG, ROADS, synth
 from npts_ros.cli import main
 from npts_ros.fleet.row import COLUMNS, lookup
 from npts_ros.fleet.table import read_table
 
 pytestmark = pytest.mark.slow
 
-EXPECTED = {*ROADS, 'vanB/bare.mcap', 'vanB/truncated.mcap', 'vanB/unreadable.db3'}
+EXPECTED = {*ROADS, LONG[0], 'vanB/bare.mcap', 'vanB/truncated.mcap', 'vanB/unreadable.db3'}
 
 
 def replay_alone(bag: Path, out: Path) -> tuple[int, dict, str]:
@@ -101,8 +101,10 @@ def test_failed_and_partial_rows_carry_the_replays_own_reason(fleet_batch, tmp_p
     # the truncated file holds 60 % of the bytes of the bare copy it was cut from
     ratio = truncated['duration_s'] / rows['vanB/bare.mcap']['duration_s']
     assert 0.3 < ratio < 0.9
-    for name in ROADS:
+    for name in (*ROADS, LONG[0]):
         assert rows[name]['status'] == 'ok' and rows[name]['reason'] is None
+    # the long bag's replay wrote predicted.csv from its own output process, in a worker
+    assert rows[LONG[0]]['samples'] >= 50_000
 
 
 def test_csv_matches_parquet_and_metadata_joins(fleet_batch):
@@ -205,7 +207,8 @@ def _dask_command(*args: str) -> list[str]:
 
 def test_runs_on_a_separately_started_dask_scheduler_and_worker(fleet_batch, tmp_path):
     archive, _, rows, _ = fleet_batch
-    env = dict(os.environ, OMP_NUM_THREADS='1', OPENBLAS_NUM_THREADS='1', MKL_NUM_THREADS='1')
+    env = dict(os.environ, OMP_NUM_THREADS='1', OPENBLAS_NUM_THREADS='1', MKL_NUM_THREADS='1',
+               DASK_DISTRIBUTED__WORKER__DAEMON='False')    # as docs/fleet.md says
     scheduler_file = tmp_path / 'scheduler.json'
     started = []
     try:

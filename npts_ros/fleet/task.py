@@ -82,8 +82,13 @@ def run_job(job: BagJob) -> dict[str, Any]:
     except NptsError as err:
         row = failed_row(**job.given(), status='failed', reason=_one_line(err), reused=False)
     except Exception as err:  # noqa: BLE001 - a bag that breaks the replay stops only itself
+        reason = f'{type(err).__name__}: {err}'
+        if 'daemonic processes are not allowed to have children' in str(err):
+            reason = (f'this dask worker is a daemonic process, which cannot start the '
+                      f'replay\'s output process ({err}): start the workers with '
+                      'DASK_DISTRIBUTED__WORKER__DAEMON=False (docs/fleet.md)')
         row = failed_row(**job.given(), status='failed', reused=False,
-                         reason=_one_line(f'{type(err).__name__}: {err}'))
+                         reason=_one_line(reason))
     else:
         doc = json.loads((out / METRICS_JSON).read_text())
         problem = result.error if result.error is not None else (
