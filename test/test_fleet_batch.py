@@ -207,8 +207,7 @@ def _dask_command(*args: str) -> list[str]:
 
 def test_runs_on_a_separately_started_dask_scheduler_and_worker(fleet_batch, tmp_path):
     archive, _, rows, _ = fleet_batch
-    env = dict(os.environ, OMP_NUM_THREADS='1', OPENBLAS_NUM_THREADS='1', MKL_NUM_THREADS='1',
-               DASK_DISTRIBUTED__WORKER__DAEMON='False')    # as docs/fleet.md says
+    env = dict(os.environ, OMP_NUM_THREADS='1', OPENBLAS_NUM_THREADS='1', MKL_NUM_THREADS='1')
     scheduler_file = tmp_path / 'scheduler.json'
     started = []
     try:

@@ -9,10 +9,8 @@ with no dashboard, whose workers leave Ctrl-C to the batch (:mod:`npts_ros.fleet
 Every worker process runs with ``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS``
 and ``MKL_NUM_THREADS`` at 1 (distributed's nanny sets them before the worker starts, and
 the local cluster passes them explicitly): a task is one core's work, and BLAS threads on
-top would oversubscribe the cores. The worker processes are not daemonic
-(``distributed.worker.daemon`` False): a replay of a long bag starts its own output process
-(:mod:`npts_ros.offline.output_worker`), which a daemonic process may not; workers started by
-hand need ``DASK_DISTRIBUTED__WORKER__DAEMON=False`` in their environment (docs/fleet.md).
+top would oversubscribe the cores. For the same reason a task's replay starts no child
+processes of its own (``replay_offline(..., helper_processes=False)``).
 
 :func:`run_all` submits one task per item and yields the results as they complete, with a
 progress bar (:class:`FleetProgress`: done / total, rate, failures). A task that raises, or
@@ -62,7 +60,6 @@ def dask_client(*, workers: int | None = None, scheduler: str | None = None) -> 
         raise ParameterError(f'--workers must be at least 1, got {workers}')
     single = dict.fromkeys(THREAD_VARIABLES, '1')
     with dask.config.set({'distributed.nanny.pre-spawn-environ': single,
-                          'distributed.worker.daemon': False,
                           'distributed.scheduler.work-stealing': True}):
         if scheduler:
             try:

@@ -77,16 +77,14 @@ def run_job(job: BagJob) -> dict[str, Any]:
     out = Path(job.out)
     _clear_earlier(out)
     try:
+        # one core per bag: the batch's workers already use them all
         result = replay_offline(job.bag, out, imu_topic=job.imu_topic, settings=job.settings,
-                                plots=job.plots, overwrite=True, chunk_size=job.chunk_size)
+                                plots=job.plots, overwrite=True, chunk_size=job.chunk_size,
+                                helper_processes=False)
     except NptsError as err:
         row = failed_row(**job.given(), status='failed', reason=_one_line(err), reused=False)
     except Exception as err:  # noqa: BLE001 - a bag that breaks the replay stops only itself
         reason = f'{type(err).__name__}: {err}'
-        if 'daemonic processes are not allowed to have children' in str(err):
-            reason = (f'this dask worker is a daemonic process, which cannot start the '
-                      f'replay\'s output process ({err}): start the workers with '
-                      'DASK_DISTRIBUTED__WORKER__DAEMON=False (docs/fleet.md)')
         row = failed_row(**job.given(), status='failed', reused=False,
                          reason=_one_line(reason))
     else:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import multiprocessing
 import signal
 from pathlib import Path
 from typing import TextIO
@@ -121,7 +122,8 @@ def replay_offline(bag: str | Path, out: str | Path, *, imu_topic: str | None = 
                    settings: Settings | None = None, params: NptsParameters | None = None,
                    mounting: Mounting | None = None, time_source: str | None = None,
                    plots: bool = True, overwrite: bool = False, chunk_size: int = 10_000,
-                   progress: TextIO | None = None) -> ReplayResult:
+                   progress: TextIO | None = None,
+                   helper_processes: bool = True) -> ReplayResult:
     """
     Replay ``bag`` through one :class:`~npts_ros.estimator.Estimator` and write ``out``.
 
@@ -137,6 +139,10 @@ def replay_offline(bag: str | Path, out: str | Path, *, imu_topic: str | None = 
     :param overwrite: replace an earlier replay's files in ``out``.
     :param chunk_size: samples per chunk read.
     :param progress: stream for the progress bar (None: none).
+    :param helper_processes: on a long record (:data:`PARALLEL_MIN_ROWS`), let child
+        processes write predicted.csv and draw the figures (the second core); the outputs
+        are the same either way. Off where the cores are already taken (``batch``), and
+        always in a daemonic process, which may not start children.
     :raises BagError: bad bag (before anything is written).
     :returns: the result; a damaged bag is reported in ``result.error`` after writing.
     """
@@ -158,7 +164,7 @@ def replay_offline(bag: str | Path, out: str | Path, *, imu_topic: str | None = 
         check_output(out, overwrite=overwrite)
         session = _Session(reader=reader, out=out, settings=settings,
                            floor_topic=floor_topic, measured=measured, time_source=source,
-                           plots=plots)
+                           plots=plots, helper_processes=helper_processes)
         session.warnings.extend(time_notes)
         session.time_info = TimeSourceInfo(requested=settings.stamp_source, used=source,
                                            stamp_check=floor_info.stamps)
@@ -190,7 +196,7 @@ class _Session:
 
     def __init__(self, *, reader: BagReader, out: Path, settings: Settings,
                  floor_topic: str, measured: dict[str, str], time_source: str,
-                 plots: bool = True) -> None:
+                 plots: bool = True, helper_processes: bool = True) -> None:
         self.reader, self.out, self.settings = reader, out, settings
         self.params = settings.params
         self.floor_topic, self.time_source = floor_topic, time_source
@@ -202,6 +208,8 @@ class _Session:
         self.estimator: Estimator | None = None
         self.csv: PredictedCsvWriter | OutputWorker | None = None
         self.plots = plots
+        self.helper_processes = (helper_processes and fork_available()
+                                 and not multiprocessing.current_process().daemon)
         self.figure_worker: FigureWorker | None = None
         self.floor_messages = reader.topic(floor_topic).message_count
         self.bag: OutputBag | None = None
@@ -270,7 +278,7 @@ class _Session:
         self.out.mkdir(parents=True, exist_ok=True)
         if self.kalman:
             self.csv = None
-        elif self.floor_messages >= PARALLEL_MIN_ROWS and fork_available():
+        elif self.helper_processes and self.floor_messages >= PARALLEL_MIN_ROWS:
             # before the output bag's writer thread starts: the children fork thread-free
             if self.plots:
                 self.figure_worker = FigureWorker()
