@@ -20,7 +20,7 @@ from npts_ros.errors import InputError, OutputError
 from npts_ros.estimator import Predictions
 from npts_ros.offline import replay_offline
 from npts_ros.offline.output_worker import OutputWorker, fork_available
-from npts_ros.offline.report import replay_time_figures
+from npts_ros.offline.report import TIME_FIGURES, replay_time_figures
 from npts_ros.report import partial_reason, read_predicted_csv
 from npts_ros.report.csv import PredictedCsvWriter
 
@@ -98,7 +98,7 @@ def test_time_figures_drawn_by_the_child_are_the_callers(tmp_path):
     worker.write(stamps[:700], floor[:700], outputs[:700])
     worker.write(stamps[700:], floor[700:], outputs[700:])
     worker.close()
-    worker.draw_time_figures(result.metrics)
+    worker.draw_time_figures(result.metrics, TIME_FIGURES)
     theirs = worker.time_figures()
     worker.stop()
     ours = replay_time_figures(result.metrics, Predictions(stamp_ns=stamps, floor=floor,
