@@ -57,7 +57,7 @@ def _targets(results: dict[str, Any]) -> list[dict[str, Any]]:
             start, end = results.get('memory', {}).get('rss_start_mb'), \
                 results.get('memory', {}).get('rss_end_mb')
             value = None if start is None or end is None else end - start
-        met = None if value is None else (value <= limit if op == '<=' else value >= limit)
+        met = None if value is None else bool(value <= limit if op == "<=" else value >= limit)
         rows.append({'target': what, 'value': value, 'limit': f'{op} {limit:g}', 'met': met})
     return rows
 
