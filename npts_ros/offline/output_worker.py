@@ -78,9 +78,11 @@ class _Child:
         if self._process is None:
             return
         self._send(('stop',))
+        process, self._process = self._process, None
+        if self._failure is not None and process.is_alive():
+            process.kill()          # a child that stopped reading: the sender's write fails
         self._outbox.put(None)
         self._sender.join()
-        process, self._process = self._process, None
         self._conn.close()
         process.join(5.0)
         if process.is_alive():
@@ -106,7 +108,11 @@ class _Child:
 
     def _reply(self, expected: str, *, timeout_s: float = _REPLY_TIMEOUT_S) -> Any:
         """The child's answer ``expected`` (None after noting its error as the failure)."""
-        self._outbox.join()                     # everything queued is sent
+        with self._outbox.all_tasks_done:       # everything queued is sent (or given up)
+            if not self._outbox.all_tasks_done.wait_for(
+                    lambda: not self._outbox.unfinished_tasks, timeout_s):
+                self._failure = self._failure or 'the output process stopped reading'
+                return None
         try:
             if not self._conn.poll(timeout_s):
                 self._failure = self._failure or f'no answer from the output process in ' \
