@@ -53,6 +53,20 @@ def test_the_child_writes_the_bytes_the_writer_writes(tmp_path):
     ours.stop()
 
 
+def test_a_worker_without_figures_writes_the_same_file_and_draws_nothing(tmp_path):
+    ours = OutputWorker(tmp_path / 'child.csv', figures=False)
+    theirs = PredictedCsvWriter(tmp_path / 'plain.csv')
+    for stamps, floor, outputs in blocks(3):
+        ours.write(stamps, floor, outputs)
+        theirs.write(stamps, floor, outputs)
+    ours.close()
+    theirs.close()
+    ours.draw_time_figures(None, ('time',))       # not sent: nothing to wait for
+    assert ours.time_figures() is None
+    ours.stop()
+    assert (tmp_path / 'child.csv').read_bytes() == (tmp_path / 'plain.csv').read_bytes()
+
+
 def test_an_existing_file_is_refused_at_once(tmp_path):
     (tmp_path / 'p.csv').write_text('keep me')
     with pytest.raises(OutputError, match='already exists'):

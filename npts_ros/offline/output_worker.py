@@ -54,12 +54,13 @@ def fork_available() -> bool:
 class _Child:
     """A forked child on a pipe, with a sender thread; see :class:`OutputWorker`."""
 
-    def __init__(self, writer: PredictedCsvWriter | None, name: str) -> None:
+    def __init__(self, writer: PredictedCsvWriter | None, name: str, *, figures: bool) -> None:
         self._failure: str | None = None
+        self.figures = figures
         context = multiprocessing.get_context('fork')
         self._conn, child_conn = context.Pipe()
         self._process: Any = context.Process(target=_serve, args=(child_conn, self._conn,
-                                                                   writer),
+                                                                   writer, figures),
                                              name=name, daemon=True)
         # stop signals wait while the child starts: it ignores them before it could die of one
         blocked = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
@@ -132,7 +133,7 @@ class FigureWorker(_Child):
     """A child that imports matplotlib at once and later draws: :meth:`call`, :meth:`result`."""
 
     def __init__(self) -> None:
-        super().__init__(None, 'npts-figures')
+        super().__init__(None, 'npts-figures', figures=True)
 
     def call(self, function: Callable[..., Any], *args: Any, **kwargs: Any) -> None:
         """Start ``function(*args, **kwargs)`` in the child (picklable, by reference)."""
@@ -152,15 +153,17 @@ class OutputWorker(_Child):
     and :meth:`time_figures` drawn there; :meth:`stop` ends the child.
 
     :param path: file to create (refused if it exists, as the writer does).
+    :param figures: keep the rows and import matplotlib for :meth:`draw_time_figures`
+        (False: the child only writes the file).
     :raises OutputError: the path exists.
     """
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, *, figures: bool = True) -> None:
         writer = PredictedCsvWriter(path)              # header written and flushed
         self.path = writer.path
         self.rows = 0
         self._csv_open = True
-        super().__init__(writer, 'npts-output')
+        super().__init__(writer, 'npts-output', figures=figures)
         writer.close()      # the parent's copy; the child's descriptor stays open
 
     # --- the writer's interface --------------------------------------------------------
@@ -196,12 +199,13 @@ class OutputWorker(_Child):
 
     def draw_time_figures(self, metrics: ReplayMetrics, which: tuple[str, ...]) -> None:
         """Ask the child for the report's time figures ``which`` of the rows written."""
-        if self._process is not None:
+        if self._process is not None and self.figures:
             self._send(('figures', metrics, which))
 
     def time_figures(self) -> list[Figure] | None:
-        """The figures :meth:`draw_time_figures` asked for (None: the child failed)."""
-        if self._failure is not None or self._process is None:
+        """The figures :meth:`draw_time_figures` asked for (None: the child failed, or was
+        started without ``figures``)."""
+        if self._failure is not None or self._process is None or not self.figures:
             return None
         return self._reply('figures')
 
@@ -233,13 +237,16 @@ def _warm_up() -> None:
 
 
 def _serve(conn: Connection, parent_end: Connection,
-           writer: PredictedCsvWriter | None) -> None:
-    """The child: write rows until ``close``, draw figures on request, end at ``stop``."""
+           writer: PredictedCsvWriter | None, figures: bool) -> None:
+    """The child: write rows until ``close``, draw figures on request, end at ``stop``.
+
+    Only with ``figures`` does it import matplotlib and keep the rows it wrote.
+    """
     for signum in STOP_SIGNALS:
         signal.signal(signum, signal.SIG_IGN)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
     parent_end.close()
-    warm = threading.Thread(target=_warm_up, daemon=True)
+    warm = threading.Thread(target=_warm_up if figures else lambda: None, daemon=True)
     warm.start()
     parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
     try:
@@ -257,7 +264,8 @@ def _serve(conn: Connection, parent_end: Connection,
                 break
             elif kind == 'rows':
                 writer.write(*message[1:])
-                parts.append(message[1:])
+                if figures:
+                    parts.append(message[1:])
             elif kind == 'partial':
                 writer.mark_partial(message[1])
             elif kind == 'close':

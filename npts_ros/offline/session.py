@@ -282,7 +282,7 @@ class _Session:
             # before the output bag's writer thread starts: the children fork thread-free
             if self.plots:
                 self.figure_worker = FigureWorker()
-            self.csv = OutputWorker(self.out / PREDICTED_CSV)
+            self.csv = OutputWorker(self.out / PREDICTED_CSV, figures=self.plots)
         else:
             self.csv = PredictedCsvWriter(self.out / PREDICTED_CSV)
         self.bag = OutputBag(self.out / BAG, [m.key for m in self.measured.values()],
