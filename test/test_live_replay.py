@@ -474,8 +474,8 @@ def test_kalman_node_equals_replay_and_falls_back_while_the_npts_imu_is_silent(
     npts, neonate = listener.received['/npts/accel'], listener.received['/neonate/accel']
     open_loop = listener.received['/neonate/accel_open_loop']
     n = len(neonate)
-    # live, the last floor samples after the NPTS IMU's last stamp wait for it (no flush)
-    assert count - 3 <= n <= count and len(npts) == len(open_loop) == n, (n, count)
+    # every floor sample comes out: the last ones once the NPTS rows covering them arrive
+    assert n == count and len(npts) == len(open_loop) == n, (n, count)
     csv_ns = np.round(expected['time_s'][:n] * 1e9).astype(np.int64)
     np.testing.assert_allclose([stamp_ns(m) for m in neonate], csv_ns, atol=1e3, rtol=0)
     for got, column in (([m.accel.linear.z for m in npts], 'npts_z_acc'),
@@ -500,6 +500,51 @@ def test_kalman_node_equals_replay_and_falls_back_while_the_npts_imu_is_silent(
     assert validation[-1][1].startswith('model fits: within 3 dB in 9 of 9 bands'), \
         validation[-1][1]
     assert metrics['validation']['warnings'] == []
+
+
+def test_floor_samples_waiting_for_the_npts_imu_come_out_when_its_rows_arrive_later(
+        tmp_path, listener):
+    # The whole floor stream first, then the NPTS stream: the floor samples wait for the NPTS
+    # rows covering them, and those rows alone (no floor message after them) release them,
+    # corrected. Before, only a floor message released anything: the tail stayed unpublished.
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import AccelStamped
+    from sensor_msgs.msg import Imu
+
+    from npts_ros.sim.synth import synthesize_recording
+    rec = synthesize_recording(duration_s=4.0, fs=200.0, seed=9, with_measured=True,
+                               start_time_s=100.0)
+    count = len(rec.floor.header_stamp_ns)
+    floor_pub = listener.node.create_publisher(Imu, '/floor/imu', QoSProfile(
+        depth=count, reliability=ReliabilityPolicy.RELIABLE))
+    npts_pub = listener.node.create_publisher(Imu, '/npts/imu', QoSProfile(
+        depth=count, reliability=ReliabilityPolicy.RELIABLE))
+    estimator = start('estimator', '--ros-args', '-p', 'estimation.mode:=kalman',
+                      '-p', 'input.stamp_source:=header', '-p', 'diagnostics.period_s:=0.2')
+    try:
+        assert listener.spin_until(
+            lambda: floor_pub.get_subscription_count() > 0
+            and npts_pub.get_subscription_count() > 0, 60.0), 'estimator node never came up'
+        listener.listen(AccelStamped, '/neonate/accel', QoSProfile(
+            depth=count, reliability=ReliabilityPolicy.RELIABLE))
+        listener.listen(DiagnosticArray, '/diagnostics', QoSProfile(
+            depth=2000, reliability=ReliabilityPolicy.RELIABLE))
+        listener.spin_until(lambda: False, 1.0)
+        for pub, arrays in ((floor_pub, rec.floor), (npts_pub, rec.npts)):
+            for data in imu_cdr(arrays.header_stamp_ns, arrays.linear_acceleration,
+                                arrays.angular_velocity, frame_id='imu'):
+                pub.publish(data)
+            listener.spin_until(lambda: False, 1.0)
+        received = listener.received['/neonate/accel']
+        listener.spin_until(lambda: len(received) >= count, 10.0)
+        listener.spin_until(lambda: False, 1.0)          # the last diagnostics
+    finally:
+        _, node_err = stop(estimator)
+    assert 'Traceback' not in node_err, node_err
+    assert len(received) == count, (len(received), count)
+    _, message, values = _statuses(listener, ': estimation')[-1]
+    assert int(values['corrected']) > 0, message
+    assert int(values['corrected']) + int(values['uncorrected']) == count
 
 
 def test_validation_warns_live_on_a_wrong_mattress_as_replay_does(tmp_path, listener):

@@ -152,10 +152,9 @@ class MeasuredImus:
         """
         A block of the estimator's predictions at ``period_s``: into the validation, and in
         kalman mode into the filter; returns what the filter released (None in open loop).
+        An empty block releases what measured rows pushed since now cover.
         """
-        if len(predictions):
-            self.validation.push_predictions(predictions.stamp_ns, predictions.outputs,
-                                             period_s)
+        self.validation.push_predictions(predictions.stamp_ns, predictions.outputs, period_s)
         if self._kalman is None:
             return None
         out = self._kalman.push_floor(predictions.stamp_ns, predictions.floor,

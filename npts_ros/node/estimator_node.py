@@ -76,6 +76,7 @@ from npts_ros.config import NODE_NAME, Settings, read_params_document, settings_
 from npts_ros.errors import NptsError, ParameterError
 from npts_ros.estimation.live import MeasuredImus
 from npts_ros.estimator import Estimator, Predictions
+from npts_ros.estimator.results import empty_predictions
 from npts_ros.estimator.events import PredictionEvents
 from npts_ros.msgs.topics import (DIAGNOSTICS_TOPIC, FLOOR_IMU_TOPIC as IMU_TOPIC,
                                   NEONATE_ACCEL_TOPIC as NEONATE_TOPIC,
@@ -234,8 +235,11 @@ class EstimatorNode(Node):
             self._take_waiting()
             self._take_measured()
         with self._lock:
-            self._process_measured()
-            self._process_pending()
+            measured = self._process_measured()
+            if self._pending_raw:
+                self._process_pending()
+            elif measured:     # the measured rows may cover floor samples waiting for them
+                self._release_measured(empty_predictions())
 
     def _take_measured(self) -> None:
         """Take the waiting NPTS / neonate IMU messages (up to ``input.max_batch`` each)."""
@@ -251,12 +255,17 @@ class EstimatorNode(Node):
             if pending:
                 self._measured_arrival[source] = time.monotonic()
 
-    def _process_measured(self) -> None:
-        """Decode the measured IMUs' messages into the Kalman and the validation; never raise."""
+    def _process_measured(self) -> bool:
+        """
+        Decode the measured IMUs' messages into the Kalman and the validation; never raise.
+        Returns whether any message was taken.
+        """
+        taken = False
         for source, pending in self._pending_measured.items():
             if not pending:
                 continue
             self._pending_measured[source] = []
+            taken = True
             try:
                 system_now = time.time_ns()
                 node_now = self.get_clock().now().nanoseconds
@@ -273,6 +282,7 @@ class EstimatorNode(Node):
                 self.get_logger().error(f'could not process {len(pending)} {source} IMU '
                                         f'messages: {type(err).__name__}: {err}',
                                         throttle_duration_sec=5.0)
+        return taken
 
     def _take_waiting(self) -> int:
         """Take waiting messages (up to ``input.max_batch`` pending); return how many."""
@@ -330,9 +340,27 @@ class EstimatorNode(Node):
         self._log_events(predictions.events)
         self._counters.add_events(predictions.events)
         self._discrete.push(predictions, self._estimator.period_s)
+        self._release_measured(predictions)
+
+    def _release_measured(self, predictions: Predictions) -> None:
+        """
+        ``predictions`` (possibly none) into the validation and the Kalman; publish the
+        filtered estimate they release in kalman mode, ``predictions`` themselves otherwise.
+        A wake with only measured rows releases the floor samples those rows now cover: the
+        outputs do not depend on which stream's last message came first.
+        """
+        settings = self._settings
         if self._measured_subs:
             self._measured.decided(self._estimator.time_source)
-        released = self._measured.push_predictions(predictions, self._estimator.period_s)
+        try:
+            released = self._measured.push_predictions(predictions, self._estimator.period_s)
+        except Exception as err:  # noqa: BLE001 - a bad batch must not kill the node
+            self._counters.processing_errors += 1
+            self.get_logger().error(f'could not align the measured IMUs: '
+                                    f'{type(err).__name__}: {err}', throttle_duration_sec=5.0)
+            if self._measured.kalman is None:
+                self._publish(predictions)      # open loop: the predictions stand on their own
+            return
         if released is not None:        # kalman: the filtered estimate, once aligned
             self._log_events(released.predictions.events)
             self._counters.add_events(released.predictions.events)
