@@ -8,8 +8,8 @@ its header here (a path that exists is refused at once, as before), then forks a
 owns the writer: the predictions go through a pipe (numpy arrays, pickled as buffers) and the
 same writer formats and flushes them on the other core, so the bytes are the writer's. The
 child imports matplotlib meanwhile, keeps the predictions, and at the end draws the time
-figures of :func:`~npts_ros.offline.report.replay_time_figures` from them while the replay
-draws its PSD plots.
+figures of :func:`~npts_ros.offline.report.replay_time_figures` from them (nothing more is
+sent) while a :class:`FigureWorker` draws the PSD plots.
 
 Stops: the child ignores SIGINT, SIGTERM and SIGHUP (the replay decides when to stop, and
 marks the file partial through :meth:`OutputWorker.mark_partial`). A parent that dies without
@@ -225,14 +225,22 @@ class OutputWorker(_Child):
 
 
 def _warm_up() -> None:
-    """Import matplotlib and draw once (fonts, Agg) while the rows come in."""
+    """Import matplotlib and draw once while the rows come in: fonts, Agg, and what the
+    report's figures need on their first use (the log axis's mathtext tick labels, the
+    legend, the title), ~0.2 s that the first real figure would otherwise pay at the end."""
     import io
 
     import matplotlib
     matplotlib.use('Agg')
     from matplotlib.figure import Figure as MplFigure
     fig = MplFigure(figsize=(2, 1))
-    fig.subplots().set_xlabel('time from start (s)')
+    ax = fig.subplots()
+    ax.semilogy([0.0, 1.0], [1e-4, 1e-1], label='x')
+    ax.set_xlabel('time from start (s)')
+    ax.set_title('t')
+    ax.grid(True, which='both')
+    ax.legend(fontsize='small')
+    fig.text(0.0, 0.0, 'n', fontsize=6.5)
     fig.savefig(io.BytesIO(), format='png')
 
 

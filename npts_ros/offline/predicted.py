@@ -58,7 +58,8 @@ def predicted_spectra(pred: Predictions, fs: float, top_mode_hz: float) -> Predi
             'no spectrum or PSD peak is given rather than a misleading one')
         return PredictedSpectra(dataclasses.replace(info, reason=reason), None, (reason,))
     warnings: tuple[str, ...] = ()
-    longest = max(b - a for a, b, _ in contiguous_runs(pred.stamp_ns))
+    runs = contiguous_runs(pred.stamp_ns)
+    longest = max(b - a for a, b, _ in runs)
     choice = choose_nperseg(longest)
     if choice.note:
         info = dataclasses.replace(info, note=choice.note)
@@ -67,7 +68,7 @@ def predicted_spectra(pred: Predictions, fs: float, top_mode_hz: float) -> Predi
         return PredictedSpectra(dataclasses.replace(info, reason=choice.note), None, warnings)
     series = np.column_stack([pred.floor[:, 0], pred.outputs[:, 0], pred.outputs[:, 1],
                               pred.outputs[:, 2]])
-    spectra = record_psd(pred.stamp_ns, series, fs=fs, nperseg=choice.nperseg)
+    spectra = record_psd(pred.stamp_ns, series, fs=fs, nperseg=choice.nperseg, runs=runs)
     if spectra is None:
         reason = 'no contiguous run at the sample rate is long enough'
         return PredictedSpectra(dataclasses.replace(info, reason=reason), None, warnings)

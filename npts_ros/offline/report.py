@@ -10,17 +10,15 @@ with the metrics document the replay wrote. Times count from the first predictio
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from npts_ros.estimator import Predictions
 from npts_ros.imu.samples import NS_PER_S
-from npts_ros.offline.figures import plot_replay_psds
 from npts_ros.report.html import REPORT_HTML, Figure, write_report
 from npts_ros.report.metrics import ReplayMetrics
-from npts_ros.report.spectra import RecordPsd
 from npts_ros.report.timeplots import running_rms_png, spectrogram_png, time_history_png
 
 _PSD_TITLES = {
@@ -75,14 +73,3 @@ def replay_time_figures(metrics: ReplayMetrics, predictions: Predictions, *,
                                   'Power spectral density over time, dB re 1 (m/s^2)^2/Hz.',
                                   spectrogram_png(predictions.outputs[:, 2], fs)))
     return figures
-
-
-def replay_figures(out: Path, spectra: RecordPsd | None, measured: Mapping[str, RecordPsd], *,
-                   floor_topic: str, measured_topics: Mapping[str, str],
-                   metrics: ReplayMetrics, predictions: Predictions,
-                   which: tuple[str, ...]) -> tuple[list[Path], list[Figure]]:
-    """The PSD plots (:func:`~npts_ros.offline.figures.plot_replay_psds`, written into
-    ``out``; none without ``spectra``) and the time figures ``which``: one job for a worker."""
-    paths = [] if spectra is None else plot_replay_psds(
-        out, spectra, measured, floor_topic=floor_topic, measured_topics=measured_topics)
-    return paths, replay_time_figures(metrics, predictions, which=which)

@@ -38,7 +38,7 @@ from npts_ros.estimator.events import EVENT_CHANNELS, PredictionEvents
 from npts_ros.imu.guards import sample_problems
 from npts_ros.imu.samples import NS_PER_S, ImuArrays
 from npts_ros.imu.stamps import analyse_stamps
-from npts_ros.offline.figures import PLOTS
+from npts_ros.offline.figures import PLOTS, plot_replay_psds
 from npts_ros.offline.inputs import Mounting, check_rate, time_source_of, with_overrides
 from npts_ros.offline.measured import (
     MEASURED_KEYS,
@@ -53,7 +53,6 @@ from npts_ros.offline.predicted import predicted_spectra
 from npts_ros.offline.progress import PROGRESS_MIN_MESSAGES, Progress
 from npts_ros.offline.report import (
     TIME_FIGURES,
-    replay_figures,
     replay_time_figures,
     write_replay_report,
 )
@@ -113,9 +112,6 @@ class ReplayResult:
 #: writes predicted.csv and draws the report's time figures, another draws the PSD plots
 #: (:mod:`npts_ros.offline.output_worker`); below it, the forks are not worth it.
 PARALLEL_MIN_ROWS = 50_000
-#: The time figures the output worker draws (the figure worker draws the PSD plots and the
-#: rest): about the same time each.
-_OUTPUT_WORKER_FIGURES = ('time', 'running_rms')
 
 
 def replay_offline(bag: str | Path, out: str | Path, *, imu_topic: str | None = None,
@@ -409,30 +405,25 @@ class _Session:
     def _figures(self, metrics: ReplayMetrics) -> list[Path]:
         """The PSD plots and report.html; with workers, their figures drawn on the other core.
 
-        The output worker draws the time history and the running r.m.s. of the rows it wrote;
-        the figure worker the PSD plots and the spectrogram; whatever a worker could not do is
-        drawn here.
+        The output worker draws the time figures of the rows it wrote (it has them: nothing
+        is sent), the figure worker the PSD plots, in about the same time (~0.6 s each for
+        a 278 s, 1 kHz record); whatever a worker could not do is drawn here.
         """
-        predictions = Predictions.concatenate(self.parts)
         worker = self.csv if isinstance(self.csv, OutputWorker) else None
-        theirs = _OUTPUT_WORKER_FIGURES if worker is not None else ()
-        ours = tuple(name for name in TIME_FIGURES if name not in theirs)
         if worker is not None:
-            worker.draw_time_figures(metrics, theirs)
-        job = (replay_figures, self.out, self._spectra, self._measured_psd)
-        options = {'floor_topic': self.floor_topic, 'metrics': metrics,
-                   'measured_topics': {m.key: m.topic for m in self.measured.values()},
-                   'predictions': predictions, 'which': ours}
-        done = None
-        if self.figure_worker is not None:
+            worker.draw_time_figures(metrics, TIME_FIGURES)
+        job = (plot_replay_psds, self.out, self._spectra, self._measured_psd)
+        options = {'floor_topic': self.floor_topic,
+                   'measured_topics': {m.key: m.topic for m in self.measured.values()}}
+        psd_plots: list[Path] | None = [] if self._spectra is None else None
+        if psd_plots is None and self.figure_worker is not None:
             self.figure_worker.call(*job, **options)
-            done = self.figure_worker.result()
-        psd_plots, figures = done if done is not None else job[0](*job[1:], **options)
-        drawn = worker.time_figures() if worker is not None else []
-        if drawn is None:
-            drawn = replay_time_figures(metrics, predictions, which=theirs)
-        order = {name: i for i, name in enumerate(TIME_FIGURES)}
-        figures = sorted([*figures, *drawn], key=lambda f: order[f.key])
+            psd_plots = self.figure_worker.result()
+        if psd_plots is None:
+            psd_plots = job[0](*job[1:], **options)
+        figures = worker.time_figures() if worker is not None else None
+        if figures is None:
+            figures = replay_time_figures(metrics, Predictions.concatenate(self.parts))
         return [*psd_plots, write_replay_report(self.out, metrics, figures, psd_plots)]
 
     def _incomplete(self, damage: BagDamagedError | None, failure: NptsError | None,

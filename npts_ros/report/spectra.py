@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -148,7 +149,8 @@ def contiguous_runs(stamp_ns: ArrayLike) -> list[tuple[int, int, float]]:
 
 
 def record_psd(stamp_ns: ArrayLike, x: ArrayLike, *, fs: float, nperseg: int,
-               rate_tolerance: float = 0.01) -> RecordPsd | None:
+               rate_tolerance: float = 0.01,
+               runs: Sequence[tuple[int, int, float]] | None = None) -> RecordPsd | None:
     """
     Welch PSD of a record, channels along the last axis, averaged over its contiguous runs.
 
@@ -162,6 +164,7 @@ def record_psd(stamp_ns: ArrayLike, x: ArrayLike, *, fs: float, nperseg: int,
     :param x: (n,) or (n, channels), SI units.
     :param fs: sample rate, Hz.
     :param nperseg: segment length (see :func:`choose_nperseg`).
+    :param runs: :func:`contiguous_runs` of ``stamp_ns`` when the caller has them already.
     :returns: the PSD, or None when no run is long enough.
     """
     data = np.asarray(x, dtype=float)
@@ -174,7 +177,7 @@ def record_psd(stamp_ns: ArrayLike, x: ArrayLike, *, fs: float, nperseg: int,
     total: NDArray[np.float64] | None = None
     f_hz: NDArray[np.float64] | None = None
     segments = used = skipped = samples = 0
-    for start, stop, run_fs in contiguous_runs(stamps):
+    for start, stop, run_fs in (contiguous_runs(stamps) if runs is None else runs):
         length = stop - start
         if length < nperseg or not abs(run_fs / fs - 1.0) <= rate_tolerance:
             skipped += 1
