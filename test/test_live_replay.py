@@ -506,7 +506,8 @@ def test_floor_samples_waiting_for_the_npts_imu_come_out_when_its_rows_arrive_la
         tmp_path, listener):
     # The whole floor stream first, then the NPTS stream: the floor samples wait for the NPTS
     # rows covering them, and those rows alone (no floor message after them) release them,
-    # corrected. Before, only a floor message released anything: the tail stayed unpublished.
+    # corrected. Before, only a floor message released anything: the last 0.25 s (the
+    # estimation.max_wait_s) of floor samples stayed unpublished.
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import AccelStamped
     from sensor_msgs.msg import Imu
@@ -514,11 +515,13 @@ def test_floor_samples_waiting_for_the_npts_imu_come_out_when_its_rows_arrive_la
     from npts_ros.sim.synth import synthesize_recording
     rec = synthesize_recording(duration_s=4.0, fs=200.0, seed=9, with_measured=True,
                                start_time_s=100.0)
-    count = len(rec.floor.header_stamp_ns)
+    # the NPTS IMU runs 0.2 s longer: its last rows cover the floor's even if a few of them
+    # are lost on the way (the node's subscriptions are best effort, sensor data)
+    count = len(rec.floor.header_stamp_ns) - 40
     floor_pub = listener.node.create_publisher(Imu, '/floor/imu', QoSProfile(
-        depth=count, reliability=ReliabilityPolicy.RELIABLE))
+        depth=1000, reliability=ReliabilityPolicy.RELIABLE))
     npts_pub = listener.node.create_publisher(Imu, '/npts/imu', QoSProfile(
-        depth=count, reliability=ReliabilityPolicy.RELIABLE))
+        depth=1000, reliability=ReliabilityPolicy.RELIABLE))
     estimator = start('estimator', '--ros-args', '-p', 'estimation.mode:=kalman',
                       '-p', 'input.stamp_source:=header', '-p', 'diagnostics.period_s:=0.2')
     try:
@@ -526,25 +529,32 @@ def test_floor_samples_waiting_for_the_npts_imu_come_out_when_its_rows_arrive_la
             lambda: floor_pub.get_subscription_count() > 0
             and npts_pub.get_subscription_count() > 0, 60.0), 'estimator node never came up'
         listener.listen(AccelStamped, '/neonate/accel', QoSProfile(
-            depth=count, reliability=ReliabilityPolicy.RELIABLE))
+            depth=1000, reliability=ReliabilityPolicy.RELIABLE))
         listener.listen(DiagnosticArray, '/diagnostics', QoSProfile(
             depth=2000, reliability=ReliabilityPolicy.RELIABLE))
         listener.spin_until(lambda: False, 1.0)
-        for pub, arrays in ((floor_pub, rec.floor), (npts_pub, rec.npts)):
-            for data in imu_cdr(arrays.header_stamp_ns, arrays.linear_acceleration,
-                                arrays.angular_velocity, frame_id='imu'):
-                pub.publish(data)
+        for pub, arrays, n in ((floor_pub, rec.floor, count),
+                               (npts_pub, rec.npts, len(rec.npts.header_stamp_ns))):
+            messages = imu_cdr(arrays.header_stamp_ns[:n], arrays.linear_acceleration[:n],
+                               arrays.angular_velocity[:n], frame_id='imu')
+            for k in range(0, n, 20):            # ~2 kHz, 20 at a time
+                for data in messages[k:k + 20]:
+                    pub.publish(data)
+                listener.spin_until(lambda: False, 0.01)
             listener.spin_until(lambda: False, 1.0)
-        received = listener.received['/neonate/accel']
-        listener.spin_until(lambda: len(received) >= count, 10.0)
-        listener.spin_until(lambda: False, 1.0)          # the last diagnostics
+        listener.spin_until(lambda: False, 1.0)          # the last outputs and diagnostics
     finally:
         _, node_err = stop(estimator)
     assert 'Traceback' not in node_err, node_err
-    assert len(received) == count, (len(received), count)
+    received = listener.received['/neonate/accel']
+    _, _, inputs = _statuses(listener, ': input')[-1]
+    used = int(inputs['used'])
+    assert used >= 0.9 * count, (used, count)
+    assert len(received) == used, (len(received), used)       # none left waiting
     _, message, values = _statuses(listener, ': estimation')[-1]
-    assert int(values['corrected']) > 0, message
-    assert int(values['corrected']) + int(values['uncorrected']) == count
+    assert int(values['corrected']) + int(values['uncorrected']) == used
+    # the last floor samples were covered by the NPTS rows that came after them: corrected
+    assert int(values['corrected']) >= 40, message
 
 
 def test_validation_warns_live_on_a_wrong_mattress_as_replay_does(tmp_path, listener):
