@@ -61,8 +61,8 @@ def test_a_worker_without_figures_writes_the_same_file_and_draws_nothing(tmp_pat
         theirs.write(stamps, floor, outputs)
     ours.close()
     theirs.close()
-    ours.draw_time_figures(None, ('time',))       # not sent: nothing to wait for
-    assert ours.time_figures() is None
+    ours.draw_figures(None, ('time',))       # not sent: nothing to wait for
+    assert ours.figures() is None
     ours.stop()
     assert (tmp_path / 'child.csv').read_bytes() == (tmp_path / 'plain.csv').read_bytes()
 
@@ -112,9 +112,13 @@ def test_time_figures_drawn_by_the_child_are_the_callers(tmp_path):
     worker.write(stamps[:700], floor[:700], outputs[:700])
     worker.write(stamps[700:], floor[700:], outputs[700:])
     worker.close()
-    worker.draw_time_figures(result.metrics, TIME_FIGURES)
-    theirs = worker.time_figures()
+    worker.draw_figures(result.metrics, TIME_FIGURES, (_pid_and_sum, (np.arange(10.0),),
+                                                       {'scale': 2.0}))
+    done = worker.figures()
     worker.stop()
+    assert done is not None
+    theirs, (pid, total) = done
+    assert pid not in (os.getpid(), None) and total == 90.0       # the job ran in a fork
     ours = replay_time_figures(result.metrics, Predictions(stamp_ns=stamps, floor=floor,
                                                            outputs=outputs))
     assert theirs is not None and len(theirs) == len(ours) == 3
@@ -150,14 +154,36 @@ def _fails():
     raise RuntimeError('no')
 
 
-def test_the_figure_worker_calls_in_the_child_and_reports_failures():
-    from npts_ros.offline.output_worker import FigureWorker
-    worker = FigureWorker()
-    worker.call(_pid_and_sum, np.arange(10.0), scale=2.0)
-    pid, total = worker.result()
-    assert pid != os.getpid() and total == 90.0
-    worker.call(_fails)
-    assert worker.result() is None          # the caller then does the work itself
+def test_a_failing_job_beside_the_figures_is_none_and_the_figures_still_come(tmp_path):
+    # the caller then does the job itself (the replay draws its PSD plots)
+    bag = write_road_bag(tmp_path / 'bag', road(2000, fs=400.0, seed=2), measured=False)
+    metrics = replay_offline(bag, tmp_path / 'o', plots=False).metrics
+    stamps = T0 + np.arange(100, dtype=np.int64) * 2_500_000
+    worker = OutputWorker(tmp_path / 'w.csv')
+    worker.write(stamps, np.zeros((100, 3)), np.zeros((100, 3)))
+    worker.close()
+    worker.draw_figures(metrics, ('time',), (_fails, (), {}))
+    done = worker.figures()
+    assert done is not None
+    figures, job = done
+    assert [f.key for f in figures] == ['time'] and job is None
     worker.stop()
     worker.stop()
-    assert worker.result() is None
+    assert worker.figures() is None
+
+
+def test_a_process_that_never_stops_its_worker_still_exits_with_the_rows_written(tmp_path):
+    # An error the replay did not expect skips stop(): at exit, multiprocessing would SIGTERM
+    # the child (it ignores that) and wait for it forever; the worker ends it first.
+    import subprocess
+    import sys
+    script = (
+        'import numpy as np, sys\n'
+        'from npts_ros.offline.output_worker import OutputWorker\n'
+        f'worker = OutputWorker({str(tmp_path / "w.csv")!r})\n'
+        'worker.write(np.arange(50, dtype=np.int64), np.zeros((50, 3)), np.zeros((50, 3)))\n'
+        'raise RuntimeError("a bug")\n')
+    done = subprocess.run([sys.executable, '-c', script], capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 1 and 'RuntimeError: a bug' in done.stderr
+    assert len(read_predicted_csv(tmp_path / 'w.csv')['time_s']) == 50

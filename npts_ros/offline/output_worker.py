@@ -9,7 +9,9 @@ owns the writer: the predictions go through a pipe (numpy arrays, pickled as buf
 same writer formats and flushes them on the other core, so the bytes are the writer's. The
 child imports matplotlib meanwhile, keeps the predictions, and at the end draws the time
 figures of :func:`~npts_ros.offline.report.replay_time_figures` from them (nothing more is
-sent) while a :class:`FigureWorker` draws the PSD plots.
+sent) while a fork of it, matplotlib already imported and warm, draws the PSD plots: one
+matplotlib import and warm-up (~1 s of CPU) instead of one per process, during the replay's
+loop, when the second core also formats the rows and compresses the output bag.
 
 Stops: the child ignores SIGINT, SIGTERM and SIGHUP (the replay decides when to stop, and
 marks the file partial through :meth:`OutputWorker.mark_partial`). A parent that dies without
@@ -19,7 +21,9 @@ has, as the in-process writer would have left them.
 
 from __future__ import annotations
 
+import atexit
 import multiprocessing
+import os
 import queue
 import signal
 import threading
@@ -38,12 +42,14 @@ from npts_ros.report.csv import PredictedCsvWriter
 from npts_ros.report.html import Figure
 from npts_ros.report.metrics import ReplayMetrics
 
-__all__ = ['FigureWorker', 'OutputWorker', 'fork_available']
+__all__ = ['OutputWorker', 'fork_available']
 
 #: Longest wait for the child to finish the file or the figures, s.
 _REPLY_TIMEOUT_S = 300.0
 #: Blocks of rows queued for the child at most (memory stays flat).
 _QUEUED = 8
+#: A job for :meth:`OutputWorker.draw_figures`: ``(function, args, kwargs)``.
+Job = tuple[Callable[..., Any], tuple[Any, ...], dict[str, Any]]
 
 
 def fork_available() -> bool:
@@ -54,9 +60,9 @@ def fork_available() -> bool:
 class _Child:
     """A forked child on a pipe, with a sender thread; see :class:`OutputWorker`."""
 
-    def __init__(self, writer: PredictedCsvWriter | None, name: str, *, figures: bool) -> None:
+    def __init__(self, writer: PredictedCsvWriter, name: str, *, figures: bool) -> None:
         self._failure: str | None = None
-        self.figures = figures
+        self._draws = figures
         context = multiprocessing.get_context('fork')
         self._conn, child_conn = context.Pipe()
         self._process: Any = context.Process(target=_serve, args=(child_conn, self._conn,
@@ -73,11 +79,15 @@ class _Child:
         self._outbox: queue.Queue[tuple[Any, ...] | None] = queue.Queue(maxsize=_QUEUED)
         self._sender = threading.Thread(target=self._pump, name=f'{name}-send', daemon=True)
         self._sender.start()
+        # before multiprocessing's own exit handler, which would SIGTERM the child (ignored
+        # there) and wait for it forever, should the caller never reach stop()
+        atexit.register(self.stop)
 
     def stop(self) -> None:
         """End the child (idempotent)."""
         if self._process is None:
             return
+        atexit.unregister(self.stop)
         self._send(('stop',))
         process, self._process = self._process, None
         if self._failure is not None and process.is_alive():
@@ -127,24 +137,6 @@ class _Child:
             self._failure = str(detail)
             return None
         return detail if kind == expected else None
-
-
-class FigureWorker(_Child):
-    """A child that imports matplotlib at once and later draws: :meth:`call`, :meth:`result`."""
-
-    def __init__(self) -> None:
-        super().__init__(None, 'npts-figures', figures=True)
-
-    def call(self, function: Callable[..., Any], *args: Any, **kwargs: Any) -> None:
-        """Start ``function(*args, **kwargs)`` in the child (picklable, by reference)."""
-        if self._process is not None:
-            self._send(('call', function, args, kwargs))
-
-    def result(self) -> Any:
-        """The result of :meth:`call` (None: the child failed; the caller does it then)."""
-        if self._failure is not None or self._process is None:
-            return None
-        return self._reply('result')
 
 
 class OutputWorker(_Child):
@@ -197,15 +189,20 @@ class OutputWorker(_Child):
 
     # --- figures and the end -------------------------------------------------------------
 
-    def draw_time_figures(self, metrics: ReplayMetrics, which: tuple[str, ...]) -> None:
-        """Ask the child for the report's time figures ``which`` of the rows written."""
-        if self._process is not None and self.figures:
-            self._send(('figures', metrics, which))
+    def draw_figures(self, metrics: ReplayMetrics, which: tuple[str, ...],
+                     job: Job | None = None) -> None:
+        """
+        Ask the child for the report's time figures ``which`` of the rows written and, at
+        the same time in a fork of it (matplotlib already warm), for ``job``
+        ``(function, args, kwargs)`` (picklable; the PSD plots).
+        """
+        if self._process is not None and self._draws:
+            self._send(('figures', metrics, which, job))
 
-    def time_figures(self) -> list[Figure] | None:
-        """The figures :meth:`draw_time_figures` asked for (None: the child failed, or was
-        started without ``figures``)."""
-        if self._failure is not None or self._process is None or not self.figures:
+    def figures(self) -> tuple[list[Figure], Any] | None:
+        """``(time figures, the job's result or None if it failed)`` of :meth:`draw_figures`;
+        None: the child failed, or was started without ``figures`` (the caller draws)."""
+        if self._failure is not None or self._process is None or not self._draws:
             return None
         return self._reply('figures')
 
@@ -244,8 +241,8 @@ def _warm_up() -> None:
     fig.savefig(io.BytesIO(), format='png')
 
 
-def _serve(conn: Connection, parent_end: Connection,
-           writer: PredictedCsvWriter | None, figures: bool) -> None:
+def _serve(conn: Connection, parent_end: Connection, writer: PredictedCsvWriter,
+           figures: bool) -> None:
     """The child: write rows until ``close``, draw figures on request, end at ``stop``.
 
     Only with ``figures`` does it import matplotlib and keep the rows it wrote.
@@ -264,13 +261,7 @@ def _serve(conn: Connection, parent_end: Connection,
             except (EOFError, OSError):
                 break                       # the parent is gone: keep what was written
             kind = message[0]
-            if kind == 'call':
-                warm.join()
-                function, args, kwargs = message[1:]
-                conn.send(('result', function(*args, **kwargs)))
-            elif writer is None:
-                break
-            elif kind == 'rows':
+            if kind == 'rows':
                 writer.write(*message[1:])
                 if figures:
                     parts.append(message[1:])
@@ -281,7 +272,10 @@ def _serve(conn: Connection, parent_end: Connection,
                 conn.send(('closed', writer.rows))
             elif kind == 'figures':
                 warm.join()
-                conn.send(('figures', _figures(message[1], message[2], parts)))
+                metrics, which, job = message[1:]
+                side = _fork_call(job) if job is not None else None
+                drawn = _figures(metrics, which, parts)
+                conn.send(('figures', (drawn, _forked_result(*side) if side else None)))
             else:
                 break
     except Exception as exc:  # noqa: BLE001 - reported to the parent, which raises it
@@ -289,8 +283,49 @@ def _serve(conn: Connection, parent_end: Connection,
             conn.send(('error', f'{type(exc).__name__}: {exc}'))
         except OSError:
             pass
-    if writer is not None:
-        writer.close()
+    writer.close()
+
+
+def _fork_call(job: Job) -> tuple[int, Connection]:
+    """Run ``job`` in a fork of this child (its matplotlib is warm); its pid and answer pipe.
+
+    A plain ``os.fork``: the child is a daemonic multiprocessing process, which may not
+    start processes of its own. The fork inherits the ignored stop signals.
+    """
+    function, args, kwargs = job
+    reader, writer = multiprocessing.Pipe(duplex=False)
+    pid = os.fork()
+    if pid == 0:                            # the fork: answer once, never come back
+        try:
+            reader.close()
+            try:
+                answer: tuple[str, Any] = ('result', function(*args, **kwargs))
+            except Exception as exc:  # noqa: BLE001 - the caller draws it itself then
+                answer = ('error', f'{type(exc).__name__}: {exc}')
+            writer.send(answer)
+        finally:
+            os._exit(0)
+    writer.close()
+    return pid, reader
+
+
+def _forked_result(pid: int, reader: Connection) -> Any:
+    """The answer of :func:`_fork_call`'s fork (None if it failed or took too long)."""
+    kind, value = 'error', None
+    try:
+        if reader.poll(_REPLY_TIMEOUT_S):
+            kind, value = reader.recv()
+    except (EOFError, OSError):
+        pass
+    finally:
+        reader.close()
+        if kind != 'result':
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        os.waitpid(pid, 0)
+    return value if kind == 'result' else None
 
 
 def _figures(metrics: ReplayMetrics, which: tuple[str, ...],

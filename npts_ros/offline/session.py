@@ -47,7 +47,7 @@ from npts_ros.offline.measured import (
     validate_measured,
 )
 from npts_ros.offline.outbag import OutputBag, measured_out_topic
-from npts_ros.offline.output_worker import FigureWorker, OutputWorker, fork_available
+from npts_ros.offline.output_worker import OutputWorker, fork_available
 from npts_ros.offline.outputs import BAG, METRICS_JSON, PREDICTED_CSV, check_output
 from npts_ros.offline.predicted import predicted_spectra
 from npts_ros.offline.progress import PROGRESS_MIN_MESSAGES, Progress
@@ -109,8 +109,8 @@ class ReplayResult:
 
 
 #: Replays of at least this many floor IMU messages use the second core: a child process
-#: writes predicted.csv and draws the report's time figures, another draws the PSD plots
-#: (:mod:`npts_ros.offline.output_worker`); below it, the forks are not worth it.
+#: writes predicted.csv and draws the report's figures (:mod:`npts_ros.offline.output_worker`);
+#: below it, the fork is not worth it.
 PARALLEL_MIN_ROWS = 50_000
 
 
@@ -206,7 +206,6 @@ class _Session:
         self.plots = plots
         self.helper_processes = (helper_processes and fork_available()
                                  and not multiprocessing.current_process().daemon)
-        self.figure_worker: FigureWorker | None = None
         self.floor_messages = reader.topic(floor_topic).message_count
         self.bag: OutputBag | None = None
         self.parts: list[Predictions] = []
@@ -275,9 +274,7 @@ class _Session:
         if self.kalman:
             self.csv = None
         elif self.helper_processes and self.floor_messages >= PARALLEL_MIN_ROWS:
-            # before the output bag's writer thread starts: the children fork thread-free
-            if self.plots:
-                self.figure_worker = FigureWorker()
+            # before the output bag's writer thread starts: the child forks thread-free
             self.csv = OutputWorker(self.out / PREDICTED_CSV, figures=self.plots)
         else:
             self.csv = PredictedCsvWriter(self.out / PREDICTED_CSV)
@@ -352,8 +349,6 @@ class _Session:
         finally:
             if isinstance(self.csv, OutputWorker):
                 self.csv.stop()
-            if self.figure_worker is not None:
-                self.figure_worker.stop()
 
     def _finish_outputs(self, *, plots: bool, damage: BagDamagedError | None,
                         failure: NptsError | None) -> ReplayResult:
@@ -403,25 +398,23 @@ class _Session:
                             stop_signal=self.stop_signal)
 
     def _figures(self, metrics: ReplayMetrics) -> list[Path]:
-        """The PSD plots and report.html; with workers, their figures drawn on the other core.
+        """The PSD plots and report.html; with the output worker, drawn on the other core.
 
         The output worker draws the time figures of the rows it wrote (it has them: nothing
-        is sent), the figure worker the PSD plots, in about the same time (~0.6 s each for
-        a 278 s, 1 kHz record); whatever a worker could not do is drawn here.
+        is sent) and, in a fork of itself, the PSD plots, in about the same time (~0.6 s
+        each for a 278 s, 1 kHz record); whatever it could not do is drawn here.
         """
         worker = self.csv if isinstance(self.csv, OutputWorker) else None
+        job = None if self._spectra is None else (
+            plot_replay_psds, (self.out, self._spectra, self._measured_psd),
+            {'floor_topic': self.floor_topic,
+             'measured_topics': {m.key: m.topic for m in self.measured.values()}})
         if worker is not None:
-            worker.draw_time_figures(metrics, TIME_FIGURES)
-        job = (plot_replay_psds, self.out, self._spectra, self._measured_psd)
-        options = {'floor_topic': self.floor_topic,
-                   'measured_topics': {m.key: m.topic for m in self.measured.values()}}
-        psd_plots: list[Path] | None = [] if self._spectra is None else None
-        if psd_plots is None and self.figure_worker is not None:
-            self.figure_worker.call(*job, **options)
-            psd_plots = self.figure_worker.result()
+            worker.draw_figures(metrics, TIME_FIGURES, job)
+        done = worker.figures() if worker is not None else None
+        figures, psd_plots = done if done is not None else (None, None)
         if psd_plots is None:
-            psd_plots = job[0](*job[1:], **options)
-        figures = worker.time_figures() if worker is not None else None
+            psd_plots = [] if job is None else job[0](*job[1], **job[2])
         if figures is None:
             figures = replay_time_figures(metrics, Predictions.concatenate(self.parts))
         return [*psd_plots, write_replay_report(self.out, metrics, figures, psd_plots)]
