@@ -187,3 +187,16 @@ def test_a_process_that_never_stops_its_worker_still_exits_with_the_rows_written
                           timeout=60)
     assert done.returncode == 1 and 'RuntimeError: a bug' in done.stderr
     assert len(read_predicted_csv(tmp_path / 'w.csv')['time_s']) == 50
+
+
+def test_a_message_that_cannot_be_sent_fails_at_once_instead_of_waiting_for_the_timeout(
+        tmp_path):
+    worker = OutputWorker(tmp_path / 'w.csv')
+    worker.write(np.arange(5, dtype=np.int64), np.zeros((5, 3)), np.zeros((5, 3)))
+    worker.close()
+    started = time.monotonic()
+    worker.draw_figures(None, (), (lambda: None, (), {}))      # a lambda does not pickle
+    assert worker.figures() is None                           # the caller draws, at once
+    assert time.monotonic() - started < 30.0
+    worker.stop()
+    assert len(read_predicted_csv(tmp_path / 'w.csv')['time_s']) == 5

@@ -113,6 +113,9 @@ class _Child:
                     self._conn.send(message)
             except (BrokenPipeError, ConnectionResetError, OSError):
                 self._failure = 'the output process ended'
+            except Exception as exc:  # noqa: BLE001 - e.g. unpicklable: never a silent hang
+                self._failure = f'could not hand {message[0]!r} to the output process: ' \
+                    f'{type(exc).__name__}: {exc}'
             finally:
                 self._outbox.task_done()
         self._outbox.task_done()
@@ -124,6 +127,8 @@ class _Child:
                     lambda: not self._outbox.unfinished_tasks, timeout_s):
                 self._failure = self._failure or 'the output process stopped reading'
                 return None
+        if self._failure is not None:       # what the answer would answer was never sent
+            return None
         try:
             if not self._conn.poll(timeout_s):
                 self._failure = self._failure or f'no answer from the output process in ' \
