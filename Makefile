@@ -36,7 +36,10 @@ demo: $(STAMP)
 modes: $(STAMP)
 	$(PY) -m npts_ros modes
 
+# The package's bytecode first, as pip and colcon leave an installed package (this machine
+# sets PYTHONDONTWRITEBYTECODE, so imports would compile npts_ros at every start otherwise).
 bench: $(STAMP)
+	$(PY) -m compileall -q npts_ros bench
 	$(PY) -m bench
 
 # Regenerates bags/arterial_b70 (deterministic; see bags/README.md).
