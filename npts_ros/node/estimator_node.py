@@ -76,8 +76,8 @@ from npts_ros.config import NODE_NAME, Settings, read_params_document, settings_
 from npts_ros.errors import NptsError, ParameterError
 from npts_ros.estimation.live import MeasuredImus
 from npts_ros.estimator import Estimator, Predictions
-from npts_ros.estimator.results import empty_predictions
 from npts_ros.estimator.events import PredictionEvents
+from npts_ros.estimator.results import empty_predictions
 from npts_ros.msgs.topics import (DIAGNOSTICS_TOPIC, FLOOR_IMU_TOPIC as IMU_TOPIC,
                                   NEONATE_ACCEL_TOPIC as NEONATE_TOPIC,
                                   NEONATE_OPEN_LOOP_TOPIC,

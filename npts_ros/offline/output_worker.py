@@ -279,8 +279,11 @@ def _serve(conn: Connection, parent_end: Connection, writer: PredictedCsvWriter,
                 warm.join()
                 metrics, which, job = message[1:]
                 side = _fork_call(job) if job is not None else None
-                drawn = _figures(metrics, which, parts)
-                conn.send(('figures', (drawn, _forked_result(*side) if side else None)))
+                try:
+                    drawn = _figures(metrics, which, parts)
+                finally:        # the fork is done before anyone draws its files again
+                    result = _forked_result(*side) if side else None
+                conn.send(('figures', (drawn, result)))
             else:
                 break
     except Exception as exc:  # noqa: BLE001 - reported to the parent, which raises it
