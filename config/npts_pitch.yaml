@@ -18,6 +18,19 @@ estimator:
       d1: 0.99       # m, CoM to foot of stretcher (Table I)
       d2: 1.04       # m, CoM to head of stretcher (Table I)
       f: 0.335       # m, forward offset of the neonate from the CoM (Table I)
+      # The 3-D model kinds (roll, 3d, 7dof; docs/model3d.md; `modes --kind`). No published
+      # values exist: every one below is an ASSUMPTION until a fit or a measurement replaces it.
+      Ix: 12.0                # kg m^2, roll inertia about the CoM (ASSUMPTION: box estimate, 8-16)
+      Iz: 72.8                # kg m^2, yaw inertia about the CoM, 7dof (ASSUMPTION: = Iy)
+      b_foot: 0.25            # m, half-track of the foot wheels (ASSUMPTION: base ~0.5 m wide)
+      b_head: 0.25            # m, half-track of the head wheels (ASSUMPTION: base ~0.5 m wide)
+      y_patient: 0.0          # m, neonate left of the CoM (ASSUMPTION: on the centreline)
+      foot_left_share: 0.5    # share of K1, C1 on the left foot wheel (ASSUMPTION: even)
+      head_left_share: 0.5    # share of K2, C2 on the left head wheel (ASSUMPTION: even)
+      kx_wheel: 50000.0       # N/m per wheel, longitudinal, 7dof (ASSUMPTION: identify from data)
+      ky_wheel: 50000.0       # N/m per wheel, lateral, 7dof (ASSUMPTION: identify from data)
+      cx_wheel: 500.0         # N s/m per wheel, longitudinal, 7dof (ASSUMPTION: identify)
+      cy_wheel: 500.0         # N s/m per wheel, lateral, 7dof (ASSUMPTION: identify)
       surge_moment: paper   # paper (Iy x''/r) | dalembert ((M r + m h) x''), docs/kalman_and_options.md
     # Node settings of `estimator` (these are the defaults; `python -m npts_ros estimator
     # --help` lists every parameter with its unit and range).

@@ -21,10 +21,36 @@ CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'npts_pitch.yaml'
 PAPER_TABLES = {'h': 0.6, 'r': 0.43, 'd1': 0.99, 'd2': 1.04, 'f': 0.335, 'M': 227.5,
                 'Iy': 72.8, 'm': 2.5, 'K1': 420000.0, 'K2': 240000.0, 'k': 8000.0,
                 'C1': 1700.0, 'C2': 1700.0, 'c': 60.0}
+# Typed in from the 3-D model's definition (docs/model3d.md, "Assumed parameters").
+ASSUMED_3D = {'Ix': 12.0, 'Iz': 72.8, 'b_foot': 0.25, 'b_head': 0.25, 'y_patient': 0.0,
+              'foot_left_share': 0.5, 'head_left_share': 0.5, 'kx_wheel': 5e4,
+              'ky_wheel': 5e4, 'cx_wheel': 500.0, 'cy_wheel': 500.0}
 
 
 def test_defaults_are_the_papers_tables():
-    assert PAPER_PARAMETERS.as_dict() == PAPER_TABLES
+    assert PAPER_PARAMETERS.as_dict() == PAPER_TABLES | ASSUMED_3D
+
+
+def test_every_assumed_parameter_says_so_in_its_description():
+    from npts_ros.config import SETTINGS_BY_NAME
+    from npts_ros.physics.params import ASSUMED_SYMBOLS, PARAMETER_INFO
+    assert set(ASSUMED_SYMBOLS) == set(ASSUMED_3D)
+    text = CONFIG.read_text()
+    for name in ASSUMED_SYMBOLS:
+        assert 'ASSUMPTION' in PARAMETER_INFO[name][1], name
+        assert 'ASSUMPTION' in SETTINGS_BY_NAME[f'model.{name}'].description, name
+        line = next(x for x in text.splitlines() if x.strip().startswith(f'{name}:'))
+        assert 'ASSUMPTION' in line, name
+    for name in PAPER_TABLES:
+        assert 'ASSUMPTION' not in PARAMETER_INFO[name][1], name
+
+
+@pytest.mark.parametrize(('key', 'value'), [
+    ('foot_left_share', 1.2), ('head_left_share', -0.1), ('Ix', 0.0), ('b_head', -0.25),
+    ('kx_wheel', 0.0), ('cy_wheel', -1.0)])
+def test_assumed_parameters_are_validated(key, value):
+    with pytest.raises(ParameterError, match=key):
+        PAPER_PARAMETERS.replace(**{key: value})
 
 
 def test_config_file_holds_the_papers_tables():

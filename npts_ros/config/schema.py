@@ -24,6 +24,7 @@ from npts_ros.imu.guards import (
 )
 from npts_ros.physics.model import SURGE_MOMENTS
 from npts_ros.physics.params import (
+    ASSUMED_SYMBOLS,
     PAPER_PARAMETERS,
     PARAMETER_INFO,
 )
@@ -124,6 +125,10 @@ _MODEL_RANGES: dict[str, tuple[float, float]] = {
     'M': (0.0, 1e4), 'm': (0.0, 1e3), 'Iy': (0.0, 1e5),
     'h': (0.0, 10.0), 'r': (0.0, 10.0), 'd1': (0.0, 10.0), 'd2': (0.0, 10.0),
     'f': (-10.0, 10.0),
+    'Ix': (0.0, 1e5), 'Iz': (0.0, 1e5), 'b_foot': (0.0, 5.0), 'b_head': (0.0, 5.0),
+    'y_patient': (-5.0, 5.0), 'foot_left_share': (0.0, 1.0), 'head_left_share': (0.0, 1.0),
+    'kx_wheel': (0.0, 1e12), 'ky_wheel': (0.0, 1e12),
+    'cx_wheel': (0.0, 1e7), 'cy_wheel': (0.0, 1e7),
 }
 
 
@@ -178,7 +183,9 @@ def _settings() -> tuple[Setting, ...]:
     model = tuple(
         Setting(f'model.{symbol}', float(getattr(PAPER_PARAMETERS, symbol)),
                 f'{meaning} [{unit}]; a change is validated with the whole set '
-                f'(NptsParameters) and re-discretises the model',
+                f'(NptsParameters) and re-discretises the model'
+                + ('; used by the 3-D model kinds (`modes --kind`, docs/model3d.md), '
+                   'not yet by the live pitch model' if symbol in ASSUMED_SYMBOLS else ''),
                 read_only=False, range=_MODEL_RANGES[symbol])
         for symbol, (unit, meaning) in PARAMETER_INFO.items())
     pi = math.pi

@@ -92,8 +92,10 @@ class LinearSystem:
     """
     Continuous LTI system ``x' = A x + B u``, ``y = C x + D u`` with named channels.
 
-    Inputs :data:`INPUT_NAMES`, outputs :data:`OUTPUT_NAMES`, states :data:`STATE_NAMES`,
-    in the axes given by ``axes``.
+    ``input_names``, ``output_names``, ``state_names`` name the channels (python-control
+    style); empty for a system built without them. :func:`state_space` gives the pitch
+    model's :data:`INPUT_NAMES`, :data:`OUTPUT_NAMES`, :data:`STATE_NAMES`;
+    :func:`npts_ros.physics.kinds.build_system` those of every model kind.
     """
 
     A: NDArray[np.float64]
@@ -101,6 +103,17 @@ class LinearSystem:
     C: NDArray[np.float64]
     D: NDArray[np.float64]
     axes: Axes = 'rep103'
+    input_names: tuple[str, ...] = ()
+    output_names: tuple[str, ...] = ()
+    state_names: tuple[str, ...] = ()
+
+    def output_index(self, name: str) -> int:
+        """Row of the output ``name``; :class:`ParameterError` naming the known ones."""
+        return _index(self.output_names, name, 'output')
+
+    def input_index(self, name: str) -> int:
+        """Column of the input ``name``; :class:`ParameterError` naming the known ones."""
+        return _index(self.input_names, name, 'input')
 
     def frequency_response(self, f_hz: ArrayLike) -> NDArray[np.complex128]:
         """
@@ -114,6 +127,13 @@ class LinearSystem:
         resolvent = s[:, None, None] * np.eye(self.A.shape[0]) - self.A
         return self.C @ np.linalg.solve(resolvent, np.broadcast_to(self.B, (len(f),) +
                                                                    self.B.shape)) + self.D
+
+
+def _index(names: tuple[str, ...], name: str, what: str) -> int:
+    if name not in names:
+        raise ParameterError(f'no {what} {name!r}; this system has: '
+                             f'{", ".join(names) or "no names"}')
+    return names.index(name)
 
 
 def surge_lever(p: NptsParameters, surge_moment: SurgeMoment = 'paper') -> float:
@@ -172,8 +192,10 @@ def state_space(p: NptsParameters, *, axes: Axes = 'rep103',
     c_matrix = output_from_acc @ acc_from_state
     d_matrix = output_from_acc @ acc_from_input
 
+    names = {'input_names': INPUT_NAMES, 'output_names': OUTPUT_NAMES,
+             'state_names': STATE_NAMES}
     if axes == 'sae':
-        return LinearSystem(a_matrix, b_matrix, c_matrix, d_matrix, axes='sae')
+        return LinearSystem(a_matrix, b_matrix, c_matrix, d_matrix, axes='sae', **names)
     if axes != 'rep103':
         raise ParameterError(f"axes must be 'rep103' or 'sae', got {axes!r}")
     s_in, s_x, s_out = _REP103_FROM_SAE_INPUT, _REP103_FROM_SAE_STATE, _REP103_FROM_SAE_OUTPUT
@@ -182,7 +204,7 @@ def state_space(p: NptsParameters, *, axes: Axes = 'rep103',
         B=s_x @ b_matrix @ s_in.T,
         C=s_out @ c_matrix @ s_x.T,
         D=s_out @ d_matrix @ s_in.T,
-        axes='rep103',
+        axes='rep103', **names,
     )
 
 
