@@ -31,7 +31,7 @@ estimator:
       ky_wheel: 50000.0       # N/m per wheel, lateral, 7dof (ASSUMPTION: identify from data)
       cx_wheel: 500.0         # N s/m per wheel, longitudinal, 7dof (ASSUMPTION: identify)
       cy_wheel: 500.0         # N s/m per wheel, lateral, 7dof (ASSUMPTION: identify)
-      surge_moment: paper   # paper (Iy x''/r) | dalembert ((M r + m h) x''), docs/kalman_and_options.md
+      surge_moment: dalembert   # dalembert ((M r + m h) x'', rigid body) | paper (Iy x''/r, 1.70x)
     # Node settings of `estimator` (these are the defaults; `python -m npts_ros estimator
     # --help` lists every parameter with its unit and range).
     input:

@@ -90,20 +90,27 @@ def test_rep103_and_sae_differ_only_in_the_surge_column(paper_params):
 def test_braking_pitches_the_npts_nose_down(paper_params):
     # Braking: floor surge acceleration x'' < 0. The NPTS (CoM r above the floor) keeps
     # moving forward, so it pitches nose-down about the floor: positive pitch about +y (left)
-    # in REP 103. The neonate sits f = 0.335 m ahead of the CoM, so it first moves down.
-    system = state_space(paper_params)
+    # in REP 103. The neonate sits f = 0.335 m ahead of the CoM, so the mattress under it
+    # first moves down; the neonate itself, held only by the mattress spring (at rest at
+    # t = 0+), starts with no acceleration at all.
+    system = state_space(paper_params)      # the default surge moment, dalembert
     braking = np.array([0.0, 0.0, -3.0])
     instant = system.D @ braking            # response at t = 0+, state still at rest
     assert instant[1] > 0                   # pitch acceleration nose-down
-    assert instant[2] < 0                   # neonate accelerates downward
+    assert instant[0] - paper_params.f * instant[1] < 0   # the mattress under it goes down
+    assert abs(instant[2]) < 1e-12 * instant[1]           # the neonate: not yet
     steady = -np.linalg.solve(system.A, system.B @ braking)
     assert steady[1] > 0                    # settles leaning nose-down (REP 103 +pitch)
-    # magnitude: static lean = Iy x'' / r over the pitch stiffness K1 d1^2 + K2 d2^2 (the
-    # heave coupling K1 d1 - K2 d2 couples it to heave; solve the static balance exactly).
+    # magnitude: static lean = (M r + m h) x'' (d'Alembert) or Iy x'' / r (the paper's
+    # Eq. 29) over the pitch stiffness K1 d1^2 + K2 d2^2 (the heave coupling K1 d1 - K2 d2
+    # couples it to heave; solve the static balance exactly).
     p = paper_params
     stiffness = stiffness_matrix(p)
-    lean = np.linalg.solve(stiffness, [0.0, p.Iy * 3.0 / p.r, 0.0])[1]
-    assert steady[1] == pytest.approx(lean, rel=1e-9)
+    for moment, lever in (('dalembert', p.M * p.r + p.m * p.h), ('paper', p.Iy / p.r)):
+        s = state_space(p, surge_moment=moment)
+        steady = -np.linalg.solve(s.A, s.B @ braking)
+        lean = np.linalg.solve(stiffness, [0.0, lever * 3.0, 0.0])[1]
+        assert steady[1] == pytest.approx(lean, rel=1e-9)
 
 
 def test_floor_pitching_nose_down_lowers_the_neonate(paper_params):
@@ -183,7 +190,7 @@ def test_dalembert_surge_moment_is_the_virtual_work_of_the_inertial_forces():
     s = state_space(p, axes='sae', surge_moment='dalembert')
     x_static = -np.linalg.solve(s.A, s.B[:, 2])      # steady state for unit surge
     np.testing.assert_allclose(x_static[:3], static, rtol=1e-9, atol=1e-15)
-    b_paper = state_space(p, axes='sae').B[3:, 2]
+    b_paper = state_space(p, axes='sae', surge_moment='paper').B[3:, 2]
     np.testing.assert_allclose(b_paper, np.linalg.solve(mass_matrix(p),
                                                         [0.0, p.Iy / p.r, 0.0]), rtol=1e-12,
                                atol=1e-15)

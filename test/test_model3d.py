@@ -6,7 +6,6 @@ scipy.signal.lsim of it, and physical sign cases.
 
 import numpy as np
 import pytest
-import scipy.linalg
 import scipy.signal
 
 from npts_ros.errors import ParameterError

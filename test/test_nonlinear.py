@@ -38,7 +38,8 @@ def _relative_difference(params, scale, fs=4000.0, duration=2.0):
                              neonate_vertical_acc(reference, params)])
     u = np.column_stack([[floor.z_acc(s) for s in t], [floor.theta_rate(s) for s in t],
                          [floor.x_acc(s) for s in t]])
-    stepper = ModelStepper(state_space(params, axes='sae'))
+    # the reference integrates the paper's Eq. 31, whose surge moment is Iy x'' / (r + z - q1)
+    stepper = ModelStepper(state_space(params, axes='sae', surge_moment='paper'))
     stepper.reset([0, 0, 0, 0, floor.theta_rate(0.0), 0])   # the reference's initial state
     y_lin = stepper.run(u, 1 / fs)
     return np.abs(y_lin - y_ref).max(axis=0) / np.abs(y_ref).max(axis=0)

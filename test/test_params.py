@@ -63,9 +63,10 @@ def test_dump_and_load_round_trip(tmp_path):
     dump_parameters(changed, path, header='fitted\nsecond line')
     assert load_parameters(path) == changed
     from npts_ros.config import load_settings
+    assert load_settings(path).estimator.surge_moment == 'dalembert'    # the default
+    dump_parameters(changed, path, surge_moment='paper')    # what fit writes with it
     assert load_settings(path).estimator.surge_moment == 'paper'
-    dump_parameters(changed, path, surge_moment='dalembert')    # what fit writes with it
-    assert load_settings(path).estimator.surge_moment == 'dalembert'
+    assert 'surge_moment: paper' in path.read_text()
     assert load_parameters(path) == changed
 
 

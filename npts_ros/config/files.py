@@ -14,6 +14,7 @@ import yaml
 from npts_ros.config.schema import NODE_NAME, SETTINGS
 from npts_ros.config.settings import Settings
 from npts_ros.errors import ParameterError
+from npts_ros.physics.model import DEFAULT_SURGE_MOMENT
 from npts_ros.physics.params import (
     PARAMETER_INFO,
     NptsParameters,
@@ -91,15 +92,15 @@ def load_parameters(path: str | Path, *, node_name: str = NODE_NAME) -> NptsPara
 
 
 def dump_parameters(params: NptsParameters, path: str | Path, *, node_name: str = NODE_NAME,
-                    header: str = '', surge_moment: str = 'paper') -> None:
+                    header: str = '', surge_moment: str = DEFAULT_SURGE_MOMENT) -> None:
     """Write ``params`` as a ROS 2 params file that :func:`load_settings` reads back
-    (``model.surge_moment`` too when it is not the default ``'paper'``)."""
+    (``model.surge_moment`` too when it is not the default ``'dalembert'``)."""
     lines = [f'# {line}' for line in header.splitlines()]
     lines += [f'{node_name}:', '  ros__parameters:', '    model:']
     for name, value in params.as_dict().items():
         unit, meaning = PARAMETER_INFO[name]
         lines.append(f'      {name}: {value!r}  # {unit}, {meaning}')
-    if surge_moment != 'paper':
+    if surge_moment != DEFAULT_SURGE_MOMENT:
         lines.append(f'      surge_moment: {surge_moment}  # the surge moment fitted with')
     Path(path).write_text('\n'.join(lines) + '\n')
 

@@ -191,9 +191,11 @@ def _settings() -> tuple[Setting, ...]:
     pi = math.pi
     return model + (
         Setting('model.surge_moment', cfg.surge_moment,
-                'surge moment per floor surge acceleration: paper (Iy x\'\' / r, Eq. 29 '
-                'linearised) or dalembert ((M r + m h) x\'\', the inertial forces of a body '
-                'pivoting at the floor; 4.6 dB less on every surge path with Table I) '
+                'surge moment per floor surge acceleration: dalembert ((M r + m h) x\'\', '
+                'the inertial forces of a rigid body pivoting at the floor, derived twice '
+                'independently; the default) or paper (Iy x\'\' / r, Eq. 29 linearised: '
+                '1.70x, +4.63 dB on every surge path with Table I; reproduces the paper\'s '
+                'figures) '
                 '(docs/kalman_and_options.md)', choices=SURGE_MOMENTS),
         Setting('input.stamp_source', cfg.time_source,
                 'sample time: header (header.stamp), receive (reception time: node clock '

@@ -13,7 +13,7 @@ from npts_ros.errors import ParameterError
 from npts_ros.imu.gravity import GRAVITY_CUTOFF_HZ
 from npts_ros.imu.guards import MAX_ANGULAR_VELOCITY_RAD_S, MAX_SPECIFIC_FORCE_M_S2
 from npts_ros.imu.stamps import DEFAULT_GAP_FACTOR
-from npts_ros.physics.model import SURGE_MOMENTS
+from npts_ros.physics.model import DEFAULT_SURGE_MOMENT, SURGE_MOMENTS
 
 _IDENTITY = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 #: ``hold`` choices: the discretisation's two, and FOH with the inverse-sinc^2 equaliser.
@@ -54,8 +54,8 @@ class EstimatorConfig:
     :param full_scale_m_s2: accelerometer full scale; samples at it are refused (clipped).
     :param max_specific_force_m_s2: plausibility limit per component, m/s^2.
     :param max_angular_velocity_rad_s: plausibility limit per component, rad/s.
-    :param surge_moment: the model's surge moment, ``'paper'`` (``Iy x'' / r``) or
-        ``'dalembert'`` (``(M r + m h) x''``), :func:`npts_ros.physics.model.state_space`.
+    :param surge_moment: the model's surge moment, ``'dalembert'`` (``(M r + m h) x''``, the
+        default) or ``'paper'`` (``Iy x'' / r``), :func:`npts_ros.physics.model.state_space`.
     """
 
     mounting: tuple[tuple[float, float, float], ...] = _IDENTITY
@@ -79,7 +79,7 @@ class EstimatorConfig:
     full_scale_m_s2: float | None = None
     max_specific_force_m_s2: float = MAX_SPECIFIC_FORCE_M_S2
     max_angular_velocity_rad_s: float = MAX_ANGULAR_VELOCITY_RAD_S
-    surge_moment: str = 'paper'
+    surge_moment: str = DEFAULT_SURGE_MOMENT
 
     def __post_init__(self) -> None:
         """Check the settings that the pipeline's parts do not check themselves."""

@@ -58,7 +58,7 @@ from npts_ros.fit.confidence import (ParameterEstimate, Residuals, central_jacob
 from npts_ros.fit.predictor import SpectrumPredictor
 from npts_ros.fit.result import FitResult
 from npts_ros.fit.spectra import GOOD_COHERENCE, TARGETS, MeasuredSpectra, Spectrum
-from npts_ros.physics.model import SurgeMoment
+from npts_ros.physics.model import DEFAULT_SURGE_MOMENT, SurgeMoment
 from npts_ros.physics.params import (PAPER_PARAMETERS, PARAMETER_INFO, STIFFNESS_DAMPING,
                                      NptsParameters)
 
@@ -73,7 +73,7 @@ def fit_parameters(spectra: MeasuredSpectra, *, start: NptsParameters = PAPER_PA
                    min_coherence: float = 0.5, bound_factor: float = 10.0,
                    loss: Loss = 'linear',
                    unidentifiable: Literal['hold', 'keep'] = 'hold',
-                   surge_moment: SurgeMoment = 'paper') -> FitResult:
+                   surge_moment: SurgeMoment = DEFAULT_SURGE_MOMENT) -> FitResult:
     """
     Fit the free stiffness and damping parameters to measured PSDs (log-PSD least squares).
 
@@ -178,7 +178,8 @@ class _Objective:
 
     def __init__(self, spectra: MeasuredSpectra, bins: NDArray[np.int64],
                  targets: tuple[str, ...], start: NptsParameters, spectrum: Spectrum,
-                 min_coherence: float, surge_moment: SurgeMoment = 'paper') -> None:
+                 min_coherence: float,
+                 surge_moment: SurgeMoment = DEFAULT_SURGE_MOMENT) -> None:
         self._predictor = SpectrumPredictor(spectra, bins, targets=targets,
                                             surge_moment=surge_moment)
         self._start = start

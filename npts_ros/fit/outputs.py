@@ -27,6 +27,7 @@ from npts_ros.errors import ParameterError
 from npts_ros.fit.bagdata import FitData
 from npts_ros.fit.result import FitResult
 from npts_ros.fit.spectra import TARGET_INFO
+from npts_ros.physics.model import DEFAULT_SURGE_MOMENT
 from npts_ros.config import dump_parameters
 from npts_ros.report import PsdCurve, plot_psd, write_json
 
@@ -75,7 +76,7 @@ def plan_outputs(output: str | os.PathLike[str], *, targets: Sequence[str],
 
 
 def write_params(result: FitResult, outputs: FitOutputs, *, header: str,
-                 surge_moment: str = 'paper') -> Path:
+                 surge_moment: str = DEFAULT_SURGE_MOMENT) -> Path:
     """The fitted params file (folders made as needed), with the surge moment fitted with."""
     return _replace(outputs.params,
                     lambda path: dump_parameters(result.fitted, path, header=header,

@@ -36,7 +36,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from npts_ros.errors import InputError, ParameterError
 from npts_ros.fit.spectra import MeasuredSpectra, Spectrum, coherent_output_psd
-from npts_ros.physics.model import STATE_NAMES, LinearSystem, SurgeMoment, state_space
+from npts_ros.physics.model import (
+    DEFAULT_SURGE_MOMENT,
+    STATE_NAMES,
+    LinearSystem,
+    SurgeMoment,
+    state_space,
+)
 from npts_ros.physics.params import NptsParameters
 
 #: Largest memory the Welch kernels of one predictor may take, bytes (1 GiB).
@@ -70,7 +76,7 @@ class SpectrumPredictor:
 
     def __init__(self, spectra: MeasuredSpectra, bins: ArrayLike, *,
                  targets: Sequence[str] | None = None,
-                 surge_moment: SurgeMoment = 'paper') -> None:
+                 surge_moment: SurgeMoment = DEFAULT_SURGE_MOMENT) -> None:
         """Build the bin kernels and the kernel-smoothed input matrix."""
         self._surge_moment: SurgeMoment = surge_moment
         self._bins = np.asarray(bins, dtype=int)

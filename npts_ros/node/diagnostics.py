@@ -24,6 +24,7 @@ from npts_ros.estimator import METRIC_CHANNELS, Estimator, Health
 from npts_ros.imu.samples import NS_PER_S
 from npts_ros.imu.samples import ImuArrays
 from npts_ros.node.messages import PsdSnapshot
+from npts_ros.physics.model import DEFAULT_SURGE_MOMENT
 from npts_ros.vibration import EXPOSURE_INDEX_NOTE, HealthGuidance, WbvMetrics
 from npts_ros.vibration.events import EventSettings, VibrationEvent
 
@@ -273,7 +274,7 @@ def vibration_status(name: str, channel: str, *, metrics: WbvMetrics,
 
 
 def model_status(name: str, *, params: Mapping[str, float], period_s: float,
-                 hold: str, surge_moment: str = 'paper') -> DiagnosticStatus:
+                 hold: str, surge_moment: str = DEFAULT_SURGE_MOMENT) -> DiagnosticStatus:
     """The model in use: parameters (paper symbols, SI), its surge moment, the hold and the
     sample period it steps at."""
     values: dict[str, object] = {f'model.{k}': v for k, v in params.items()}

@@ -16,12 +16,14 @@ never needed. States ``[w1, w2, w3, w1', q2', w3']``, inputs ``[z'', theta', x''
 ``[q1'', q2'', q1'' + q3'' - f q2'']`` (NPTS CoM vertical, NPTS pitch, neonate vertical
 acceleration; the last from paper Eq. 2 linearised), all absolute and gravity-free.
 
-The surge moment ``Iy x'' / (r + z - q1)`` of Eq. 29 is linearised to ``Iy x'' / r``, the
-paper's choice and the default (``surge_moment='paper'``). ``'dalembert'`` takes instead the
+The surge moment: ``'dalembert'`` (the default, :data:`DEFAULT_SURGE_MOMENT`) takes the
 moment of the inertial forces of a body pivoting at the floor datum: ``-M x''`` at the
 centre of mass (height ``r``) and ``-m x''`` at the neonate (height ``h``) do the virtual
 work ``(M r + m h) x'' dq2`` (SAE), i.e. the generalised force ``(M r + m h) x''`` on
-``q2`` and none on ``q1``, ``q3`` (docs/kalman_and_options.md).
+``q2`` and none on ``q1``, ``q3`` (docs/kalman_and_options.md; the 3-D kinds' Lagrangian
+gives the same term, docs/model3d.md). ``'paper'`` keeps the paper's Eq. 29,
+``Iy x'' / (r + z - q1)`` linearised to ``Iy x'' / r``: 1.70 times larger with Table I
+(+4.63 dB on every surge path), for reproducing the paper's figures.
 
 Axes: :func:`state_space` returns the system in REP 103 axes by default. Going from SAE to
 REP 103 flips every vertical and pitch quantity and keeps surge, i.e. conjugates the SAE
@@ -48,6 +50,8 @@ Axes = Literal['rep103', 'sae']
 SurgeMoment = Literal['paper', 'dalembert']
 #: ``surge_moment`` choices of :func:`state_space`.
 SURGE_MOMENTS = ('paper', 'dalembert')
+#: The default surge moment: the rigid-body (d'Alembert) term, derived twice independently.
+DEFAULT_SURGE_MOMENT: SurgeMoment = 'dalembert'
 
 INPUT_NAMES = ('floor_z_acc', 'floor_pitch_rate', 'floor_x_acc')
 INPUT_UNITS = ('m/s^2', 'rad/s', 'm/s^2')
@@ -136,7 +140,8 @@ def _index(names: tuple[str, ...], name: str, what: str) -> int:
     return names.index(name)
 
 
-def surge_lever(p: NptsParameters, surge_moment: SurgeMoment = 'paper') -> float:
+def surge_lever(p: NptsParameters,
+                surge_moment: SurgeMoment = DEFAULT_SURGE_MOMENT) -> float:
     """Pitch moment per unit surge acceleration, kg m: ``Iy / r`` or ``M r + m h``."""
     if surge_moment == 'paper':
         return p.Iy / p.r
@@ -146,7 +151,8 @@ def surge_lever(p: NptsParameters, surge_moment: SurgeMoment = 'paper') -> float
 
 
 def state_space(p: NptsParameters, *, axes: Axes = 'rep103',
-                imu_x_m: float = 0.0, surge_moment: SurgeMoment = 'paper') -> LinearSystem:
+                imu_x_m: float = 0.0,
+                surge_moment: SurgeMoment = DEFAULT_SURGE_MOMENT) -> LinearSystem:
     """
     Build the continuous state-space model of the linearised Eq. 31, driven by the floor IMU.
 
@@ -161,7 +167,8 @@ def state_space(p: NptsParameters, *, axes: Axes = 'rep103',
     :param p: physical parameters.
     :param axes: ``'rep103'`` (x forward, z up; ROS) or ``'sae'`` (x forward, z down; paper).
     :param imu_x_m: floor IMU position ahead of the reference point, m (x forward in both axes).
-    :param surge_moment: ``'paper'`` (``Iy x'' / r``) or ``'dalembert'`` (``(M r + m h) x''``).
+    :param surge_moment: ``'dalembert'`` (``(M r + m h) x''``, the default) or ``'paper'``
+        (``Iy x'' / r``).
     """
     mass = mass_matrix(p)
     mass_inv = np.linalg.inv(mass)

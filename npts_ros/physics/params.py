@@ -80,9 +80,10 @@ class NptsParameters:
     Physical parameters of the NPTS model, SI units, paper symbols.
 
     Defaults are the paper's Tables I and III (:data:`PAPER_SYMBOLS`), then the 3-D kinds'
-    assumed values (:data:`ASSUMED_SYMBOLS`, docs/model3d.md), which the pitch model ignores. Construction validates every value, so an
-    instance is always a physically meaningful model (positive masses, inertia, stiffnesses
-    and lengths; non-negative damping; positive-definite mass matrix of Eq. 31).
+    assumed values (:data:`ASSUMED_SYMBOLS`, docs/model3d.md), which the pitch model ignores.
+    Construction validates every value, so an instance is always a physically meaningful
+    model (positive masses, inertias, stiffnesses, lengths and half-tracks; non-negative
+    damping; wheel shares in [0, 1]; positive-definite mass matrices).
     """
 
     K1: float = 420000.0

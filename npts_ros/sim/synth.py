@@ -39,7 +39,7 @@ from npts_ros.msgs.topics import (
     NPTS_IMU_FRAME_ID,
     NPTS_IMU_TOPIC,
 )
-from npts_ros.physics.model import LinearSystem, SurgeMoment, state_space
+from npts_ros.physics.model import DEFAULT_SURGE_MOMENT, LinearSystem, SurgeMoment, state_space
 from npts_ros.physics.params import NptsParameters
 from npts_ros.physics.stepper import ModelStepper
 from npts_ros.sim.halfcar import FloorMotion, synthesize_floor_motion
@@ -91,7 +91,7 @@ def synthesize_recording(*, duration_s: float, fs: float, road_class: str = 'C',
                          stamp_jitter_s: float = 0.0,
                          mounting: NDArray[np.float64] | None = None,
                          start_time_s: float = 0.0,
-                         surge_moment: SurgeMoment = 'paper') -> RoadRecording:
+                         surge_moment: SurgeMoment = DEFAULT_SURGE_MOMENT) -> RoadRecording:
     """
     Synthesise a road recording (module docstring), deterministic for ``seed``.
 

@@ -35,6 +35,7 @@ from npts_ros.fit.bagdata import read_fit_data
 from npts_ros.fit.outputs import (params_header, plan_outputs, report_document,
                                   write_params, write_plots, write_report)
 from npts_ros.config import load_settings
+from npts_ros.physics.model import DEFAULT_SURGE_MOMENT
 from npts_ros.physics.params import PAPER_PARAMETERS, STIFFNESS_DAMPING
 from npts_ros.tools.replay import TILT_WARNING_DEG, parse_mounting
 
@@ -100,7 +101,8 @@ def run(args: argparse.Namespace) -> int:
     t_start = time.perf_counter()
     start_settings = load_settings(args.params) if args.params else None
     start = start_settings.params if start_settings else PAPER_PARAMETERS
-    surge_moment = start_settings.estimator.surge_moment if start_settings else 'paper'
+    surge_moment = (start_settings.estimator.surge_moment if start_settings
+                    else DEFAULT_SURGE_MOMENT)
     targets = _names(args.targets, TARGETS, 'target')
     free = check_free(args.free, start)
     outputs = plan_outputs(args.output, targets=targets, report_dir=args.report,

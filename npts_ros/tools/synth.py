@@ -27,6 +27,7 @@ from npts_ros.msgs.topics import IMU_TYPE
 from npts_ros.errors import ParameterError
 from npts_ros.offline.outputs import check_bag_path, remove_earlier_bag
 from npts_ros.offline.stop import raise_on_stop
+from npts_ros.physics.model import DEFAULT_SURGE_MOMENT
 from npts_ros.physics.params import PAPER_PARAMETERS
 from npts_ros.sim.road import ISO8608_GD_N0_M3, SpeedEvent
 from npts_ros.sim.synth import RoadRecording, synthesize_recording
@@ -66,7 +67,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='add npts/imu and neonate/imu simulated from the NPTS model')
     parser.add_argument('--params', metavar='FILE',
                         help='params file for the measured IMUs: model.* and model.surge_moment '
-                        '(default the paper\'s)')
+                        '(default the paper\'s Tables I and III, surge moment dalembert)')
     parser.add_argument('--brake', type=float, nargs=3, action='append', default=[],
                         metavar=('START_S', 'DURATION_S', 'DELTA_KMH'),
                         help='a speed change (repeatable), e.g. --brake 20 6 -20')
@@ -95,7 +96,8 @@ def run(args: argparse.Namespace) -> int:
             speed_kmh=args.speed_kmh, seed=args.seed, with_measured=args.with_measured,
             params=params, events=events, stamp_jitter_s=args.stamp_jitter,
             start_time_s=args.start_time,
-            surge_moment=settings.estimator.surge_moment if settings else 'paper')
+            surge_moment=(settings.estimator.surge_moment if settings
+                          else DEFAULT_SURGE_MOMENT))
         _check_stamps(recording, args.start_time)
         if args.overwrite:
             remove_earlier_bag(output)
