@@ -59,3 +59,16 @@ def test_modes_json_keeps_damping_paired_with_its_mode():
     assert [m['natural_frequency_hz'] for m in per_mode] == data['natural_frequencies_hz']
     assert sorted(m['damping_ratio'] for m in per_mode) == data['damping_ratios']
     assert per_mode[1]['dominant_coordinate'] == 'neonate on mattress (q3)'
+
+
+def test_modes_of_the_3d_kinds():
+    pitch = json.loads(_run('modes', '--json').stdout)
+    assert json.loads(_run('modes', '--kind', 'pitch', '--json').stdout) == pitch
+    data = json.loads(_run('modes', '--kind', '3d', '--json').stdout)
+    assert data['kind'] == '3d' and len(data['natural_frequencies_hz']) == 4
+    # MODEL3D: the roll mode at 4.36 Hz below the pitch model's three
+    np.testing.assert_allclose(data['natural_frequencies_hz'],
+                               [4.360] + pitch['natural_frequencies_hz'], atol=6e-4)
+    assert data['modes'][0]['dominant_coordinate'] == 'NPTS roll'
+    table = _run('modes', '--kind', '7dof')
+    assert table.returncode == 0 and 'ASSUMED' in table.stdout and '15.85' in table.stdout

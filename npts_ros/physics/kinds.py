@@ -64,7 +64,13 @@ from npts_ros.physics.model import (
     modal_analysis as pitch_modal_analysis,
     state_space,
 )
-from npts_ros.physics.model3d import KINDS, Mechanics, mechanics
+from npts_ros.physics.model3d import (
+    COORDINATE_LABELS_7DOF,
+    KIND_COORDINATES,
+    KINDS,
+    Mechanics,
+    mechanics,
+)
 
 if TYPE_CHECKING:
     from npts_ros.physics.params import NptsParameters
@@ -305,5 +311,4 @@ def coordinate_labels(kind: str) -> tuple[str, ...]:
         return COORDINATE_LABELS
     if kind not in KINDS:
         raise ParameterError(f'model kind must be one of {", ".join(KINDS)}, got {kind!r}')
-    from npts_ros.physics.model3d import COORDINATE_LABELS_7DOF, KIND_COORDINATES
     return tuple(COORDINATE_LABELS_7DOF[i] for i in KIND_COORDINATES[kind])
