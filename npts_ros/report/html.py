@@ -26,6 +26,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from npts_ros.physics.params import ASSUMED_SYMBOLS
 from npts_ros.vibration.guidance import CREST_FACTOR_LIMIT, MTVV_RATIO_LIMIT, VDV_RATIO_LIMIT
 
 #: File name in the output folder.
@@ -246,8 +247,13 @@ def _settings(doc: Mapping[str, Any]) -> str:
     params = _rows('parameters', doc['parameters'], units.get('parameters', {}))
     model = _rows('model', doc['model'], units)
     settings = _rows('settings', doc['settings'], {})
+    assumed = [name for name in ASSUMED_SYMBOLS if name in doc['parameters']]
+    note = (f'<p class="note">{_e(", ".join(assumed))}: ASSUMED values of the 3-D model '
+            f'kinds (no published values; docs/model3d.md), not used by the pitch model '
+            f'of this run.</p>' if assumed else '')
     return (f'<h2 id="settings">Model parameters and settings</h2>'
-            f'<h3>Model parameters (SI)</h3>{_table(params)}<h3>Model</h3>{_table(model)}'
+            f'<h3>Model parameters (SI)</h3>{_table(params)}{note}'
+            f'<h3>Model</h3>{_table(model)}'
             f'<h3>Settings used (params-file names)</h3>{_table(settings)}')
 
 
