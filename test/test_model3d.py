@@ -128,6 +128,24 @@ def test_7dof_with_rigid_wheels_is_the_3d_model(p):
             assert np.max(np.abs(a - b)) < 1e-4 * scale, (out, inp)
 
 
+@pytest.mark.parametrize('surge_moment', ['paper', 'dalembert'])
+def test_the_pitch_kind_is_todays_model_bit_for_bit_and_the_generic_rule_rebuilds_it(
+        surge_moment):
+    from npts_ros.physics.kinds import KIND_OUTPUTS, _output_rows, assemble
+    for x in (0.0, 0.7):
+        ours = build_system(P, 'pitch', surge_moment=surge_moment, imu_x_m=x)
+        ref = state_space(P, surge_moment=surge_moment, imu_x_m=x)
+        for name in 'ABCD':
+            assert np.array_equal(getattr(ours, name), getattr(ref, name))
+        # the rule that builds the 3-D kinds, applied to the pitch plane, gives it again
+        asm = assemble(P, 'pitch', surge_moment=surge_moment, imu_x_m=x)
+        c, d = _output_rows(P, asm, KIND_OUTPUTS['pitch'])
+        cols = list(KIND_INPUTS['pitch'])
+        for mine, theirs in ((asm.A, ref.A), (asm.B[:, cols], ref.B), (c, ref.C),
+                             (d[:, cols], ref.D)):
+            assert np.max(np.abs(mine - theirs)) <= 1e-12 * np.max(np.abs(theirs))
+
+
 # ---------------------------------------------------------------- a second formulation
 
 def _cross_matrix(v):
