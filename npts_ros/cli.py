@@ -32,6 +32,8 @@ TOOLS: dict[str, tuple[str, str]] = {
     'fit': ('npts_ros.tools.fit', 'fit stiffness and damping to measured PSDs'),
     'batch': ('npts_ros.tools.batch',
               'replay an archive of bags on Dask: one table, a fleet report, a joint fit'),
+    'whatif': ('npts_ros.tools.whatif',
+               'the model under variants (mattress, stretcher, baby) on recorded roads'),
     'demo': ('npts_ros.tools.demo', 'the main job on the bundled sample bag'),
     'watch': ('npts_ros.tools.watch', "a terminal view of a running node's diagnostics and PSD"),
 }
