@@ -41,7 +41,7 @@ OBJECTIVES = {'neonate.a_w': ('a_w', 'm/s^2'), 'neonate.vdv': ('vdv', 'm/s^1.75'
 FLAT_FRACTION = 0.01
 #: Coarse grid points per searched parameter, by how many are searched.
 GRID_POINTS = {1: 17, 2: 9, 3: 5}
-_SCAN_POINTS = 41
+_SCAN_POINTS = 11
 OPTIMUM = 'optimum'
 
 
