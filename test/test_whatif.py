@@ -279,7 +279,7 @@ def test_deflection_warning_resume_and_dask(bags, tmp_path):
     assert '3 evaluated, 0 reused' in run.stdout
     first = read_csv(out / 'whatif.csv')
     # again with one variant more, on the local Dask cluster: only that one is evaluated
-    run = _run_cli([*argv[:-2], '--vary', 'model.k=1000,8000,12000', '--quiet',
+    run = _run_cli([*argv[:-3], '--vary', 'model.k=1000,8000,12000', '--quiet',
                     '--workers', '2'], tmp_path)
     assert run.returncode == 0, run.stderr
     assert '1 evaluated, 3 reused; 2 workers' in run.stdout
