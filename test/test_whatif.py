@@ -122,6 +122,7 @@ def bags(tmp_path_factory):
             'root': root}
 
 
+@pytest.mark.slow
 def test_each_variant_equals_replay_with_its_params_file(bags, tmp_path):
     soft = _params_file(tmp_path / 'soft.yaml', {'k': 3000.0, 'c': 25.0, 'm': 1.0})
     base = _params_file(tmp_path / 'base.yaml', {})
@@ -203,6 +204,7 @@ def test_tone_a_w_ratio_is_the_independent_transmissibility_ratio(bags, tmp_path
     assert max(h.values()) / min(h.values()) > 2
 
 
+@pytest.mark.slow
 def test_optimum_is_the_brute_force_optimum_of_an_independent_model(bags, tmp_path):
     out = tmp_path / 'out'
     base = _params_file(tmp_path / 'base.yaml', {})
@@ -231,7 +233,8 @@ def test_optimum_is_the_brute_force_optimum_of_an_independent_model(bags, tmp_pa
     h_opt = abs(direct_neonate_h(PAPER_PARAMETERS.replace(k=k_opt, c=c_opt), TONE_HZ))
     assert h_opt <= grid.min() * 1.001
     h_base = abs(direct_neonate_h(PAPER_PARAMETERS, TONE_HZ))
-    ratio = float(rows['optimum']['neonate_a_w_m_s2']) / float(rows['baseline']['neonate_a_w_m_s2'])
+    ratio = (float(rows['optimum']['neonate_a_w_m_s2'])
+             / float(rows['baseline']['neonate_a_w_m_s2']))
     assert ratio == pytest.approx(h_opt / h_base, rel=3e-3)
     assert float(rows['optimum']['static_deflection_mm']) <= limit_mm * (1 + 1e-9)
     assert 'k at its deflection limit' in printed.replace('model.k', 'k')
@@ -256,17 +259,23 @@ def _run_cli(argv: list[str], cwd: Path) -> subprocess.CompletedProcess:
     (['--minimise', 'neonate.a_w', '--over', 'model.k', '--bounds', 'model.k=100:10',
       ], ['LOW < HIGH']),
 ])
-def test_bad_variants_are_refused_in_one_line(bags, tmp_path, argv, fragments):
-    run = _run_cli(['whatif', str(bags['tone']), '-o', str(tmp_path / 'out'), *argv],
-                   tmp_path)
-    assert run.returncode == 2, run.stderr
-    lines = [line for line in run.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1 and 'Traceback' not in run.stderr, run.stderr
+def test_bad_variants_are_refused_in_one_line(bags, tmp_path, monkeypatch, argv, fragments):
+    monkeypatch.chdir(tmp_path)
+    errors = io.StringIO()
+    with contextlib.redirect_stderr(errors):
+        try:
+            status = main(['whatif', str(bags['tone']), '-o', str(tmp_path / 'out'), *argv])
+        except SystemExit as exit_:          # argparse's own usage errors
+            status = exit_.code
+    assert status == 2, errors.getvalue()
+    lines = [line for line in errors.getvalue().splitlines() if line.strip()]
+    assert len(lines) == 1 and 'Traceback' not in errors.getvalue(), errors.getvalue()
     for fragment in fragments:
         assert fragment in lines[0], lines[0]
     assert not (tmp_path / 'out').exists()
 
 
+@pytest.mark.slow
 def test_deflection_warning_resume_and_dask(bags, tmp_path):
     out = tmp_path / 'out'
     base = _params_file(tmp_path / 'base.yaml', {})
