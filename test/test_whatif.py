@@ -352,3 +352,33 @@ def test_whatif_html_in_chromium(bags, tmp_path):
     value, _ = cells.cells['optimum.model.c']
     assert float(value) == float(by_name['optimum']['model_c_n_s_m'])
     assert math.isfinite(float(cells.cells['optimum.gain_pct'][0]))
+
+
+@pytest.mark.slow
+def test_a_small_archive_damaged_bags_fail_alone(tmp_path):
+    from fleet_archive import build_archive
+    archive = build_archive(tmp_path / 'archive')
+    out = tmp_path / 'out'
+    base = _params_file(tmp_path / 'base.yaml', {})
+    status, printed = _run(['whatif', str(archive), '-o', str(out), '--params', str(base),
+                            '--vary', 'model.k=4000,16000', '--workers', '1', '--quiet',
+                            '--no-html'])
+    assert status == 0, printed
+    rows = read_csv(out / 'whatif.csv')
+    by_bag: dict[str, list[dict[str, str]]] = {}
+    for row in rows:
+        by_bag.setdefault(row['bag'], []).append(row)
+    assert all(len(r) == 3 for r in by_bag.values())
+    failed = {bag for bag, r in by_bag.items() if r[0]['status'] == 'failed'}
+    assert failed == {'vanB/unreadable.db3'}
+    # as replay: a damaged bag gives the figures of what was read before the damage
+    truncated = by_bag['vanB/truncated.mcap']
+    assert all(r['status'] == 'partial' and 'damaged' in r['reason'] for r in truncated)
+    assert 0 < float(truncated[0]['duration_s']) < 20
+    for bag in failed:
+        assert all(r['status'] == 'failed' and r['reason'] for r in by_bag[bag])
+    good = [bag for bag in by_bag if bag not in failed and bag != 'vanB/truncated.mcap']
+    assert 'vanA/2026-01/b50' in good and 'vanB/long' in good
+    for bag in good:
+        assert all(r['status'] == 'ok' and float(r['neonate_a_w_m_s2']) > 0
+                   for r in by_bag[bag])

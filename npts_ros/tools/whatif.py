@@ -113,9 +113,11 @@ def run(args: argparse.Namespace) -> int:
 
 def summary_text(result) -> str:  # noqa: ANN001 - WhatifResult
     """The printed summary: counts, the best variants per bag, the optimum, the files."""
-    ok = [r for r in result.rows if r['status'] == 'ok']
+    ok = [r for r in result.rows if r['status'] != 'failed']
+    partial = sum(r['status'] == 'partial' for r in result.rows)
     bags = list(dict.fromkeys(r['bag'] for r in result.rows))
-    lines = [f'whatif: {len(result.variants)} variants x {len(bags)} bags: {len(ok)} ok, '
+    lines = [f'whatif: {len(result.variants)} variants x {len(bags)} bags: '
+             f'{len(ok) - partial} ok, {partial} partial, '
              f'{len(result.rows) - len(ok)} failed ({result.evaluated} evaluated, '
              f'{result.reused} reused; {result.workers} workers)']
     for bag in bags:
@@ -132,9 +134,13 @@ def summary_text(result) -> str:  # noqa: ANN001 - WhatifResult
                          f'{r["peak_transmissibility"]:.3g} at '
                          f'{r["peak_transmissibility_hz"]:.2f} Hz, deflection '
                          f'{r["static_deflection_mm"]:.2f} mm')
-    for r in result.rows:
-        if r['status'] != 'ok':
-            lines.append(f'  failed: {r["bag"]}: {r["variant"]}: {r["reason"]}')
+    for bag in bags:
+        reasons = {r['reason'] for r in result.rows if r['bag'] == bag
+                   and r['status'] != 'ok'}
+        for r in result.rows:
+            if r['bag'] == bag and r['status'] != 'ok' and r['reason'] in reasons:
+                reasons.discard(r['reason'])
+                lines.append(f'  {r["status"]}: {bag}: {r["variant"]}: {r["reason"]}')
     o = result.optimum
     if o is not None:
         values = ', '.join(f'{k} = {v:.4g}' for k, v in o.values.items())

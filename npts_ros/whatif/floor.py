@@ -27,9 +27,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from npts_ros.bag.errors import BagDamagedError
 from npts_ros.bag.reader import BagReader
 from npts_ros.config import Settings
-from npts_ros.errors import InputError
+from npts_ros.errors import BagError, InputError
 from npts_ros.estimator import Estimator
 from npts_ros.imu.stamps import analyse_stamps
 from npts_ros.offline.inputs import check_rate, time_source_of
@@ -71,7 +72,8 @@ class PreparedFloor:
     ``stamp_ns`` (n,) and ``floor`` (n, 3) are the predictions' sample times and floor
     inputs (the rows of ``predicted.csv``); ``runs`` the stepper calls that produce them, in
     order; ``fs_hz`` the record's rate (the replay's ``sample_rate_hz``); ``floor_metrics``
-    the floor's ISO 2631-1 Wk figures; ``warnings`` what the input stage noticed.
+    the floor's ISO 2631-1 Wk figures; ``warnings`` what the input stage noticed;
+    ``partial`` why only part of the bag could be read (a damaged bag), None if all was.
     """
 
     bag: str
@@ -84,6 +86,7 @@ class PreparedFloor:
     floor_metrics: WbvMetrics
     samples_read: int
     warnings: tuple[str, ...]
+    partial: str | None = None
 
     @property
     def duration_s(self) -> float:
@@ -146,13 +149,22 @@ def prepare_floor(bag: str | Path, settings: Settings, *, imu_topic: str | None 
         recorder = _RecordingStepper(estimator._stepper, estimator)  # noqa: SLF001
         estimator._stepper = recorder  # noqa: SLF001 - the same stepper, recorded
         stamps, floors, events, read = [], [], [], 0
-        for chunk in reader.iter_imu([floor_topic], chunk_size=chunk_size):
-            read += len(chunk)
-            part = estimator.process(chunk.header_stamp_ns, chunk.linear_acceleration,
-                                     chunk.angular_velocity, receive_ns=chunk.receive_time_ns)
-            stamps.append(part.stamp_ns)
-            floors.append(part.floor)
-            events.extend(part.events)
+        partial = None
+        try:
+            for chunk in reader.iter_imu([floor_topic], chunk_size=chunk_size):
+                read += len(chunk)
+                part = estimator.process(chunk.header_stamp_ns, chunk.linear_acceleration,
+                                         chunk.angular_velocity,
+                                         receive_ns=chunk.receive_time_ns)
+                stamps.append(part.stamp_ns)
+                floors.append(part.floor)
+                events.extend(part.events)
+        except BagDamagedError as damage:     # as replay: the figures of what was read
+            if not read:
+                raise BagError(f'{damage}; no sample of {floor_topic} was read before the '
+                               'damage') from None
+            partial = (f'bag {damage.path} is damaged: {damage.reason}: the figures cover the '
+                       f'{read} samples read before the damage')
         part = estimator.flush()
         stamps.append(part.stamp_ns)
         floors.append(part.floor)
@@ -175,8 +187,10 @@ def prepare_floor(bag: str | Path, settings: Settings, *, imu_topic: str | None 
         warnings.append(f'{refused} samples of {floor_topic} refused by the input stage '
                         '(as in replay): never in the model')
     warnings.extend(e for e in events if e.startswith(('gap', 'stamp went back')))
+    if partial is not None:
+        warnings.append(partial)
     return PreparedFloor(bag=path, floor_topic=floor_topic, settings=settings,
                          stamp_ns=stamp_ns, floor=np.vstack(floors), runs=tuple(recorder.runs),
                          fs_hz=float(fs), floor_metrics=estimator.metrics()['floor'],
-                         samples_read=read, warnings=tuple(warnings))
+                         samples_read=read, warnings=tuple(warnings), partial=partial)
 

@@ -140,7 +140,7 @@ def _shown_variants(rows: Sequence[Mapping[str, Any]], variants: Sequence[Varian
                     ) -> list[str]:
     """Baseline, optimum, then the best others: at most :data:`MAX_CURVES` names."""
     names = [v.name for v in variants]
-    best = [str(r['variant']) for r in sorted_rows(rows) if r['status'] == 'ok']
+    best = [str(r['variant']) for r in sorted_rows(rows) if r['status'] != 'failed']
     chosen = [n for n in (BASELINE, 'optimum') if n in names]
     for name in best:
         if len(chosen) >= MAX_CURVES:
@@ -200,7 +200,7 @@ def _figures(rows: Sequence[Mapping[str, Any]], records: Mapping[tuple[str, str]
     varied = sorted({k for v in variants if v.source == 'vary' for k in v.changes})
     for name in varied:
         points = [(float(r[_column(name)]), float(r['neonate_a_w_m_s2']), str(r['bag']))
-                  for r in rows if r['status'] == 'ok' and _column(name) in r
+                  for r in rows if r['status'] != 'failed' and _column(name) in r
                   and isinstance(r.get('neonate_a_w_m_s2'), float)
                   and isinstance(r.get(_column(name)), float)]
         if not points:

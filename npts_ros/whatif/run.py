@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from npts_ros.config import Settings
-from npts_ros.errors import NptsError, ParameterError
+from npts_ros.errors import NptsError, OutputError, ParameterError
 from npts_ros.fleet.digests import file_digest, settings_digest
 from npts_ros.fleet.discovery import FoundBag, find_bags
 from npts_ros.whatif.evaluation import evaluate_variant
@@ -84,8 +84,10 @@ def evaluate_group(prepared: PreparedFloor | BaseException, variant: Variant
         figures = evaluate_variant(prepared, variant)
     except NptsError as err:
         return str(err)
-    return figures_record(figures, duration_s=prepared.duration_s, fs_hz=prepared.fs_hz,
-                          floor_a_w=prepared.floor_metrics.a_w)
+    record = figures_record(figures, duration_s=prepared.duration_s, fs_hz=prepared.fs_hz,
+                            floor_a_w=prepared.floor_metrics.a_w)
+    record['partial'] = prepared.partial
+    return record
 
 
 def prepare_or_error(path: str, settings: Settings, imu_topic: str | None,
@@ -118,7 +120,10 @@ def run_whatif(inputs: Sequence[str | os.PathLike[str]], out: str | os.PathLike[
         raise ParameterError(f'no bag found in {", ".join(map(str, inputs))}')
     if not variants or variants[0].name != BASELINE:
         raise ParameterError('the variants must start with the baseline')
-    (out / CACHE).mkdir(parents=True, exist_ok=True)
+    try:
+        (out / CACHE).mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise OutputError(f'cannot use {out} as the output folder: {err.strerror}') from None
     options = {'whatif': _OPTIONS_VERSION, 'imu_topic': imu_topic}
     warnings = [w for w in (deflection_warning(v, deflection_limit_mm) for v in variants) if w]
     records: dict[tuple[str, str], dict[str, Any]] = {}

@@ -9,7 +9,8 @@ ISO 2631-1 Wk a_w, VDV and MTVV (vertical: the pitch-plane model has one transla
 per body), their change against the baseline on the same bag in % (negative: less
 exposure), the peak of the model's neonate heave transmissibility and its frequency, the
 neonate PSD peak, the static deflection and whether it exceeds the limit, and the row's
-status (``ok`` or ``failed`` with the reason). The Parquet file (written when pyarrow is
+status (``ok``; ``partial``: a damaged bag, the figures of what was read before the damage,
+as ``replay``; ``failed``) with the reason. The Parquet file (written when pyarrow is
 installed) carries each column's unit and meaning in its field metadata. Both are written
 through a temporary file and renamed (:func:`npts_ros.fleet.table.atomic_write`).
 """
@@ -76,7 +77,7 @@ COLUMNS: tuple[Column, ...] = (
     Column('deflection_over_limit', 'bool', '', 'static deflection above the stated limit'),
     Column('duration_s', 'float', 's', 'time the figures cover'),
     Column('sample_rate_hz', 'float', 'Hz', 'floor IMU rate in use'),
-    Column('status', 'str', '', 'ok or failed'),
+    Column('status', 'str', '', 'ok, partial (a damaged bag: what was read) or failed'),
     Column('reason', 'str', '', 'why it failed'),
 )
 NAMES = tuple(c.name for c in COLUMNS)
@@ -139,7 +140,8 @@ def table_row(bag: str, variant: Variant, record: Mapping[str, Any] | None,
         'static_deflection_mm': record['static_deflection_mm'],
         'deflection_over_limit': record['static_deflection_mm'] > deflection_limit_mm,
         'duration_s': record['duration_s'], 'sample_rate_hz': record['sample_rate_hz'],
-        'status': 'ok', 'reason': reason})
+        'status': 'partial' if record.get('partial') else 'ok',
+        'reason': record.get('partial') or reason})
     if baseline is not None:
         bn = baseline['neonate']
         row.update({'neonate_a_w_change_pct': _change(n['a_w'], bn['a_w']),
