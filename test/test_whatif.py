@@ -240,6 +240,15 @@ def test_optimum_is_the_brute_force_optimum_of_an_independent_model(bags, tmp_pa
     assert 'k at its deflection limit' in printed.replace('model.k', 'k')
     gain = 100 * (1 - ratio)
     assert f'({gain:.1f} % less' in printed
+    # the optimum's params file replays to the optimum's figures
+    status, printed = _run(['replay', str(bags['tone']), '-o', str(tmp_path / 'replay'),
+                            '--params', str(out / 'optimum.yaml'), '--no-plots'])
+    assert status == 0, printed
+    metrics = json.loads((tmp_path / 'replay' / 'metrics.json').read_text())
+    assert metrics['parameters']['k'] == k_opt and metrics['parameters']['c'] == c_opt
+    for column, key in (('neonate_a_w_m_s2', 'a_w'), ('neonate_vdv_m_s1_75', 'vdv')):
+        assert float(rows['optimum'][column]) == pytest.approx(metrics['neonate'][key],
+                                                               rel=1e-9)
 
 
 def _run_cli(argv: list[str], cwd: Path) -> subprocess.CompletedProcess:

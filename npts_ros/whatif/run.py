@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from npts_ros.config import Settings
+from npts_ros.config.schema import NODE_NAME
 from npts_ros.errors import NptsError, OutputError, ParameterError
 from npts_ros.fleet.digests import file_digest, settings_digest
 from npts_ros.fleet.discovery import FoundBag, find_bags
@@ -38,6 +39,8 @@ from npts_ros.whatif.table import figures_record, table_row, write_tables
 from npts_ros.whatif.variants import BASELINE, DEFLECTION_WARN_MM, Variant, deflection_warning
 
 CACHE = 'cache'
+#: The optimum's whole params file (every setting), for ``replay --params``.
+OPTIMUM_YAML = 'optimum.yaml'
 _OPTIONS_VERSION = 1
 
 
@@ -59,6 +62,22 @@ class WhatifResult:
 def _cache_path(out: Path, bag_digest: str, variant: Variant, options: dict[str, Any]) -> Path:
     key = f'{bag_digest}\0{settings_digest(variant.settings, options)}'
     return out / CACHE / (hashlib.sha256(key.encode()).hexdigest()[:32] + '.json')
+
+
+def write_params_file(path: Path, settings: Settings, *, header: str) -> Path:
+    """Every setting of ``settings`` as a ROS 2 params file (the node's section)."""
+    import yaml
+
+    tree: dict[str, Any] = {}
+    for name, value in settings.values().items():
+        *parents, leaf = name.split('.')
+        node = tree
+        for parent in parents:
+            node = node.setdefault(parent, {})
+        node[leaf] = value
+    text = yaml.safe_dump({NODE_NAME: {'ros__parameters': tree}}, sort_keys=False)
+    path.write_text(''.join(f'# {line}\n' for line in header.splitlines()) + text)
+    return path
 
 
 def _write_json(path: Path, document: dict[str, Any]) -> None:
@@ -188,10 +207,14 @@ def run_whatif(inputs: Sequence[str | os.PathLike[str]], out: str | os.PathLike[
         warning = deflection_warning(optimum.variant, deflection_limit_mm)
         if warning:
             warnings.append(warning)
+    paths_first = [] if optimum is None else [write_params_file(
+        out / OPTIMUM_YAML, optimum.variant.settings,
+        header=f'The optimum of whatif ({optimum.spec.objective} over '
+               f'{", ".join(optimum.spec.over)}): replay --params this file gives its figures.')]
     rows = _rows(bags, variants, records, failures, deflection_limit_mm)
     provenance = {'baseline': dict(baseline.values()), 'source': baseline.source,
                   'deflection_limit_mm': deflection_limit_mm}
-    paths = write_tables(out, rows, provenance=provenance)
+    paths = paths_first + write_tables(out, rows, provenance=provenance)
     if html:
         from npts_ros.whatif.html import write_whatif_html
         paths.append(write_whatif_html(out, rows, records, variants, optimum=optimum,
