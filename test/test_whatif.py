@@ -162,6 +162,8 @@ def test_each_variant_equals_replay_with_its_params_file(bags, tmp_path):
                                  ).params
         assert float(row['static_deflection_mm']) == pytest.approx(
             1000 * p.m * 9.80665 / p.k, rel=1e-12)
+        assert float(row['mattress_damping_ratio']) == pytest.approx(
+            p.c / (2 * math.sqrt(p.k * p.m)), rel=1e-12)
         # the peak of an independent model's transmissibility, near the one reported
         f_peak = float(row['peak_transmissibility_hz'])
         grid = np.geomspace(0.5, 60, 3000)

@@ -53,7 +53,8 @@ SHOWN = (('bag', 'bag'), ('variant', 'variant'),
          ('peak_transmissibility', 'peak |H| neonate/floor (1)'),
          ('peak_transmissibility_hz', 'at (Hz)'),
          ('model_k_n_m', 'k (N/m)'), ('model_c_n_s_m', 'c (N s/m)'),
-         ('model_m_kg', 'm (kg)'), ('static_deflection_mm', 'static deflection (mm)'),
+         ('model_m_kg', 'm (kg)'), ('mattress_damping_ratio', 'mattress ζ (1)'),
+         ('static_deflection_mm', 'static deflection (mm)'),
          ('status', 'status'), ('reason', 'reason'))
 
 

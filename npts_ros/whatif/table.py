@@ -75,6 +75,8 @@ COLUMNS: tuple[Column, ...] = (
     Column('neonate_psd_peak_hz', 'float', 'Hz', 'neonate PSD peak on this bag'),
     Column('static_deflection_mm', 'float', 'mm', 'mattress deflection under the neonate m g/k'),
     Column('deflection_over_limit', 'bool', '', 'static deflection above the stated limit'),
+    Column('mattress_damping_ratio', 'float', '1',
+           'c / (2 sqrt(k m)): the mattress on a rigid NPTS; above 1 over-damped'),
     Column('duration_s', 'float', 's', 'time the figures cover'),
     Column('sample_rate_hz', 'float', 'Hz', 'floor IMU rate in use'),
     Column('status', 'str', '', 'ok, partial (a damaged bag: what was read) or failed'),
@@ -125,6 +127,7 @@ def table_row(bag: str, variant: Variant, record: Mapping[str, Any] | None,
                 'changes': json.dumps(dict(variant.changes), sort_keys=True, default=str),
                 'surge_moment': variant.settings.values()['model.surge_moment']})
     row.update({model_column(s): v for s, v in p.as_dict().items()})
+    row['mattress_damping_ratio'] = p.c / (2.0 * math.sqrt(p.k * p.m))
     if record is None:
         row.update(status='failed', reason=reason)
         return row
