@@ -393,3 +393,22 @@ def test_a_small_archive_damaged_bags_fail_alone(tmp_path):
     for bag in good:
         assert all(r['status'] == 'ok' and float(r['neonate_a_w_m_s2']) > 0
                    for r in by_bag[bag])
+
+
+def test_kalman_baseline_is_compared_open_loop_with_a_warning(bags, tmp_path):
+    kalman = tmp_path / 'kalman.yaml'
+    kalman.write_text(BASE_YAML.format(extra='') + '    estimation:\n      mode: kalman\n')
+    plain = _params_file(tmp_path / 'plain.yaml', {})
+    rows = {}
+    for name, params in (('kalman', kalman), ('plain', plain)):
+        errors = io.StringIO()
+        with contextlib.redirect_stderr(errors):
+            status, printed = _run(['whatif', str(bags['tone']), '-o', str(tmp_path / name),
+                                    '--params', str(params), '--vary', 'model.k=4000',
+                                    '--workers', '1', '--quiet', '--no-html'])
+        assert status == 0, printed
+        assert ('compared open loop' in errors.getvalue()) == (name == 'kalman')
+        rows[name] = {r['variant']: r for r in read_csv(tmp_path / name / 'whatif.csv')}
+    for variant in ('baseline', 'k=4000'):
+        assert rows['kalman'][variant]['neonate_a_w_m_s2'] == \
+            rows['plain'][variant]['neonate_a_w_m_s2']

@@ -21,6 +21,7 @@ import csv
 import dataclasses
 import json
 import math
+import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -46,8 +47,10 @@ class Column:
 
 
 def model_column(symbol: str) -> str:
-    """The column of model parameter ``symbol`` (``model_k_n_m``)."""
-    return f'model_{symbol}_{_UNIT_SUFFIX[PARAMETER_INFO[symbol][0]]}'
+    """The column of model parameter ``symbol`` (``model_k_n_m``: its SI unit in the name)."""
+    unit = PARAMETER_INFO[symbol][0]
+    suffix = _UNIT_SUFFIX.get(unit) or re.sub(r'[^a-z0-9]+', '_', unit.lower()).strip('_')
+    return f'model_{symbol}_{suffix}' if suffix else f'model_{symbol}'
 
 
 COLUMNS: tuple[Column, ...] = (
