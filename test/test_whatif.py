@@ -125,6 +125,8 @@ def bags(tmp_path_factory):
 @pytest.mark.slow
 def test_each_variant_equals_replay_with_its_params_file(bags, tmp_path):
     soft = _params_file(tmp_path / 'soft.yaml', {'k': 3000.0, 'c': 25.0, 'm': 1.0})
+    # another stretcher position too: the IMU 0.3 m ahead (its own floor motion, lever arm)
+    soft.write_text(soft.read_text() + '    mounting:\n      x_m: 0.3\n')
     base = _params_file(tmp_path / 'base.yaml', {})
     out = tmp_path / 'out'
     status, printed = _run(['whatif', str(bags['road']), '-o', str(out), '--params', str(base),
