@@ -33,7 +33,7 @@ from npts_ros.imu import STANDARD_GRAVITY_MPS2
 from npts_ros.vibration.wbv import combine_metrics
 from npts_ros.whatif.evaluation import variant_metrics, variant_outputs
 from npts_ros.whatif.floor import PreparedFloor
-from npts_ros.whatif.variants import Variant, static_deflection_mm, validated
+from npts_ros.whatif.variants import RESERVED, Variant, static_deflection_mm, validated
 
 #: Objectives: name -> (WbvMetrics field, unit).
 OBJECTIVES = {'neonate.a_w': ('a_w', 'm/s^2'), 'neonate.vdv': ('vdv', 'm/s^1.75')}
@@ -42,7 +42,7 @@ FLAT_FRACTION = 0.01
 #: Coarse grid points per searched parameter, by how many are searched.
 GRID_POINTS = {1: 17, 2: 9, 3: 5}
 _SCAN_POINTS = 11
-OPTIMUM = 'optimum'
+OPTIMUM = RESERVED
 
 
 @dataclasses.dataclass(frozen=True)

@@ -33,6 +33,8 @@ from npts_ros.physics.params import NptsParameters
 
 #: Name of the baseline variant.
 BASELINE = 'baseline'
+#: Name of the optimiser's variant (``--minimise``).
+RESERVED = 'optimum'
 #: Static deflection of the mattress under the neonate above which a variant is flagged, mm.
 #: The model is linear (paper Sec. IV): a mattress soft enough that the baby sinks in by more
 #: than 20 mm (a third of a typical 60 mm transport mattress) leaves the range where a linear
@@ -179,5 +181,8 @@ def all_variants(baseline: Settings, *, varies: Sequence[str] = (),
                                  '_ . + - = , (at most 64 characters)')
         if variant.name in seen:
             raise ParameterError(f'variant name {variant.name!r} is given twice')
+        if variant.name == RESERVED and variant.source != RESERVED:
+            raise ParameterError(f'variant name {RESERVED!r} is the optimiser\'s; choose '
+                                 'another')
         seen.add(variant.name)
     return variants
