@@ -268,6 +268,8 @@ def _run_cli(argv: list[str], cwd: Path) -> subprocess.CompletedProcess:
     (['--vary', 'model.kk=1,2'], ["'model.kk' is not a setting"]),
     (['--vary', 'model.k'], ['expected NAME=V1,V2']),
     (['--variant', 'gel=missing.yaml'], ["variant 'gel'", 'missing.yaml']),
+    (['--variant', f'optimum={REPO / "docs" / "whatif_1kg.yaml"}'],
+     ["'optimum' is the optimiser's"]),
     (['--minimise', 'neonate.a_w', '--over', 'model.k'], ['--bounds', 'model.k']),
     (['--minimise', 'neonate.a_w', '--over', 'model.k', '--bounds', 'model.k=100:10',
       ], ['LOW < HIGH']),
