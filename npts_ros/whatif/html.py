@@ -109,8 +109,9 @@ def _optimum(optimum: Optimum) -> str:
         flat_low, flat_high = optimum.flat[name]
         where = optimum.on_bound.get(name, 'inside the bounds')
         lines.append(
-            f'<tr><th>{_e(name)}</th><td><span data-key="optimum.{_e(name)}" '
-            f'data-value="{value!r}">{_fmt(value)}</span> (searched {low:.4g} to {high:.4g}; '
+            f'<tr><th>{_e(name)} ({_e(_unit(name))})</th><td><span '
+            f'data-key="optimum.{_e(name)}" data-value="{value!r}">{_fmt(value)}</span> '
+            f'(searched {low:.6g} to {high:.6g}; '
             f'{_e(where)}); within 1 % of the optimum from '
             f'<span data-key="optimum.flat.{_e(name)}.low" data-value="{flat_low!r}">'
             f'{_fmt(flat_low)}</span> to <span data-key="optimum.flat.{_e(name)}.high" '
