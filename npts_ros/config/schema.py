@@ -59,6 +59,26 @@ def parse_bands(text: str) -> tuple[tuple[float, float], ...]:
     return tuple(bands)
 
 
+#: A measured IMU's stamp further than this from the floor's newest sample time is refused
+#: (:mod:`npts_ros.estimation.clock`), and no clock offset may be set beyond it, s.
+CLOCK_WINDOW_S = 10.0
+
+
+def parse_offset(text: object, name: str) -> float | None:
+    """``'auto'`` -> None (estimated from the data), else the clock offset, s."""
+    value = str(text).strip()
+    if value == 'auto':
+        return None
+    try:
+        seconds = float(value)
+    except ValueError:
+        seconds = math.nan
+    if not (math.isfinite(seconds) and abs(seconds) <= CLOCK_WINDOW_S):
+        raise ParameterError(f'{name} must be auto or a clock offset in seconds within '
+                             f'+-{CLOCK_WINDOW_S:g}, got {value!r}')
+    return seconds
+
+
 @dataclasses.dataclass(frozen=True)
 class Setting:
     """
@@ -319,6 +339,18 @@ def _settings() -> tuple[Setting, ...]:
         Setting('estimation.max_wait_s', 0.25,
                 'longest wait of a floor sample for the NPTS IMU, sample time [s]; then it '
                 'goes uncorrected (counted)', range=(0.001, 10.0)),
+        Setting('estimation.npts_offset_s', 'auto',
+                'clock offset of the NPTS IMU: its stamps run this far ahead of the floor '
+                'IMU\'s [s] (negative: behind); auto: estimated from the data (surge cross '
+                'spectrum, docs/kalman_and_options.md) and applied when significant; used by '
+                'the Kalman correction and the model validation'),
+        Setting('validation.neonate_offset_s', 'auto',
+                'clock offset of the neonate / manikin IMU against the floor IMU [s]; auto: '
+                'estimated from the data, as estimation.npts_offset_s'),
+        Setting('validation.offset_warn_s', 0.002,
+                'a measured IMU whose clock offset left uncompensated exceeds this is a WARN '
+                '(a delay distorts the Kalman correction; band power and coherence are blind '
+                'to it) [s]', range=(0.0001, 10.0)),
         Setting('validation.neonate_topic', 'neonate/imu',
                 'sensor_msgs/Imu topic of an IMU on the neonate or manikin, checked against '
                 'the model with the NPTS IMU (estimation.npts_topic) ("": none)'),

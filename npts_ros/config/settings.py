@@ -20,6 +20,7 @@ from npts_ros.config.schema import (
     TimeSource,
     Value,
     parse_bands,
+    parse_offset,
 )
 from npts_ros.errors import ParameterError
 from npts_ros.estimator import PSD_CHANNELS, EstimatorConfig
@@ -110,6 +111,8 @@ class Settings:
                                  f'window ({str(err).splitlines()[0]})') from None
         try:
             parse_bands(str(v['validation.bands_hz']))
+            for name in ('estimation.npts_offset_s', 'validation.neonate_offset_s'):
+                parse_offset(v[name], name)
         except ParameterError as err:
             raise ParameterError(f'{source}: {err}') from None
         if v['input.hold'] == 'compensated' and v['estimation.mode'] == 'kalman':

@@ -57,6 +57,8 @@ class KalmanConfig:
     :param startup_wait_s: longest wait while the NPTS stream finds its rate, s.
     :param npts_noise_from_covariance: (accelerometer, gyro): take that NPTS noise density
         from the messages' covariances when they are set (:meth:`AlignedKalman.push_npts`).
+    :param npts_offset_s: the NPTS IMU's stamps run this far ahead of the floor's, s
+        (:mod:`npts_ros.estimation.clock`): its samples are aligned at ``stamp - offset``.
     """
 
     noise: NoiseLevels = NoiseLevels()
@@ -68,6 +70,7 @@ class KalmanConfig:
     gravity_cutoff_hz: float = GRAVITY_CUTOFF_HZ
     startup_wait_s: float = 5.0
     npts_noise_from_covariance: tuple[bool, bool] = (False, False)
+    npts_offset_s: float = 0.0
 
     def __post_init__(self) -> None:
         """Positive waits and gaps."""
@@ -75,6 +78,8 @@ class KalmanConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ParameterError(f'{name} must be finite and > 0, got {value}')
+        if not math.isfinite(self.npts_offset_s):
+            raise ParameterError(f'npts_offset_s must be finite, got {self.npts_offset_s}')
 
 
 @dataclasses.dataclass(frozen=True)
@@ -153,6 +158,10 @@ class StampAligner:
         self._mz = values if not len(self._mz) else np.vstack([self._mz, values])
         return late
 
+    def shift_measured(self, delta_ns: int) -> None:
+        """Move the measured samples held by ``delta_ns`` (a new clock offset applied)."""
+        self._mt = self._mt + np.int64(delta_ns)
+
     def push_floor(self, stamps: NDArray[np.int64], payloads: list[object]) -> None:
         """Floor samples in arrival order, one payload each."""
         for k in range(len(stamps)):
@@ -226,6 +235,7 @@ class AlignedKalman:
                                    gravity_cutoff_hz=cfg.gravity_cutoff_hz)
         self._aligner = StampAligner(max_wait_s=cfg.max_wait_s, max_gap_s=cfg.max_gap_s,
                                      startup_wait_s=cfg.startup_wait_s)
+        self._offset_ns = int(round(cfg.npts_offset_s * NS_PER_S))
         self._first_cov: list[NDArray[np.float64]] = []   # covariances of the first rows
         self._released: int | None = None             # stamp of the last released sample
         self._correcting: bool | None = None
@@ -255,6 +265,17 @@ class AlignedKalman:
         """A new model (parameters): gains re-derived, state kept."""
         self._filter.set_system(system, mass)
 
+    @property
+    def npts_offset_s(self) -> float:
+        """The NPTS clock offset applied, s."""
+        return self._offset_ns / NS_PER_S
+
+    def set_npts_offset(self, offset_s: float) -> None:
+        """A new NPTS clock offset (s): the samples held and those to come move with it."""
+        new = int(round(offset_s * NS_PER_S))
+        self._aligner.shift_measured(self._offset_ns - new)
+        self._offset_ns = new
+
     def push_npts(self, stamp_ns: ArrayLike, specific_force: ArrayLike,
                   angular_velocity: ArrayLike, *, accel_covariance: ArrayLike | None = None,
                   gyro_covariance: ArrayLike | None = None) -> None:
@@ -278,7 +299,7 @@ class AlignedKalman:
         stamps, z = self._npts.push(stamps, specific_force, angular_velocity)
         if not known and math.isfinite(self._npts.fs):
             self._noise_from_covariance(self._npts.fs)
-        self.counts['npts_late'] += self._aligner.push_measured(stamps, z)
+        self.counts['npts_late'] += self._aligner.push_measured(stamps - self._offset_ns, z)
 
     def _noise_from_covariance(self, fs: float) -> None:
         """The NPTS noise densities left to the covariances, at the stream's rate ``fs``."""

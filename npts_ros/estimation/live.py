@@ -16,8 +16,17 @@ data, in the same order of ideas:
 * in either mode both IMUs and the open-loop predictions feed one
   :class:`~npts_ros.estimation.validation.ModelValidation`.
 
-Until the floor's time source is decided (``input.stamp_source: auto``), measured rows are
-held (at most :data:`MAX_HELD_ROWS`, the oldest dropped and counted beyond).
+Each measured IMU has a clock of its own (:mod:`npts_ros.estimation.clock`): its stamps are
+judged against the floor's newest sample time (:class:`~npts_ros.estimation.clock.ClockGate`:
+far from it, or not after the previous accepted one, a row is refused and counted), and its
+clock offset is estimated from the surge channels every 10 s of sample time
+(:class:`~npts_ros.estimation.clock.LiveOffsets`); with ``estimation.npts_offset_s`` /
+``validation.neonate_offset_s`` ``auto`` a significant estimate is applied to the Kalman
+correction and the validation, a number is applied as it is.
+
+Until the floor's time source is decided (``input.stamp_source: auto``) and the first floor
+prediction is out, measured rows are held (at most :data:`MAX_HELD_ROWS`, the oldest dropped
+and counted beyond).
 """
 
 from __future__ import annotations
@@ -30,7 +39,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from npts_ros.config import Settings
+from npts_ros.config.schema import parse_offset
 from npts_ros.estimation.aligned import AlignedKalman
+from npts_ros.estimation.clock import GROSS_OFFSET_S, ClockGate, LiveOffsets, OffsetEstimate
+from npts_ros.estimation.npts_imu import NptsImuStream
 from npts_ros.estimation.settings import kalman_config
 from npts_ros.estimation.validation import ModelValidation, validation_config
 from npts_ros.estimator import Predictions
@@ -64,18 +76,59 @@ class MeasuredImus:
         self.mode = str(v['estimation.mode'])
         self._settings = settings
         e = settings.estimator
+        offsets = offset_settings(settings)
         self._kalman = (AlignedKalman(state_space(settings.params, imu_x_m=e.imu_position_m[0]),
-                                      kalman_config(settings), hold=e.hold,
-                                      mass=mass_matrix(settings.params))
+                                      dataclasses.replace(kalman_config(settings),
+                                                          npts_offset_s=offsets['npts'] or 0.0),
+                                      hold=e.hold, mass=mass_matrix(settings.params))
                         if self.mode == 'kalman' else None)
-        self.validation = ModelValidation(validation_config(settings), history=False)
+        config = validation_config(settings)
+        self.validation = ModelValidation(dataclasses.replace(
+            config, offsets_s={s: o or 0.0 for s, o in offsets.items()}), history=False)
+        positions = {'npts': (float(v['estimation.npts_x_m']), 0.0, 0.0),
+                     'neonate': (0.0, 0.0, 0.0)}
+        self.offsets = LiveOffsets(offsets, {
+            source: NptsImuStream(rotation=e.mounting, position_m=positions[source],
+                                  gravity_cutoff_hz=e.gravity_cutoff_hz)
+            for source in offsets})
+        self._gates = {source: ClockGate() for source in offsets}
+        self._floor_newest: int | None = None
         self.received: Counter[str] = Counter()
         self.bad: dict[str, Counter[str]] = {'npts': Counter(), 'neonate': Counter()}
         self.newest_ns: dict[str, int] = {}
         self.events: list[str] = []
         self._held: list[tuple[str, ImuArrays]] = []
+        self._time_source: str | None = None
         self._innovation_sq = np.zeros(2)
         self._innovations = 0
+
+    def clock_problems(self) -> dict[str, str]:
+        """
+        Per measured IMU a clock offset the settings leave wrong, in words: an estimate beyond
+        ``validation.offset_warn_s`` from the offset applied, or a gross one (the filter
+        cannot wait that long for an NPTS IMU running behind).
+        """
+        warn_s = self.validation.config.offset_warn_s
+        problems: dict[str, str] = {}
+        for source, estimate in self.offsets.estimates.items():
+            applied = self.offsets.applied[source]
+            setting = ('estimation.npts_offset_s' if source == 'npts'
+                       else 'validation.neonate_offset_s')
+            if abs(estimate.offset_s - applied) > max(warn_s, 3.0 * estimate.std_s):
+                problems[source] = (f'{estimate.text(source)}, not compensated ({setting} '
+                                    f'{applied:g} s applied; auto estimates it)')
+            elif (source == 'npts' and self._kalman is not None
+                  and -applied > float(self._settings.values()['estimation.max_wait_s'])):
+                problems[source] = (f'{estimate.text(source)}: its samples come later than '
+                                    'estimation.max_wait_s, the Kalman correction cannot use '
+                                    'them live (open loop)')
+            elif abs(estimate.offset_s) > GROSS_OFFSET_S:
+                problems[source] = f'{estimate.text(source)} (a gross offset, compensated)'
+        return problems
+
+    def offset_of(self, source: str) -> OffsetEstimate | None:
+        """The latest clock-offset estimate of ``source`` (None before one)."""
+        return self.offsets.estimates.get(source)
 
     @property
     def kalman(self) -> AlignedKalman | None:
@@ -104,13 +157,14 @@ class MeasuredImus:
         (``'header'``/``'receive'``, None while it is being decided: rows are held).
         """
         self.received[source] += len(rows)
-        if time_source is None:
+        if time_source is None or self._floor_newest is None:
             self._held.append((source, rows))
             while sum(len(r) for _, r in self._held) > MAX_HELD_ROWS:
                 dropped_source, dropped = self._held.pop(0)
                 self.bad[dropped_source]['held too long (time source undecided)'] += \
                     len(dropped)
             return
+        self._time_source = time_source
         held, self._held = self._held, []
         for held_source, held_rows in held:
             self._take(held_source, held_rows, time_source)
@@ -118,7 +172,8 @@ class MeasuredImus:
 
     def decided(self, time_source: str | None) -> None:
         """The floor's time source (after each estimator block): release held rows once known."""
-        if time_source is None or not self._held:
+        self._time_source = time_source
+        if time_source is None or self._floor_newest is None or not self._held:
             return
         held, self._held = self._held, []
         for source, rows in held:
@@ -139,9 +194,19 @@ class MeasuredImus:
             self.bad[source][reason] += 1
         if not np.any(keep):
             return
+        gate = self._gates[source]
+        before = dict(gate.refused)
+        assert self._floor_newest is not None
+        keep[keep] = gate.accept(times[keep], self._floor_newest, self.offsets.applied[source])
+        for reason, count in gate.refused.items():
+            if count > before.get(reason, 0):
+                self.bad[source][reason] += count - before.get(reason, 0)
+        if not np.any(keep):
+            return
         times = times[keep]
         acc, gyro = rows.linear_acceleration[keep], rows.angular_velocity[keep]
         self.newest_ns[source] = max(int(times.max()), self.newest_ns.get(source, int(times[0])))
+        self.offsets.push_measured(source, times, acc, gyro)
         self.validation.push_measured(source, times, acc, gyro)
         if source == 'npts' and self._kalman is not None:
             self._kalman.push_npts(times, acc, gyro,
@@ -154,6 +219,18 @@ class MeasuredImus:
         kalman mode into the filter; returns what the filter released (None in open loop).
         An empty block releases what measured rows pushed since now cover.
         """
+        if len(predictions):
+            newest = int(predictions.stamp_ns.max())
+            self._floor_newest = newest if self._floor_newest is None \
+                else max(self._floor_newest, newest)
+            self.offsets.push_floor(predictions.stamp_ns, predictions.floor[:, 2])
+            self.decided(self._time_source)
+        for source, offset in self.offsets.update().items():
+            self.events = (self.events + [self.offsets.estimates[source].text(source)
+                                          + ': applied'])[-5:]
+            self.validation.set_offset(source, offset)
+            if source == 'npts' and self._kalman is not None:
+                self._kalman.set_npts_offset(offset)
         self.validation.push_predictions(predictions.stamp_ns, predictions.outputs, period_s)
         if self._kalman is None:
             return None
@@ -167,3 +244,11 @@ class MeasuredImus:
         return KalmanRelease(Predictions(stamp_ns=out.stamp_ns, floor=np.zeros((len(out), 3)),
                                          outputs=out.outputs, events=out.events),
                              out.open_loop)
+
+
+def offset_settings(settings: Settings) -> dict[str, float | None]:
+    """Per measured IMU (``npts``, ``neonate``) its clock-offset setting (None: auto), s."""
+    v = settings.values()
+    return {'npts': parse_offset(v['estimation.npts_offset_s'], 'estimation.npts_offset_s'),
+            'neonate': parse_offset(v['validation.neonate_offset_s'],
+                                    'validation.neonate_offset_s')}

@@ -6,7 +6,9 @@ clock (:class:`~npts_ros.imu.stamps.SampleClock`) finds the NPTS IMU's own rate,
 :class:`~npts_ros.imu.inputs.FloorInputStream` rotates by its own mounting, corrects its
 lever arm from the NPTS centre of mass (all but ``-x_p q2''``, which the filter's
 measurement row takes exactly) and removes gravity with the same tracker as the floor's.
-Its columns ``[z'', pitch rate, x'']`` give the measurement ``[z'', pitch rate]``.
+Its columns ``[z'', pitch rate, x'']`` give the measurement ``[z'', pitch rate]``
+(:meth:`NptsImuStream.push`); :meth:`NptsImuStream.push_inputs` gives all three (the surge
+``x''`` is what the clock-offset estimate compares, :mod:`npts_ros.estimation.clock`).
 
 The rate is fixed once, from the first ``warmup_samples`` stamps (held until then), so the
 measurements do not depend on how the rows are chunked: the batch twin is the stream fed
@@ -24,7 +26,7 @@ from npts_ros.imu.gravity import GRAVITY_CUTOFF_HZ
 from npts_ros.imu.inputs import FloorInputStream
 from npts_ros.imu.stamps import SampleClock
 
-_EMPTY = (np.empty(0, dtype=np.int64), np.empty((0, 2)))
+_EMPTY = (np.empty(0, dtype=np.int64), np.empty((0, 3)))
 
 
 class NptsImuStream:
@@ -67,6 +69,12 @@ class NptsImuStream:
     def push(self, stamp_ns: ArrayLike, specific_force: ArrayLike,
              angular_velocity: ArrayLike) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
         """Rows in arrival order -> ``(stamps (k,) ns, measurements (k, 2))`` ready now."""
+        stamps, u = self.push_inputs(stamp_ns, specific_force, angular_velocity)
+        return stamps, u[:, :2]
+
+    def push_inputs(self, stamp_ns: ArrayLike, specific_force: ArrayLike, angular_velocity:
+                    ArrayLike) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+        """Rows in arrival order -> ``(stamps (k,) ns, [z'', pitch rate, x''] (k, 3))``."""
         stamps = np.atleast_1d(np.asarray(stamp_ns)).astype(np.int64)
         forces = np.asarray(specific_force, dtype=float).reshape(-1, 3)
         rates = np.asarray(angular_velocity, dtype=float).reshape(-1, 3)
@@ -89,8 +97,7 @@ class NptsImuStream:
             forces = np.concatenate([h[1] for h in self._held])
             rates = np.concatenate([h[2] for h in self._held])
             self._held.clear()
-        u = self._stream.update(forces, rates)
-        return stamps, u[:, :2]
+        return stamps, self._stream.update(forces, rates)
 
     def _increasing(self, stamps: NDArray[np.int64]) -> NDArray[np.bool_]:
         """Rows whose stamp is later than every earlier one."""

@@ -44,7 +44,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -85,6 +85,9 @@ class ValidationConfig:
     :param gravity_cutoff_hz: gravity tracker cutoff, Hz. :param max_wait_s: alignment
         wait, s. :param max_gap_s: measured samples further apart bracket nothing, s.
     :param gap_factor: predictions further apart than this many periods break the series.
+    :param offsets_s: per measured IMU (``npts``, ``neonate``) the clock offset applied, s:
+        its stamps run this far ahead of the floor's (:mod:`npts_ros.estimation.clock`).
+    :param offset_warn_s: an uncompensated clock offset beyond this is a warning, s.
     """
 
     bands_hz: tuple[tuple[float, float], ...] = ((2.0, 6.0), (6.0, 10.0), (10.0, 16.0))
@@ -102,6 +105,8 @@ class ValidationConfig:
     max_wait_s: float = 0.25
     max_gap_s: float = 0.1
     gap_factor: float = DEFAULT_GAP_FACTOR
+    offsets_s: Mapping[str, float] = dataclasses.field(default_factory=dict)
+    offset_warn_s: float = 0.002
 
     def __post_init__(self) -> None:
         """Bands and thresholds that mean something."""
@@ -171,6 +176,7 @@ class _Check:
                                      gravity_cutoff_hz=config.gravity_cutoff_hz)
         self._aligner = StampAligner(max_wait_s=config.max_wait_s, max_gap_s=config.max_gap_s,
                                      startup_wait_s=5.0)
+        self._offset_ns = int(round(config.offsets_s.get(source, 0.0) * NS_PER_S))
         self._welch: RollingWelch | None = None
         self._last_t: int | None = None
         self._period = math.nan
@@ -187,7 +193,12 @@ class _Check:
     def push_measured(self, stamp_ns: ArrayLike, specific_force: ArrayLike,
                       angular_velocity: ArrayLike) -> None:
         stamps, z = self._stream.push(stamp_ns, specific_force, angular_velocity)
-        self._aligner.push_measured(stamps, z)
+        self._aligner.push_measured(stamps - self._offset_ns, z)
+
+    def set_offset(self, offset_s: float) -> None:
+        new = int(round(offset_s * NS_PER_S))
+        self._aligner.shift_measured(self._offset_ns - new)
+        self._offset_ns = new
 
     def push_predictions(self, stamp_ns: NDArray[np.int64], outputs: NDArray[np.float64],
                          period_s: float, *, flushing: bool = False) -> list[tuple[int, bool]]:
@@ -336,6 +347,15 @@ class ModelValidation:
                                                   history=self._history)
         check.push_measured(stamp_ns, specific_force, angular_velocity)
 
+    def set_offset(self, source: str, offset_s: float) -> None:
+        """A new clock offset (s) of the ``source`` IMU, applied from now on."""
+        self._config = dataclasses.replace(self._config,
+                                           offsets_s={**self._config.offsets_s,
+                                                      source: offset_s})
+        check = self._checks.get(source)
+        if check is not None:
+            check.set_offset(offset_s)
+
     def push_predictions(self, stamp_ns: ArrayLike, outputs: ArrayLike, period_s: float) -> None:
         """The estimator's open-loop predictions (stamps, outputs (k, 3)) at ``period_s``."""
         self._push(stamp_ns, outputs, period_s, flushing=False)
@@ -480,4 +500,5 @@ def validation_config(settings: object) -> ValidationConfig:
         nperseg=e.psd_nperseg, noverlap=e.psd_noverlap, segments=e.psd_segments,
         window=e.psd_window, detrend=e.psd_detrend, rotation=e.mounting,
         npts_x_m=float(v['estimation.npts_x_m']), gravity_cutoff_hz=e.gravity_cutoff_hz,
-        max_wait_s=float(v['estimation.max_wait_s']), gap_factor=e.gap_factor)
+        max_wait_s=float(v['estimation.max_wait_s']), gap_factor=e.gap_factor,
+        offset_warn_s=float(v['validation.offset_warn_s']))

@@ -28,6 +28,8 @@ def descriptor(setting: Setting) -> ParameterDescriptor:
                                  read_only=setting.read_only)
     if setting.name.startswith('model.') and isinstance(setting.default, float):
         result.dynamic_typing = True    # '8000' (an integer) in a params file is fine too
+    if setting.name.endswith('_offset_s') and isinstance(setting.default, str):
+        result.dynamic_typing = True    # auto, or a number of seconds
     if setting.range is not None and isinstance(setting.default, float):
         result.floating_point_range = [FloatingPointRange(
             from_value=float(setting.range[0]), to_value=float(setting.range[1]), step=0.0)]

@@ -182,13 +182,23 @@ def validate_measured(topics: Sequence[MeasuredTopic], pred: Predictions, settin
              if item.chunks and item.topic.lstrip('/') in names]
     if not found or not len(pred) or not math.isfinite(period_s):
         return None
-    check = ModelValidation(validation_config(settings))
+    from npts_ros.estimation.offline import measured_clock
+    config = validation_config(settings)
+    clocks, rows = {}, []
     for source, item in found:
         arrays = ImuArrays.concatenate(item.chunks)
-        check.push_measured(source, arrays.time_ns(time_source),  # type: ignore[arg-type]
-                            arrays.linear_acceleration, arrays.angular_velocity)
+        times = arrays.time_ns(time_source)  # type: ignore[arg-type]
+        clocks[source] = clock = measured_clock(source, arrays, times, pred, settings)
+        rows.append((source, times[clock.kept], arrays.linear_acceleration[clock.kept],
+                     arrays.angular_velocity[clock.kept]))
+    check = ModelValidation(dataclasses.replace(
+        config, offsets_s={s: c.applied_s for s, c in clocks.items()}))
+    for source, times, acc, gyro in rows:
+        check.push_measured(source, times, acc, gyro)
     check.push_predictions(pred.stamp_ns, pred.outputs, period_s)
     check.flush()
     summary = check.summary()
     summary['topics'] = {source: item.topic for source, item in found}
+    summary['clock_offsets'] = {s: c.summary(config.offset_warn_s) for s, c in clocks.items()}
+    summary['offset_warn_s'] = config.offset_warn_s
     return summary

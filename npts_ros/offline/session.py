@@ -374,6 +374,10 @@ class _Session:
             if self.validation:
                 self.warnings.extend(f'{w["text"]} (at {w["time_s"]:.1f} s)'
                                      for w in self.validation['warnings'])  # type: ignore
+                for source, clock in self.validation['clock_offsets'].items():  # type: ignore
+                    if clock['warning']:
+                        topic = self.validation['topics'][source]  # type: ignore[index]
+                        self.warnings.append(f'{topic}: {clock["warning"]}')
             if self.kalman:
                 self._filter()
             if damage is None and self.stop_signal is None:
