@@ -87,7 +87,7 @@ class OffsetEstimate:
 
 
 def _duration(seconds: float) -> str:
-    return f'{seconds * 1e3:.1f} ms' if seconds < 1.0 else f'{seconds:.3f} s'
+    return f'{seconds * 1e3:.2f} ms' if seconds < 1.0 else f'{seconds:.3f} s'
 
 
 def estimate_offset(floor_ns: ArrayLike, floor_surge: ArrayLike, measured_ns: ArrayLike,

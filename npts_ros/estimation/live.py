@@ -98,7 +98,9 @@ class MeasuredImus:
         self.newest_ns: dict[str, int] = {}
         self.events: list[str] = []
         self._held: list[tuple[str, ImuArrays]] = []
-        self._time_source: str | None = None
+        self._unjudged: list[tuple[str, NDArray[np.int64], NDArray[np.float64],
+                                   NDArray[np.float64], NDArray[np.float64],
+                                   NDArray[np.float64]]] = []
         self._innovation_sq = np.zeros(2)
         self._innovations = 0
 
@@ -157,14 +159,13 @@ class MeasuredImus:
         (``'header'``/``'receive'``, None while it is being decided: rows are held).
         """
         self.received[source] += len(rows)
-        if time_source is None or self._floor_newest is None:
+        if time_source is None:
             self._held.append((source, rows))
             while sum(len(r) for _, r in self._held) > MAX_HELD_ROWS:
                 dropped_source, dropped = self._held.pop(0)
                 self.bad[dropped_source]['held too long (time source undecided)'] += \
                     len(dropped)
             return
-        self._time_source = time_source
         held, self._held = self._held, []
         for held_source, held_rows in held:
             self._take(held_source, held_rows, time_source)
@@ -172,8 +173,7 @@ class MeasuredImus:
 
     def decided(self, time_source: str | None) -> None:
         """The floor's time source (after each estimator block): release held rows once known."""
-        self._time_source = time_source
-        if time_source is None or self._floor_newest is None or not self._held:
+        if time_source is None or not self._held:
             return
         held, self._held = self._held, []
         for source, rows in held:
@@ -194,24 +194,37 @@ class MeasuredImus:
             self.bad[source][reason] += 1
         if not np.any(keep):
             return
+        row = (source, times[keep], rows.linear_acceleration[keep],
+               rows.angular_velocity[keep], rows.linear_acceleration_covariance0[keep],
+               rows.angular_velocity_covariance0[keep])
+        if self._floor_newest is None:         # judged against the floor's clock once known
+            self._unjudged.append(row)
+            while sum(len(r[1]) for r in self._unjudged) > MAX_HELD_ROWS:
+                dropped = self._unjudged.pop(0)
+                self.bad[dropped[0]]['held too long (no floor sample yet)'] += len(dropped[1])
+            return
+        self._judge(*row)
+
+    def _judge(self, source: str, times: NDArray[np.int64], acc: NDArray[np.float64],
+               gyro: NDArray[np.float64], acc_cov: NDArray[np.float64],
+               gyro_cov: NDArray[np.float64]) -> None:
+        """Rows that passed the guards: judged by the clock gate, then to their users."""
         gate = self._gates[source]
         before = dict(gate.refused)
         assert self._floor_newest is not None
-        keep[keep] = gate.accept(times[keep], self._floor_newest, self.offsets.applied[source])
+        keep = gate.accept(times, self._floor_newest, self.offsets.applied[source])
         for reason, count in gate.refused.items():
             if count > before.get(reason, 0):
                 self.bad[source][reason] += count - before.get(reason, 0)
         if not np.any(keep):
             return
-        times = times[keep]
-        acc, gyro = rows.linear_acceleration[keep], rows.angular_velocity[keep]
+        times, acc, gyro = times[keep], acc[keep], gyro[keep]
         self.newest_ns[source] = max(int(times.max()), self.newest_ns.get(source, int(times[0])))
         self.offsets.push_measured(source, times, acc, gyro)
         self.validation.push_measured(source, times, acc, gyro)
         if source == 'npts' and self._kalman is not None:
-            self._kalman.push_npts(times, acc, gyro,
-                                   accel_covariance=rows.linear_acceleration_covariance0[keep],
-                                   gyro_covariance=rows.angular_velocity_covariance0[keep])
+            self._kalman.push_npts(times, acc, gyro, accel_covariance=acc_cov[keep],
+                                   gyro_covariance=gyro_cov[keep])
 
     def push_predictions(self, predictions: Predictions, period_s: float) -> KalmanRelease | None:
         """
@@ -224,7 +237,9 @@ class MeasuredImus:
             self._floor_newest = newest if self._floor_newest is None \
                 else max(self._floor_newest, newest)
             self.offsets.push_floor(predictions.stamp_ns, predictions.floor[:, 2])
-            self.decided(self._time_source)
+            unjudged, self._unjudged = self._unjudged, []
+            for row in unjudged:
+                self._judge(*row)
         for source, offset in self.offsets.update().items():
             self.events = (self.events + [self.offsets.estimates[source].text(source)
                                           + ': applied'])[-5:]

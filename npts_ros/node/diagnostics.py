@@ -319,8 +319,9 @@ def events_status(name: str, *, events: Sequence[VibrationEvent], total: int,
 
 
 def estimation_status(name: str, *, measured: Any, topics: Mapping[str, str],
-                      messages: Mapping[str, int],
-                      since_s: Mapping[str, float]) -> DiagnosticStatus:
+                      messages: Mapping[str, int], since_s: Mapping[str, float],
+                      previous_bad: Mapping[str, Mapping[str, int]] | None = None
+                      ) -> DiagnosticStatus:
     """
     The Kalman correction (``estimation.mode``) and the measured IMUs it and the validation use.
 
@@ -328,11 +329,17 @@ def estimation_status(name: str, *, measured: Any, topics: Mapping[str, str],
     mode: WARN while the filter runs open loop because the NPTS stream has stopped (or has
     not started); the counts of :attr:`~npts_ros.estimation.aligned.AlignedKalman.counts`
     (``corrected``, ``uncorrected``, ``waited_out``, ``npts_late``, ``restarts``). In either
-    mode: messages and refused samples of each measured IMU (a refused sample is a WARN).
+    mode: messages and refused samples of each measured IMU (samples refused since the
+    previous status are a WARN; the totals since start are values), and each one's clock
+    offset against the floor IMU's (:mod:`npts_ros.estimation.clock`: estimated, applied; a
+    WARN naming it when the settings leave it wrong, or it is gross,
+    :meth:`~npts_ros.estimation.live.MeasuredImus.clock_problems`).
 
     :param topics: measured IMU topic per source (``npts``, ``neonate``).
     :param messages: messages taken per source. :param since_s: seconds since the last
         message per source.
+    :param previous_bad: the refused counts per source and reason at the previous status
+        (None: judge the totals).
     """
     level, reasons = OK, []
     values: dict[str, object] = {'mode': measured.mode}
@@ -361,30 +368,48 @@ def estimation_status(name: str, *, measured: Any, topics: Mapping[str, str],
                        'innovation_rms_npts_pitch_rate': rms[1]})
         values.update({f'noise.{k}': v for k, v in dataclasses.asdict(kalman.noise).items()})
         values['last_events'] = ' | '.join(measured.events)
+    problems = measured.clock_problems()
     for source, topic in topics.items():
         bad = measured.bad[source]
+        estimate = measured.offset_of(source)
+        values[f'{source}.clock_offset_applied_s'] = measured.offsets.applied.get(source, 0.0)
+        values[f'{source}.clock_offset_setting'] = ('auto' if measured.offsets.auto(source)
+                                                    else 'fixed')
+        if estimate is not None:
+            values[f'{source}.clock_offset_s'] = estimate.offset_s
+            values[f'{source}.clock_offset_std_s'] = estimate.std_s
+        if source in problems:
+            level = max(level, WARN)
+            reasons.insert(0, problems[source].replace(source, topic, 1))
         values[f'{source}.topic'] = topic
         values[f'{source}.messages'] = messages.get(source, 0)
         values[f'{source}.received'] = measured.received[source]
         values[f'{source}.bad'] = sum(bad.values())
         values[f'{source}.seconds_since_last_message'] = since_s.get(source, math.nan)
         values.update({f'{source}.bad: {r}': n for r, n in sorted(bad.items())})
-        if bad:
+        before = (previous_bad or {}).get(source, {})
+        recent = {r: n - before.get(r, 0) for r, n in bad.items() if n > before.get(r, 0)}
+        if recent:
             level = max(level, WARN)
-            reasons.append(f'{sum(bad.values())} {topic} samples refused (' + ', '.join(
-                f'{n} {r}' for r, n in sorted(bad.items())) + ')')
+            reasons.append(f'{sum(recent.values())} {topic} samples refused' +
+                           (' since the last status' if previous_bad is not None else '') +
+                           ' (' + ', '.join(f'{n} {r}' for r, n in sorted(recent.items())) + ')')
     values['units'] = ('innovation_rms_npts_z_acc m/s^2, innovation_rms_npts_pitch_rate '
-                       'rad/s, noise densities per sqrt(Hz)')
+                       'rad/s, noise densities per sqrt(Hz), clock offsets s (the IMU\'s '
+                       'stamps ahead of the floor IMU\'s)')
     return _status(level, name, '; '.join(reasons), 'estimation', values)
 
 
 def validation_status(name: str, *, snapshot: Any, config: Any,
-                      topics: Mapping[str, str]) -> DiagnosticStatus:
+                      topics: Mapping[str, str],
+                      clock_problems: Mapping[str, str] | None = None) -> DiagnosticStatus:
     """
     The model validation (:mod:`npts_ros.estimation.validation`): per channel and band the
     measured-over-predicted PSD error (dB), the coherence and how long it has mismatched;
     WARN "model does not fit this vehicle: ..." once a mismatch has lasted
-    ``validation.warn_after_s``.
+    ``validation.warn_after_s``; WARN naming a measured IMU's clock offset left
+    uncompensated beyond ``validation.offset_warn_s`` (``clock_problems``, per source; band
+    power and coherence cannot see a delay).
     """
     values: dict[str, object] = {
         'bands_hz': ', '.join(f'{lo:g}-{hi:g}' for lo, hi in config.bands_hz),
@@ -398,8 +423,12 @@ def validation_status(name: str, *, snapshot: Any, config: Any,
         values[f'{figure.key} coherence'] = figure.coherence
         values[f'{figure.key} mismatch_s'] = figure.mismatch_s
     values['units'] = 'error_db dB (measured / predicted band power), coherence 1, mismatch_s s'
-    if snapshot.warning is not None:
-        return _status(WARN, name, snapshot.warning, 'model', values)
+    values['offset_warn_s'] = config.offset_warn_s
+    clock = [text.replace(source, topics.get(source, source), 1)
+             for source, text in (clock_problems or {}).items()]
+    if snapshot.warning is not None or clock:
+        return _status(WARN, name, '; '.join(
+            ([snapshot.warning] if snapshot.warning else []) + clock), 'model', values)
     if not topics:
         message = 'no NPTS or neonate IMU topic configured: nothing to check'
     elif not snapshot.sources:

@@ -132,6 +132,7 @@ class EstimatorNode(Node):
         self._discrete = PredictionEvents(batch_s=_EVENTS_BATCH_S)
         self._lock = threading.Lock()           # intake thread vs executor (timers, params)
         self._measured = MeasuredImus(self._settings)
+        self._previous_measured_bad: dict[str, dict[str, int]] = {}
         self._pending_measured: dict[str, list[tuple[bytes, int]]] = {}
         self._measured_messages: dict[str, int] = {}
         self._measured_arrival: dict[str, float] = {}
@@ -453,11 +454,14 @@ class EstimatorNode(Node):
             f'{name}: estimation', measured=self._measured,
             topics={k: sub.topic_name for k, sub in self._measured_subs.items()},
             messages=dict(self._measured_messages),
-            since_s={k: now - t for k, t in self._measured_arrival.items()}))
+            since_s={k: now - t for k, t in self._measured_arrival.items()},
+            previous_bad=self._previous_measured_bad))
+        self._previous_measured_bad = {k: dict(c) for k, c in self._measured.bad.items()}
         statuses.append(diagnostics.validation_status(
             f'{name}: model validation', snapshot=self._measured.validation.snapshot(),
             config=self._measured.validation.config,
-            topics={k: sub.topic_name for k, sub in self._measured_subs.items()}))
+            topics={k: sub.topic_name for k, sub in self._measured_subs.items()},
+            clock_problems=self._measured.clock_problems()))
         statuses.append(diagnostics.events_status(
             f'{name}: events', events=self._discrete.events, total=self._discrete.total,
             origin_ns=self._discrete.origin_ns, settings=self._discrete.settings))
