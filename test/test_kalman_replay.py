@@ -78,3 +78,26 @@ def test_replay_params_kalman_filters_the_neonate_and_keeps_the_open_loop(tmp_pa
     assert 'neonate_z_acc_open_loop' not in header_o
     np.testing.assert_allclose(data_o[:, header_o.index('neonate_z_acc')],
                                data[:, header.index('neonate_z_acc_open_loop')], atol=1e-9)
+
+
+def test_replay_honours_any_measured_topic_name_as_the_node_does(tmp_path, monkeypatch):
+    # a bag whose measured IMUs are on other topics than npts/imu and neonate/imu: the
+    # settings name them, and replay filters and validates with them (issue 21)
+    from npts_ros.tools import synth
+    topics = dict(synth.TOPICS)
+    topics['npts'] = ('/stretcher/imu', topics['npts'][1])
+    topics['neonate'] = ('/manikin/chest_imu', topics['neonate'][1])
+    monkeypatch.setattr(synth, 'TOPICS', topics)
+    rec, bag = _bag(tmp_path)
+    params = tmp_path / 'params.yaml'
+    params.write_text(yaml.safe_dump({'estimator': {'ros__parameters': {
+        'estimation': {'mode': 'kalman', 'npts_topic': 'stretcher/imu'},
+        'validation': {'neonate_topic': '/manikin/chest_imu'}}}}))
+    assert cli.main(['replay', str(bag), '-o', str(tmp_path / 'k'), '--params', str(params),
+                     '--no-plots', '--quiet']) == 0
+    metrics = json.loads((tmp_path / 'k' / 'metrics.json').read_text())
+    assert metrics['estimation']['corrected_samples'] > 0.99 * metrics['samples']
+    assert not any('no NPTS IMU' in e for e in metrics['estimation']['events'])
+    assert metrics['validation']['topics'] == {'npts': '/stretcher/imu',
+                                               'neonate': '/manikin/chest_imu'}
+    assert metrics['estimation']['npts_clock']['estimate'] is not None

@@ -262,11 +262,14 @@ class BagReader:
             msg = f'bag {self.path} is empty (no messages)'
             raise BagEmptyError(msg)
 
-    def find_imu_topic(self, imu_topic: str | None = None) -> str:
+    def find_imu_topic(self, imu_topic: str | None = None,
+                       measured: Collection[str] = MEASURED_IMU_TOPICS) -> str:
         """The floor IMU topic: ``imu_topic`` if given, else chosen from the bag.
 
         Automatic choice: ``floor/imu`` if present, else the single Imu topic that is not a
-        measured topic (``npts/imu``, ``neonate/imu``), preferring topics with messages.
+        measured topic (``measured``: by default ``npts/imu``, ``neonate/imu``; the settings'
+        ``estimation.npts_topic`` and ``validation.neonate_topic`` in a replay), preferring
+        topics with messages.
 
         :raises BagTopicError: no Imu topic, or several to choose from (all listed).
         :raises BagEmptyError: the bag or the topic has no messages.
@@ -276,7 +279,7 @@ class BagReader:
         self._check_not_empty()
         if self.summary.topic(FLOOR_IMU_TOPIC) is not None:
             return self.resolve_imu_topic(FLOOR_IMU_TOPIC)
-        measured = {t.lstrip('/') for t in MEASURED_IMU_TOPICS}
+        measured = {t.lstrip('/') for t in measured if t}
         candidates = [
             t for t in self.summary.topics
             if t.msgtype == IMU_TYPE and t.name.lstrip('/') not in measured
@@ -292,10 +295,13 @@ class BagReader:
         msg = f'several {IMU_TYPE} topics in bag {self.path}: {listed}; choose one with imu_topic'
         raise BagTopicError(msg)
 
-    def measured_imu_topics(self) -> dict[str, str]:
-        """The measured IMU topics present with messages: requested name -> stored name."""
+    def measured_imu_topics(self, names: Collection[str] = MEASURED_IMU_TOPICS
+                            ) -> dict[str, str]:
+        """The measured IMU topics ``names`` present with messages: name -> stored name."""
         present = {}
-        for name in MEASURED_IMU_TOPICS:
+        for name in names:
+            if not name:
+                continue
             found = self.summary.topic(name)
             if found is not None and found.msgtype == IMU_TYPE and found.message_count:
                 present[name] = found.name

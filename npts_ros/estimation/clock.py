@@ -93,7 +93,7 @@ def _duration(seconds: float) -> str:
 def estimate_offset(floor_ns: ArrayLike, floor_surge: ArrayLike, measured_ns: ArrayLike,
                     measured_surge: ArrayLike, *, max_lag_s: float = CLOCK_WINDOW_S / 2,
                     band_hz: tuple[float, float] = OFFSET_BAND_HZ,
-                    nperseg: int = 1024) -> OffsetEstimate | None:
+                    nperseg: int | None = None) -> OffsetEstimate | None:
     """
     The measured IMU's clock offset from the two surge series (module docstring).
 
@@ -101,18 +101,22 @@ def estimate_offset(floor_ns: ArrayLike, floor_surge: ArrayLike, measured_ns: Ar
         ``x''``, m/s^2. :param measured_ns: (m,) increasing measured stamps, ns (its own
         clock); :param measured_surge: (m,) its ``x''``, m/s^2.
     :param max_lag_s: largest offset searched, s.
+    :param nperseg: Welch segment, samples (None: the power of two nearest 2 s of the floor's
+        rate, 0.5 Hz bins).
     :returns: None when the record is too short or the surge not coherent enough.
     """
     tf = np.asarray(floor_ns, dtype=np.int64)
     tm = np.asarray(measured_ns, dtype=np.int64)
     xf = np.asarray(floor_surge, dtype=float)
     xm = np.asarray(measured_surge, dtype=float)
-    if len(tf) < 4 * nperseg or len(tm) < 16:
+    if len(tf) < 64 or len(tm) < 16:
         return None
     dt = float(np.median(np.diff(tf))) / NS_PER_S
     if not dt > 0.0:
         return None
     fs = 1.0 / dt
+    if nperseg is None:
+        nperseg = int(2 ** round(math.log2(2.0 * fs)))
     origin = int(tf[0])
     t_f = (tf - origin) / NS_PER_S
     t_m = (tm - origin) / NS_PER_S

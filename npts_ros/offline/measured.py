@@ -43,8 +43,19 @@ from npts_ros.report.spectra import (
 )
 from npts_ros.vibration import wbv_metrics
 
-#: Measured IMU topic (as ``BagReader.measured_imu_topics`` names it) -> key in the report.
+#: Measured IMU topic -> key in the report, with the default settings (:func:`measured_roles`).
 MEASURED_KEYS = {'npts/imu': 'npts', 'neonate/imu': 'neonate'}
+
+
+def measured_roles(settings: Settings) -> dict[str, str]:
+    """The measured IMU topics of the settings, as the node subscribes them: topic -> key
+    (``estimation.npts_topic`` -> ``npts``, ``validation.neonate_topic`` -> ``neonate``;
+    an empty topic is none)."""
+    used = settings.values()
+    names = {str(used['estimation.npts_topic']).lstrip('/'): 'npts',
+             str(used['validation.neonate_topic']).lstrip('/'): 'neonate'}
+    names.pop('', None)
+    return names
 #: Column of ``Predictions.outputs`` each measured key is compared with (vertical acc.).
 _PREDICTED_OUTPUT = {'npts': 0, 'neonate': 2}
 #: Row of the predicted record PSD (floor z, npts z, npts pitch, neonate z) for each key.
@@ -174,10 +185,7 @@ def validate_measured(topics: Sequence[MeasuredTopic], pred: Predictions, settin
     ``period_s``; None when the bag has neither. The figures for ``metrics.json``.
     """
     from npts_ros.estimation.validation import ModelValidation, validation_config
-    used = settings.values()
-    names = {str(used['estimation.npts_topic']).lstrip('/'): 'npts',
-             str(used['validation.neonate_topic']).lstrip('/'): 'neonate'}
-    names.pop('', None)
+    names = measured_roles(settings)
     found = [(names[item.topic.lstrip('/')], item) for item in topics
              if item.chunks and item.topic.lstrip('/') in names]
     if not found or not len(pred) or not math.isfinite(period_s):

@@ -41,9 +41,9 @@ from npts_ros.imu.stamps import analyse_stamps
 from npts_ros.offline.figures import PLOTS, plot_replay_psds
 from npts_ros.offline.inputs import Mounting, check_rate, time_source_of, with_overrides
 from npts_ros.offline.measured import (
-    MEASURED_KEYS,
     MeasuredTopic,
     analyse_measured,
+    measured_roles,
     validate_measured,
 )
 from npts_ros.offline.outbag import OutputBag, measured_out_topic
@@ -149,8 +149,10 @@ def replay_offline(bag: str | Path, out: str | Path, *, imu_topic: str | None = 
                                mounting=mounting, time_source=time_source)
     out = Path(out)
     with deferred_stop() as stop, BagReader(bag) as reader:
-        floor_topic = reader.find_imu_topic(imu_topic)
-        measured = {name: stored for name, stored in reader.measured_imu_topics().items()
+        roles = measured_roles(settings)
+        floor_topic = reader.find_imu_topic(imu_topic, measured=tuple(roles))
+        measured = {roles[name]: stored
+                    for name, stored in reader.measured_imu_topics(tuple(roles)).items()
                     if stored != floor_topic}
         floor_info = reader.topic(floor_topic)
         source, time_notes = time_source_of(settings.stamp_source, floor_info.stamps,
@@ -191,13 +193,12 @@ class _Session:
     """One offline replay: estimator, writers and the accumulated record."""
 
     def __init__(self, *, reader: BagReader, out: Path, settings: Settings,
-                 floor_topic: str, measured: dict[str, str], time_source: str,
+                 floor_topic: str, measured: dict[str, str], time_source: str,  # key -> stored
                  plots: bool = True, helper_processes: bool = True) -> None:
         self.reader, self.out, self.settings = reader, out, settings
         self.params = settings.params
         self.floor_topic, self.time_source = floor_topic, time_source
-        self.measured = {stored: MeasuredTopic(MEASURED_KEYS[name], stored)
-                         for name, stored in measured.items()}
+        self.measured = {stored: MeasuredTopic(key, stored) for key, stored in measured.items()}
         self.warnings: list[str] = [f'bag: {note}' for note in reader.summary.notes]
         self.time_info: TimeSourceInfo | None = None
         self.stop_signal: signal.Signals | None = None
