@@ -1,5 +1,5 @@
 """
-``python -m bench.clock [--quick]``: the measured IMUs on their own clocks (issue 21 point 5).
+``python -m bench.clock [--full]``: the measured IMUs on their own clocks (issue 21 point 5).
 
 Independent simulations (:func:`npts_ros.sim.synth.synthesize_recording`, the truth's stretcher
 interface K1, K2, C1, C2 20-30 % off the configured paper values, random signs per seed), the
@@ -63,11 +63,12 @@ def neonate_ratio(rec, offset_s: float, setting: str, *, fs: float, npts_every: 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
-    parser.add_argument('--quick', action='store_true', help='two seeds, fewer offsets')
+    parser.add_argument('--full', action='store_true',
+                        help='four seeds and seven offsets (3.5 min; default two and two)')
     args = parser.parse_args()
     fs = 500.0
-    seeds = (0, 1) if args.quick else (0, 1, 2, 3)
-    offsets = (-0.02, 0.02) if args.quick else (-2.0, -0.02, -0.01, 0.0, 0.01, 0.02, 2.0)
+    seeds = (0, 1, 2, 3) if args.full else (0, 1)
+    offsets = (-2.0, -0.02, -0.01, 0.0, 0.01, 0.02, 2.0) if args.full else (-0.02, 0.02)
     worst_error, worst_ratio, worst_off = 0.0, 0.0, 0.0
     start = time.perf_counter()
     for seed in seeds:

@@ -213,18 +213,24 @@ class ClockGate:
             the window of the floor's span are accepted); None: live, the newest alone.
         """
         stamps = np.asarray(stamps, dtype=np.int64)
-        keep = np.zeros(len(stamps), dtype=bool)
+        if not len(stamps):
+            return np.zeros(0, dtype=bool)
         shift = int(round(offset_s * NS_PER_S))
         oldest = floor_newest_ns if floor_oldest_ns is None else floor_oldest_ns
-        for i, t in enumerate(stamps.tolist()):
-            centre = min(max(t - shift, oldest), floor_newest_ns) + shift
-            if abs(t - centre) > self._window_ns:
-                self.refused[REASON_FAR] += 1
-            elif self._last is not None and t <= self._last:
-                self.refused[REASON_BACKWARD] += 1
-            else:
-                keep[i] = True
-                self._last = t
+        centre = np.clip(stamps - shift, oldest, floor_newest_ns) + shift
+        near = np.abs(stamps - centre) <= self._window_ns
+        # a row is kept when later than every earlier near one (a backward row moves no max)
+        floor_value = np.iinfo(np.int64).min if self._last is None else self._last
+        previous = np.maximum.accumulate(np.where(near, stamps, np.iinfo(np.int64).min))
+        before = np.concatenate([[floor_value], np.maximum(previous[:-1], floor_value)])
+        keep = near & (stamps > before)
+        self.refused[REASON_FAR] += int(np.count_nonzero(~near))
+        self.refused[REASON_BACKWARD] += int(np.count_nonzero(near & ~keep))
+        if np.any(keep):
+            self._last = max(floor_value, int(stamps[keep].max()))
+        for reason in (REASON_FAR, REASON_BACKWARD):
+            if not self.refused[reason]:
+                del self.refused[reason]
         return keep
 
 
@@ -245,6 +251,8 @@ class SurgeHistory:
             return
         self._parts.append((np.asarray(stamps, dtype=np.int64).copy(),
                             np.asarray(values, dtype=float).copy()))
+        if len(self._parts) > 256:              # live blocks are small: keep few parts
+            self._parts = deque([self.arrays()])
         newest = int(self._parts[-1][0][-1])
         while len(self._parts) > 1 and int(self._parts[0][0][-1]) < newest - self._keep_ns:
             self._parts.popleft()
@@ -255,6 +263,11 @@ class SurgeHistory:
             return np.empty(0, dtype=np.int64), np.empty(0)
         return (np.concatenate([p[0] for p in self._parts]),
                 np.concatenate([p[1] for p in self._parts]))
+
+    @property
+    def newest_ns(self) -> int | None:
+        """The newest sample time, ns (None: empty)."""
+        return int(self._parts[-1][0][-1]) if self._parts else None
 
     @property
     def span_s(self) -> float:
@@ -306,16 +319,13 @@ class LiveOffsets:
     ``first_after_s``; in auto (setting None) a :func:`significant` change is applied.
 
     :param settings: per source (``npts``, ``neonate``) the offset setting (None: auto).
-    :param streams: per source its input stage (an :class:`~npts_ros.estimation.npts_imu.
-        NptsImuStream` with that IMU's mounting and position).
     """
 
-    def __init__(self, settings: dict[str, float | None], streams: dict[str, object], *,
+    def __init__(self, settings: dict[str, float | None], *,
                  keep_s: float = 60.0, first_after_s: float = 20.0,
                  every_s: float = 10.0) -> None:
         """No data yet; the fixed offsets applied from the start."""
         self._settings = dict(settings)
-        self._streams = streams
         self._floor = SurgeHistory(keep_s)
         self._measured = {source: SurgeHistory(keep_s) for source in settings}
         self._first_after_s, self._every_ns = first_after_s, int(every_s * NS_PER_S)
@@ -331,25 +341,23 @@ class LiveOffsets:
         """Floor sample times (ns) and ``x''`` (m/s^2), increasing."""
         self._floor.push(stamps, surge)
 
-    def push_measured(self, source: str, stamps: NDArray[np.int64], specific_force: ArrayLike,
-                      angular_velocity: ArrayLike) -> None:
-        """Raw accepted rows of ``source`` (its own clock)."""
-        out, u = self._streams[source].push_inputs(  # type: ignore[attr-defined]
-            stamps, specific_force, angular_velocity)
-        self._measured[source].push(out, u[:, 2])
+    def push_measured(self, source: str, stamps: NDArray[np.int64],
+                      surge: NDArray[np.float64]) -> None:
+        """Accepted rows of ``source`` through its input stage: own stamps (ns), ``x''``."""
+        self._measured[source].push(stamps, surge)
 
     def update(self) -> dict[str, float]:
         """Estimate where due; returns the offsets newly applied, per source (s)."""
         changed: dict[str, float] = {}
-        floor_t, floor_x = self._floor.arrays()
-        if not len(floor_t) or self._floor.span_s < self._first_after_s:
+        newest = self._floor.newest_ns
+        if newest is None or self._floor.span_s < self._first_after_s:
             return changed
-        newest = int(floor_t[-1])
         for source, history in self._measured.items():
             due = self._next_ns[source]
             if history.span_s < self._first_after_s or (due is not None and newest < due):
                 continue
             self._next_ns[source] = newest + self._every_ns
+            floor_t, floor_x = self._floor.arrays()
             measured_t, measured_x = history.arrays()
             estimate = estimate_offset(floor_t, floor_x, measured_t, measured_x)
             if estimate is None:

@@ -42,7 +42,6 @@ from npts_ros.config import Settings
 from npts_ros.config.schema import parse_offset
 from npts_ros.estimation.aligned import AlignedKalman
 from npts_ros.estimation.clock import GROSS_OFFSET_S, ClockGate, LiveOffsets, OffsetEstimate
-from npts_ros.estimation.npts_imu import NptsImuStream
 from npts_ros.estimation.settings import kalman_config
 from npts_ros.estimation.validation import ModelValidation, validation_config
 from npts_ros.estimator import Predictions
@@ -85,12 +84,7 @@ class MeasuredImus:
         config = validation_config(settings)
         self.validation = ModelValidation(dataclasses.replace(
             config, offsets_s={s: o or 0.0 for s, o in offsets.items()}), history=False)
-        positions = {'npts': (float(v['estimation.npts_x_m']), 0.0, 0.0),
-                     'neonate': (0.0, 0.0, 0.0)}
-        self.offsets = LiveOffsets(offsets, {
-            source: NptsImuStream(rotation=e.mounting, position_m=positions[source],
-                                  gravity_cutoff_hz=e.gravity_cutoff_hz)
-            for source in offsets})
+        self.offsets = LiveOffsets(offsets)
         self._gates = {source: ClockGate() for source in offsets}
         self._floor_newest: int | None = None
         self.received: Counter[str] = Counter()
@@ -220,8 +214,9 @@ class MeasuredImus:
             return
         times, acc, gyro = times[keep], acc[keep], gyro[keep]
         self.newest_ns[source] = max(int(times.max()), self.newest_ns.get(source, int(times[0])))
-        self.offsets.push_measured(source, times, acc, gyro)
-        self.validation.push_measured(source, times, acc, gyro)
+        surge = self.validation.push_measured(source, times, acc, gyro)
+        if surge is not None:               # the validation's input stage: the same rows
+            self.offsets.push_measured(source, *surge)
         if source == 'npts' and self._kalman is not None:
             self._kalman.push_npts(times, acc, gyro, accel_covariance=acc_cov[keep],
                                    gyro_covariance=gyro_cov[keep])

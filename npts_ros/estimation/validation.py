@@ -191,9 +191,11 @@ class _Check:
         self.evaluations = 0
 
     def push_measured(self, stamp_ns: ArrayLike, specific_force: ArrayLike,
-                      angular_velocity: ArrayLike) -> None:
-        stamps, z = self._stream.push(stamp_ns, specific_force, angular_velocity)
-        self._aligner.push_measured(stamps - self._offset_ns, z)
+                      angular_velocity: ArrayLike) -> tuple[NDArray[np.int64],
+                                                            NDArray[np.float64]]:
+        stamps, u = self._stream.push_inputs(stamp_ns, specific_force, angular_velocity)
+        self._aligner.push_measured(stamps - self._offset_ns, u[:, :2])
+        return stamps, u[:, 2]
 
     def set_offset(self, offset_s: float) -> None:
         new = int(round(offset_s * NS_PER_S))
@@ -334,18 +336,23 @@ class ModelValidation:
         return self._config
 
     def push_measured(self, source: str, stamp_ns: ArrayLike, specific_force: ArrayLike,
-                      angular_velocity: ArrayLike) -> None:
-        """Raw rows of the ``'npts'`` or ``'neonate'`` IMU (sensor frame, with gravity)."""
+                      angular_velocity: ArrayLike
+                      ) -> tuple[NDArray[np.int64], NDArray[np.float64]] | None:
+        """
+        Raw rows of the ``'npts'`` or ``'neonate'`` IMU (sensor frame, with gravity); returns
+        the rows its input stage has ready, ``(own stamps, surge x'' m/s^2)`` (the clock
+        offset's series, :mod:`npts_ros.estimation.clock`), None for no rows.
+        """
         if source not in SOURCES:
             raise ParameterError(f'validation source must be one of {", ".join(SOURCES)}, '
                                  f'got {source!r}')
         if not len(np.atleast_1d(np.asarray(stamp_ns))):
-            return
+            return None
         check = self._checks.get(source)
         if check is None:
             check = self._checks[source] = _Check(source, self._config,
                                                   history=self._history)
-        check.push_measured(stamp_ns, specific_force, angular_velocity)
+        return check.push_measured(stamp_ns, specific_force, angular_velocity)
 
     def set_offset(self, source: str, offset_s: float) -> None:
         """A new clock offset (s) of the ``source`` IMU, applied from now on."""

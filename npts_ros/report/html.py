@@ -177,6 +177,31 @@ def _iso(doc: Mapping[str, Any]) -> str:
         f'<p class="note"><b>Exposure index for the neonate:</b> {_e(exposure["note"])}</p>')
 
 
+def _clock_offsets(found: Mapping[str, Any]) -> str:
+    """Each measured IMU's clock offset against the floor IMU's (``clock_offsets``)."""
+    clocks = found.get('clock_offsets') or {}
+    if not clocks:
+        return ''
+    head = ('measured IMU', 'setting', 'estimated offset (s)', 'standard error (s)',
+            'applied (s)', 'refused stamps', 'warning')
+    body = []
+    for source, clock in clocks.items():
+        est = clock['estimate'] or {}
+        key = f'validation.clock_offsets.{source}'
+        refused = ', '.join(f'{n} {r}' for r, n in clock['refused'].items()) or 'none'
+        body.append(f'<tr><th>{_e(found["topics"].get(source, source))}</th>'
+                    f'<td>{_e(str(clock["setting"]))}</td>'
+                    f'{_num(f"{key}.estimate.offset_s", est.get("offset_s"))}'
+                    f'{_num(f"{key}.estimate.std_s", est.get("std_s"))}'
+                    f'{_num(f"{key}.applied_s", clock["applied_s"])}'
+                    f'<td>{_e(refused)}</td>'
+                    f'<td class="{"warn" if clock["warning"] else ""}">'
+                    f'{_e(clock["warning"] or "")}</td></tr>')
+    return (f'<h3>Clock offsets against the floor IMU</h3>{_table("".join(body), head)}'
+            f'<p class="note">{_e(next(iter(clocks.values()))["note"])}; a WARN beyond '
+            f'{_e(_fmt(found.get("offset_warn_s", 0.0) * 1e3))} ms left uncompensated.</p>')
+
+
 def _validation(doc: Mapping[str, Any]) -> str:
     """The model validation (metrics.json ``validation``): a row per channel and band."""
     found = doc.get('validation')
@@ -200,7 +225,7 @@ def _validation(doc: Mapping[str, Any]) -> str:
     warnings = ''.join(f'<li class="warn">at {_e(_fmt(w["time_s"]))} s: {_e(w["text"])}</li>'
                        for w in found['warnings'])
     return ('<h2 id="validation">Model validation: measured against the open-loop model</h2>'
-            f'{_table("".join(body), head)}'
+            f'{_table("".join(body), head)}{_clock_offsets(found)}'
             f'<ul>{warnings or "<li>the model fits: no band mismatched for long</li>"}</ul>'
             f'<p class="note">{_e(found["note"])}. Thresholds: '
             f'{_e(_fmt(found["db_threshold"]))} dB, coherence '
