@@ -212,3 +212,21 @@ def test_offset_settings_are_checked():
         _settings(**{'estimation.npts_offset_s': 'soon'})
     with pytest.raises(ParameterError, match='validation.neonate_offset_s must be auto'):
         _settings(**{'validation.neonate_offset_s': 'nan'})
+
+
+def test_synth_clock_offsets_are_found_by_replay(tmp_path):
+    # the project's synth writes the offsets into the bag; replay estimates and applies them
+    import json
+
+    from npts_ros import cli
+    bag, out = tmp_path / 'bag', tmp_path / 'out'
+    assert cli.main(['synth', '-o', str(bag), '--duration', '40', '--rate', '200',
+                     '--with-measured', '--seed', '5', '--npts-clock-offset', '0.02',
+                     '--neonate-clock-offset', '-0.015', '--no-compress']) == 0
+    assert cli.main(['replay', str(bag), '-o', str(out), '--estimation', 'kalman',
+                     '--no-plots', '--quiet']) == 0
+    metrics = json.loads((out / 'metrics.json').read_text())
+    clocks = metrics['validation']['clock_offsets']
+    assert abs(clocks['npts']['applied_s'] - 0.02) < 1e-3
+    assert abs(clocks['neonate']['applied_s'] + 0.015) < 1e-3
+    assert metrics['estimation']['npts_clock']['applied_s'] == clocks['npts']['applied_s']

@@ -67,6 +67,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--params', metavar='FILE',
                         help='params file for the measured IMUs: model.* and model.surge_moment '
                         '(default the paper\'s)')
+    parser.add_argument('--npts-clock-offset', type=float, default=0.0, metavar='S',
+                        help='with --with-measured: npts/imu header stamps this far ahead of '
+                        'the floor IMU\'s (a second device\'s clock; negative: behind; '
+                        'default 0)')
+    parser.add_argument('--neonate-clock-offset', type=float, default=0.0, metavar='S',
+                        help='with --with-measured: the same for neonate/imu (default 0)')
     parser.add_argument('--brake', type=float, nargs=3, action='append', default=[],
                         metavar=('START_S', 'DURATION_S', 'DELTA_KMH'),
                         help='a speed change (repeatable), e.g. --brake 20 6 -20')
@@ -96,6 +102,8 @@ def run(args: argparse.Namespace) -> int:
             params=params, events=events, stamp_jitter_s=args.stamp_jitter,
             start_time_s=args.start_time,
             surge_moment=settings.estimator.surge_moment if settings else 'paper')
+        recording = _clock_offsets(recording, args.npts_clock_offset,
+                                   args.neonate_clock_offset)
         _check_stamps(recording, args.start_time)
         if args.overwrite:
             remove_earlier_bag(output)
@@ -115,6 +123,19 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _clock_offsets(recording: RoadRecording, npts_s: float, neonate_s: float) -> RoadRecording:
+    """The measured IMUs' header stamps moved by their clock offsets (receive times kept:
+    the recorder's clock)."""
+    import dataclasses
+    moved = {}
+    for name, offset in (('npts', npts_s), ('neonate', neonate_s)):
+        imu = getattr(recording, name)
+        if imu is not None and offset:
+            moved[name] = dataclasses.replace(
+                imu, header_stamp_ns=imu.header_stamp_ns + int(round(offset * 1e9)))
+    return dataclasses.replace(recording, **moved) if moved else recording
+
+
 def check_arguments(args: argparse.Namespace) -> int:
     """
     Refuse, in one line, arguments synth cannot honour; returns the number of samples.
@@ -125,6 +146,11 @@ def check_arguments(args: argparse.Namespace) -> int:
     for name, value in (('--duration', args.duration), ('--rate', args.rate)):
         if not (math.isfinite(value) and value > 0):
             raise ParameterError(f'{name} must be a finite number > 0, got {value:g}')
+    for name, value in (('--npts-clock-offset', args.npts_clock_offset),
+                        ('--neonate-clock-offset', args.neonate_clock_offset)):
+        if not (math.isfinite(value) and abs(value) <= 10.0):
+            raise ParameterError(f'{name} must be a finite number of seconds within +-10, '
+                                 f'got {value:g}')
     samples = args.duration * args.rate
     if samples * BYTES_PER_SAMPLE > MAX_MEMORY_BYTES:
         limit = MAX_MEMORY_BYTES // BYTES_PER_SAMPLE
