@@ -75,7 +75,9 @@ def main() -> None:
         }
         for name, (npts, values) in cases.items():
             r, summary = ratio(rec, npts, **values)
-            extra = {k: summary[k] for k in ('nis', 'innovation_whiteness') if k in summary}
+            st = summary['innovation_statistics'] or {}
+            extra = ({'NIS': round(st['nis_mean'], 2), 'lag-1': [round(v, 2) for v in st[
+                'lag1_autocorrelation']]} if 'nis_mean' in st else {})
             print(f'seed {seed} {name:28s}: neonate error ratio {r:.3f} {extra or ""}',
                   flush=True)
 

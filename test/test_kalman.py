@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import scipy.linalg
+import scipy.signal
 
 from npts_ros.estimation import AlignedKalman, KalmanConfig, NoiseLevels, design_gain, kalman_batch
 from npts_ros.estimator import Estimator, Predictions
@@ -158,3 +159,21 @@ def test_falls_back_to_open_loop_when_the_npts_stream_stops():
     early = (out.stamp_ns > out.stamp_ns[0] + int(12e9)) & (out.stamp_ns < out.stamp_ns[0]
                                                             + int(15e9))
     assert gap[late].max() < 1e-3 * gap[early].max()
+
+
+def test_innovation_statistics_of_white_and_coloured_sequences():
+    # independent truth: Gaussian innovations drawn with a known covariance S
+    from npts_ros.estimation.kalman import innovation_statistics
+    rng = np.random.default_rng(0)
+    s = np.array([[0.04, 0.001], [0.001, 0.0004]])
+    white = rng.multivariate_normal([0.0, 0.0], s, size=20000)
+    got = innovation_statistics(white, s)
+    assert abs(got['nis_mean'] - 2.0) < 0.05
+    np.testing.assert_allclose(got['nis_per_channel'], [1.0, 1.0], atol=0.03)
+    assert max(abs(v) for v in got['lag1_autocorrelation']) < 0.03
+    assert max(got['outside_95_fraction']) <= 0.16       # about 0.05 of 50 lags
+    coloured = scipy.signal.lfilter([1.0], [1.0, -0.8], white, axis=0)  # AR(1), phi 0.8
+    got = innovation_statistics(coloured, s)
+    np.testing.assert_allclose(got['lag1_autocorrelation'], [0.8, 0.8], atol=0.02)
+    assert got['nis_mean'] == pytest.approx(2.0 / (1 - 0.8 ** 2), rel=0.1)
+    assert min(got['outside_95_fraction']) > 0.3

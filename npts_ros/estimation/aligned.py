@@ -30,7 +30,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from npts_ros.errors import ParameterError
-from npts_ros.estimation.kalman import KalmanFilter, NoiseLevels, density_from_variance
+from npts_ros.estimation.kalman import (
+    KalmanFilter,
+    NoiseLevels,
+    density_from_variance,
+    innovation_covariance,
+)
 from npts_ros.estimation.npts_imu import NptsImuStream
 from npts_ros.imu.gravity import GRAVITY_CUTOFF_HZ
 from npts_ros.imu.samples import NS_PER_S
@@ -264,6 +269,10 @@ class AlignedKalman:
     def set_system(self, system: LinearSystem, mass: ArrayLike | None = None) -> None:
         """A new model (parameters): gains re-derived, state kept."""
         self._filter.set_system(system, mass)
+
+    def innovation_covariance(self, period_s: float) -> NDArray[np.float64]:
+        """``S = H P H^T + R`` (2, 2) of the steady gain at ``period_s`` (s)."""
+        return innovation_covariance(self._filter.gain(period_s))
 
     @property
     def npts_offset_s(self) -> float:

@@ -257,3 +257,47 @@ class KalmanFilter:
             self._state = prior + g.K @ innovation
         self._last_input = u
         return system.C @ self._state + system.D @ u, innovation
+
+
+def innovation_covariance(gain: SteadyStateGain) -> NDArray[np.float64]:
+    """``S = H P H^T + R`` (2, 2): the covariance the innovations should have."""
+    return gain.H @ gain.P @ gain.H.T + gain.R
+
+
+def innovation_statistics(innovation: ArrayLike, s: ArrayLike,
+                          max_lag: int = 50) -> dict[str, object]:
+    """
+    Consistency of a filter from its innovations ``(k, 2)`` (rows of NaN left out, in
+    order) against their covariance ``S`` (:func:`innovation_covariance`):
+
+    * ``nis_mean``: the mean normalised innovation squared ``nu^T S^-1 nu``, 2 (the number
+      of measurements) for a filter whose noise levels match the data; well above: the
+      filter trusts its model too much (model noise too low); well below: too little;
+    * ``nis_per_channel``: ``mean nu_i^2 / S_ii``, 1 each when consistent;
+    * ``lag1_autocorrelation`` per channel, 0 for white innovations, and
+      ``outside_95_fraction``: the fraction of the normalised autocorrelations at lags
+      1..``max_lag`` outside ``+-1.96 / sqrt(k)``, about 0.05 for white innovations (a
+      coloured innovation says the gain leaves information in it).
+    """
+    nu = np.asarray(innovation, dtype=float)
+    nu = nu[np.all(np.isfinite(nu), axis=1)]
+    s = np.asarray(s, dtype=float)
+    if len(nu) < max_lag + 2:
+        return {'samples': int(len(nu))}
+    nis = np.einsum('ki,ij,kj->k', nu, np.linalg.inv(s), nu)
+    centred = nu - nu.mean(axis=0)
+    lag1, outside = [], []
+    bound = 1.96 / np.sqrt(len(nu))
+    for c in range(nu.shape[1]):
+        x = centred[:, c]
+        size = 1 << int(np.ceil(np.log2(2 * len(x))))
+        spec = np.fft.rfft(x, size)
+        acf = np.fft.irfft(spec * np.conj(spec), size)[:max_lag + 1]
+        acf = acf / acf[0] if acf[0] > 0 else acf
+        lag1.append(float(acf[1]))
+        outside.append(float(np.mean(np.abs(acf[1:]) > bound)))
+    return {'samples': int(len(nu)), 'nis_mean': float(np.mean(nis)),
+            'nis_expected': float(nu.shape[1]),
+            'nis_per_channel': [float(v) for v in np.mean(nu ** 2, axis=0) / np.diag(s)],
+            'lag1_autocorrelation': lag1, 'outside_95_fraction': outside,
+            'max_lag': max_lag}

@@ -50,6 +50,8 @@ from npts_ros.imu.samples import ImuArrays
 from npts_ros.physics.model import mass_matrix, state_space
 from npts_ros.physics.params import NptsParameters
 
+#: Time constant of the live NIS average, s of corrected samples.
+NIS_WINDOW_S = 10.0
 #: Measured rows held while the floor's time source is being decided.
 MAX_HELD_ROWS = 20_000
 
@@ -96,6 +98,7 @@ class MeasuredImus:
                                    NDArray[np.float64], NDArray[np.float64],
                                    NDArray[np.float64]]] = []
         self._innovation_sq = np.zeros(2)
+        self._nis_mean = math.nan
         self._innovations = 0
 
     def clock_problems(self) -> dict[str, str]:
@@ -138,6 +141,22 @@ class MeasuredImus:
             return (math.nan, math.nan)
         rms = np.sqrt(self._innovation_sq / self._innovations)
         return (float(rms[0]), float(rms[1]))
+
+    @property
+    def nis_recent(self) -> float:
+        """The normalised innovation squared ``nu^T S^-1 nu`` averaged over about the last
+        :data:`NIS_WINDOW_S` of corrected samples (2 when the filter's noise levels match the
+        data; :func:`~npts_ros.estimation.kalman.innovation_statistics`); NaN before."""
+        return self._nis_mean
+
+    def _nis(self, innovation: NDArray[np.float64], period_s: float) -> None:
+        assert self._kalman is not None
+        s_inv = np.linalg.inv(self._kalman.innovation_covariance(period_s))
+        nis = np.einsum('ki,ij,kj->k', innovation, s_inv, innovation)
+        weight = min(1.0, period_s / NIS_WINDOW_S)
+        for value in nis.tolist():
+            self._nis_mean = value if math.isnan(self._nis_mean) else \
+                self._nis_mean + weight * (value - self._nis_mean)
 
     def set_parameters(self, params: NptsParameters) -> None:
         """New model parameters: the filter's gains re-derived, its state kept."""
@@ -251,6 +270,7 @@ class MeasuredImus:
         if len(innovation):
             self._innovation_sq += np.sum(innovation ** 2, axis=0)
             self._innovations += len(innovation)
+            self._nis(innovation, period_s)
         return KalmanRelease(Predictions(stamp_ns=out.stamp_ns, floor=np.zeros((len(out), 3)),
                                          outputs=out.outputs, events=out.events),
                              out.open_loop)

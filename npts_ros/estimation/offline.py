@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from npts_ros.config import Settings
 from npts_ros.estimation.aligned import AlignedKalman, KalmanOutputs
+from npts_ros.estimation.kalman import innovation_statistics
 from npts_ros.estimation.clock import GROSS_OFFSET_S, batch_offset, gated_record, surge_of
 from npts_ros.estimation.live import offset_settings
 from npts_ros.estimation.settings import kalman_config
@@ -121,7 +122,10 @@ def kalman_replay(pred: Predictions, npts: ImuArrays | None, settings: Settings,
         out = KalmanOutputs.concatenate([
             filt.push_floor(pred.stamp_ns, pred.floor, pred.outputs, period_s), filt.flush()])
         noise = filt.noise
+        statistics = innovation_statistics(out.innovation[out.corrected],
+                                           filt.innovation_covariance(period_s))
     else:
+        statistics = None
         npts_fs = math.nan
         out = KalmanOutputs(pred.stamp_ns, pred.outputs, pred.outputs,
                             np.zeros(len(pred), dtype=bool), np.full((len(pred), 2), np.nan),
@@ -137,6 +141,7 @@ def kalman_replay(pred: Predictions, npts: ImuArrays | None, settings: Settings,
         'innovation_names': ['npts_z_acc', 'npts_pitch_rate'],
         'noise_densities': dataclasses.asdict(noise),
         'npts_clock': clock,
+        'innovation_statistics': statistics,
         'events': list(out.events),
     }
     filtered = Predictions(stamp_ns=out.stamp_ns, floor=pred.floor, outputs=out.outputs)

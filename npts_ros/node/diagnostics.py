@@ -365,7 +365,8 @@ def estimation_status(name: str, *, measured: Any, topics: Mapping[str, str],
         values.update({'waiting': kalman.waiting, 'npts_rate_hz': kalman.npts_rate_hz})
         rms = measured.innovation_rms
         values.update({'innovation_rms_npts_z_acc': rms[0],
-                       'innovation_rms_npts_pitch_rate': rms[1]})
+                       'innovation_rms_npts_pitch_rate': rms[1],
+                       'nis_recent': measured.nis_recent, 'nis_expected': 2})
         values.update({f'noise.{k}': v for k, v in dataclasses.asdict(kalman.noise).items()})
         values['last_events'] = ' | '.join(measured.events)
     problems = measured.clock_problems()
