@@ -50,6 +50,22 @@ def ratio(rec, npts, **values) -> tuple[float, dict]:
     return rms(p.outputs[:, 2]) / rms(out.open_loop_neonate), out.summary
 
 
+def slower(npts, factor: int):
+    """The NPTS IMU at ``1 / factor`` of its rate, as an IMU at that rate reports: its digital
+    anti-alias filter (zero-phase FIR, :func:`scipy.signal.decimate`) then every ``factor``-th
+    sample; the covariances say the same noise density at the lower rate (``d^2 fs / 2``)."""
+    import scipy.signal
+    rows = _rows(npts, slice(None, None, factor))
+    acc = scipy.signal.decimate(npts.linear_acceleration, factor, ftype='fir', axis=0,
+                                zero_phase=True)[:len(rows.header_stamp_ns)]
+    gyro = scipy.signal.decimate(npts.angular_velocity, factor, ftype='fir', axis=0,
+                                 zero_phase=True)[:len(rows.header_stamp_ns)]
+    return dataclasses.replace(
+        rows, linear_acceleration=acc, angular_velocity=gyro,
+        linear_acceleration_covariance0=rows.linear_acceleration_covariance0 / factor,
+        angular_velocity_covariance0=rows.angular_velocity_covariance0 / factor)
+
+
 def off_centre(rec, x_m: float):
     """The NPTS IMU moved ``x_m`` ahead of the NPTS centre of mass: ``z'' = q1'' - x q2''``."""
     acc = rec.npts.linear_acceleration.copy()
@@ -66,7 +82,8 @@ def main() -> None:
                                    params=wrong_interface(seed))
         cases = {
             'aligned 500 Hz': (rec.npts, {}),
-            'NPTS IMU at 100 Hz': (_rows(rec.npts, slice(None, None, 5)), {}),
+            'NPTS IMU at 100 Hz': (slower(rec.npts, 5), {}),
+            'NPTS at 100 Hz, no AA filter': (_rows(rec.npts, slice(None, None, 5)), {}),
             'NPTS IMU 0.3 m from the CoM': (off_centre(rec, 0.3), {'estimation.npts_x_m': 0.3}),
             'model noise 3x': (rec.npts, {'estimation.model_heave_noise': 0.009,
                                           'estimation.model_pitch_noise': 0.6}),
