@@ -3,7 +3,9 @@ Closed-loop estimation, ROS-free: the Kalman correction of the model by an NPTS 
 
 :mod:`~npts_ros.estimation.kalman` (the steady-state filter), :mod:`~npts_ros.estimation.
 npts_imu` (the NPTS IMU through the input stage), :mod:`~npts_ros.estimation.aligned` (the
-two streams aligned by stamp, bounded wait, open-loop fallback; batch twin).
+two streams aligned by stamp, bounded wait, open-loop fallback; batch twin), :mod:`~npts_ros.
+estimation.clock` (the measured IMUs' stamps judged against the floor's clock, their clock
+offsets estimated from the surge cross spectrum).
 """
 
 from npts_ros.estimation.aligned import AlignedKalman, KalmanConfig, KalmanOutputs, kalman_batch
