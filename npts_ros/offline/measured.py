@@ -43,8 +43,19 @@ from npts_ros.report.spectra import (
 )
 from npts_ros.vibration import wbv_metrics
 
-#: Measured IMU topic (as ``BagReader.measured_imu_topics`` names it) -> key in the report.
+#: Measured IMU topic -> key in the report, with the default settings (:func:`measured_roles`).
 MEASURED_KEYS = {'npts/imu': 'npts', 'neonate/imu': 'neonate'}
+
+
+def measured_roles(settings: Settings) -> dict[str, str]:
+    """The measured IMU topics of the settings, as the node subscribes them: topic -> key
+    (``estimation.npts_topic`` -> ``npts``, ``validation.neonate_topic`` -> ``neonate``;
+    an empty topic is none)."""
+    used = settings.values()
+    names = {str(used['estimation.npts_topic']).lstrip('/'): 'npts',
+             str(used['validation.neonate_topic']).lstrip('/'): 'neonate'}
+    names.pop('', None)
+    return names
 #: Column of ``Predictions.outputs`` each measured key is compared with (vertical acc.).
 _PREDICTED_OUTPUT = {'npts': 0, 'neonate': 2}
 #: Row of the predicted record PSD (floor z, npts z, npts pitch, neonate z) for each key.
@@ -174,21 +185,28 @@ def validate_measured(topics: Sequence[MeasuredTopic], pred: Predictions, settin
     ``period_s``; None when the bag has neither. The figures for ``metrics.json``.
     """
     from npts_ros.estimation.validation import ModelValidation, validation_config
-    used = settings.values()
-    names = {str(used['estimation.npts_topic']).lstrip('/'): 'npts',
-             str(used['validation.neonate_topic']).lstrip('/'): 'neonate'}
-    names.pop('', None)
+    names = measured_roles(settings)
     found = [(names[item.topic.lstrip('/')], item) for item in topics
              if item.chunks and item.topic.lstrip('/') in names]
     if not found or not len(pred) or not math.isfinite(period_s):
         return None
-    check = ModelValidation(validation_config(settings))
+    from npts_ros.estimation.offline import measured_clock
+    config = validation_config(settings)
+    clocks, rows = {}, []
     for source, item in found:
         arrays = ImuArrays.concatenate(item.chunks)
-        check.push_measured(source, arrays.time_ns(time_source),  # type: ignore[arg-type]
-                            arrays.linear_acceleration, arrays.angular_velocity)
+        times = arrays.time_ns(time_source)  # type: ignore[arg-type]
+        clocks[source] = clock = measured_clock(source, arrays, times, pred, settings)
+        rows.append((source, times[clock.kept], arrays.linear_acceleration[clock.kept],
+                     arrays.angular_velocity[clock.kept]))
+    check = ModelValidation(dataclasses.replace(
+        config, offsets_s={s: c.applied_s for s, c in clocks.items()}))
+    for source, times, acc, gyro in rows:
+        check.push_measured(source, times, acc, gyro)
     check.push_predictions(pred.stamp_ns, pred.outputs, period_s)
     check.flush()
     summary = check.summary()
     summary['topics'] = {source: item.topic for source, item in found}
+    summary['clock_offsets'] = {s: c.summary(config.offset_warn_s) for s, c in clocks.items()}
+    summary['offset_warn_s'] = config.offset_warn_s
     return summary
