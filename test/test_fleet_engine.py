@@ -72,3 +72,51 @@ def test_fleet_modules_import_without_dask_or_pyarrow():
             '    importlib.import_module(name)\n')
     result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
+
+
+def _listening_ports(process: 'psutil.Process') -> set[int]:
+    ports = set()
+    for p in [process, *process.children(recursive=True)]:
+        try:
+            ports |= {c.laddr.port for c in p.net_connections('tcp')
+                      if c.status == psutil.CONN_LISTEN}
+        except psutil.NoSuchProcess:
+            pass
+    return ports
+
+
+def _answers_http(port: int) -> bool:
+    import socket
+    with socket.create_connection(('127.0.0.1', port), timeout=5) as sock:
+        sock.sendall(b'GET /health HTTP/1.0\r\nHost: 127.0.0.1\r\n\r\n')
+        try:
+            return sock.recv(5) == b'HTTP/'
+        except (TimeoutError, ConnectionError):
+            return False
+
+
+psutil = pytest.importorskip('psutil')
+
+
+@pytest.mark.slow
+def test_two_local_clusters_at_once_serve_no_http_and_warn_nothing():
+    # distributed's own LocalCluster(dashboard_address=None) still binds 8787 (and each
+    # worker a port of its own); the second of two then warns on stderr
+    code = ('import sys, psutil\n'
+            'from npts_ros.fleet.engine import dask_client, _listening_ports, _answers_http\n'
+            'with dask_client(workers=1) as a, dask_client(workers=1) as b:\n'
+            '    ports = _listening_ports(psutil.Process())\n'
+            '    print(sorted(ports), [p for p in ports if _answers_http(p)])\n'
+            '    print(sum(1 for c in (a, b) if "dashboard" in c.scheduler_info()["services"]))\n')
+    code = code.replace('npts_ros.fleet.engine import dask_client, ',
+                        'npts_ros.fleet.engine import dask_client\nfrom test_fleet_engine import ')
+    env = {**os.environ, 'PYTHONPATH': os.pathsep.join(
+        [os.path.dirname(__file__), os.environ.get('PYTHONPATH', '')])}
+    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=240, env=env)
+    assert done.returncode == 0, done.stderr
+    ports, answering = done.stdout.splitlines()[0].split('] [')
+    assert ports.count(',') >= 3                       # two schedulers, two nannies/workers
+    assert answering == ']', done.stdout               # none speaks HTTP
+    assert done.stdout.splitlines()[1] == '0'
+    assert done.stderr.strip() == '', done.stderr

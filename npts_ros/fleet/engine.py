@@ -32,6 +32,7 @@ from npts_ros.errors import ParameterError
 from npts_ros.fleet.task import THREAD_VARIABLES
 
 T = TypeVar('T')
+_LOG = logging.getLogger(__name__)
 #: Seconds to wait for a scheduler to answer.
 CONNECT_TIMEOUT_S = 20.0
 #: Seconds to wait for a scheduler's first worker.
@@ -54,7 +55,7 @@ def dask_client(*, workers: int | None = None, scheduler: str | None = None) -> 
     :raises ParameterError: ``workers`` below 1, or the scheduler cannot be reached.
     """
     import dask
-    from distributed import Client, LocalCluster
+    from distributed import Client
 
     if workers is not None and workers < 1:
         raise ParameterError(f'--workers must be at least 1, got {workers}')
@@ -74,15 +75,32 @@ def dask_client(*, workers: int | None = None, scheduler: str | None = None) -> 
             finally:
                 client.close()
             return
-        cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1,
-                               processes=True, host='127.0.0.1', dashboard_address=None,
-                               silence_logs=logging.CRITICAL, env=single,
-                               preload=['npts_ros.fleet.workerinit'])
+        cluster = _local_cluster(workers or default_workers(), single)
         try:
             with Client(cluster, set_as_default=False) as client:
                 yield client
         finally:
             cluster.close()
+
+
+def _local_cluster(workers: int, environment: dict[str, str]) -> Any:
+    """``workers`` worker processes and their scheduler on loopback, serving no HTTP."""
+    from distributed import Nanny, SpecCluster
+    from distributed.worker_memory import parse_memory_limit
+
+    from npts_ros.fleet.nohttp import NoHttpScheduler, NoHttpWorker
+
+    scheduler = {'cls': NoHttpScheduler,
+                 'options': {'host': '127.0.0.1', 'port': 0, 'dashboard': False,
+                             'dashboard_address': None}}
+    worker = {'cls': Nanny,
+              'options': {'host': '127.0.0.1', 'nthreads': 1, 'worker_class': NoHttpWorker,
+                          'dashboard': False, 'dashboard_address': None, 'env': environment,
+                          'memory_limit': parse_memory_limit('auto', 1, workers, logger=_LOG),
+                          'silence_logs': logging.CRITICAL,
+                          'preload': ['npts_ros.fleet.workerinit']}}
+    return SpecCluster(scheduler=scheduler, workers=dict.fromkeys(range(workers), worker),
+                       worker=worker, silence_logs=logging.CRITICAL)
 
 
 def _wait_for_a_worker(client: Any, scheduler: str) -> None:
