@@ -10,6 +10,7 @@ is being reworked elsewhere: only its generic command-line errors are here.
 from __future__ import annotations
 
 import dataclasses
+import os
 import subprocess
 import sys
 from collections.abc import Callable
@@ -81,6 +82,10 @@ ROWS = (
         _file, no_output=False),
     Row('replay-earlier-replay', ('replay', '{bag}', '-o', '{out}'),
         ('already holds a replay', '--overwrite'), _earlier_replay, no_output=False),
+    Row('replay-fifo', ('replay', '{fifo}', '-o', '{out}'),
+        ('pipe.mcap', 'FIFO', 'not a regular file')),
+    Row('replay-link-loop', ('replay', '{loop}', '-o', '{out}'),
+        ('loop.mcap', 'symbolic link', 'loops')),
     Row('replay-damaged-bag', ('replay', '{truncated}', '-o', '{out}', '--no-plots'),
         ('damaged', 'cut.mcap', 'unreadable record')),
     # --- synth
@@ -138,7 +143,10 @@ def files(root: Path) -> dict[str, Path]:
              'binary': root / 'blob.yaml', 'bad_yaml': root / 'bad.yaml',
              'bad_value': root / 'negative.yaml', 'folder': root,
              'garbage_mcap': root / 'garbage.mcap', 'strings': root / 'strings',
-             'truncated': root / 'cut' / 'cut.mcap'}
+             'truncated': root / 'cut' / 'cut.mcap', 'fifo': root / 'pipe.mcap',
+             'loop': root / 'loop.mcap'}
+    os.mkfifo(names['fifo'])              # a reader opening it would wait for a writer
+    names['loop'].symlink_to('loop.mcap')
     names['text'].write_text('hello')
     names['binary'].write_bytes(bytes(range(256)) * 4)
     names['bad_yaml'].write_text('estimator: [unclosed\n')

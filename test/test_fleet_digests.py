@@ -73,3 +73,35 @@ def test_settings_digest_changes_with_any_setting_or_output_option(tmp_path):
     assert model_digest(base.params) != model_digest(base.replace({'model.k': 9000.0}).params)
     assert model_digest(base.params) == model_digest(
         base.replace({'metrics.exposure_s': 3600.0}).params)
+
+
+def test_content_digest_names_copies_whatever_their_names_and_mtimes(tmp_path):
+    from npts_ros.fleet.digests import content_digest
+    data = bytes(range(256)) * (3 * END_BYTES // 256)
+    one, two, other = tmp_path / 'a.mcap', tmp_path / 'b' / 'copy.mcap', tmp_path / 'c.mcap'
+    two.parent.mkdir()
+    one.write_bytes(data)
+    two.write_bytes(data)
+    other.write_bytes(data[:-1] + b'!')
+    os.utime(two, ns=(5, 5))
+    assert file_digest(one) != file_digest(two)                 # names and mtimes differ
+    assert content_digest(one) == content_digest(two)           # the bytes do not
+    assert content_digest(one) != content_digest(other)
+    # the same with two rosbag2 folders of different names
+    for folder in (tmp_path / 'r1', tmp_path / 'r2'):
+        folder.mkdir()
+        (folder / 'metadata.yaml').write_text('m')
+        (folder / 'bag_0.mcap').write_bytes(data[:1000])
+    assert content_digest(tmp_path / 'r1') == content_digest(tmp_path / 'r2')
+
+
+def test_a_fifo_has_no_digest_and_is_never_opened(tmp_path):
+    from npts_ros.fleet.digests import content_digest
+    os.mkfifo(tmp_path / 'pipe.mcap')                   # open() would wait for a writer
+    assert file_digest(tmp_path / 'pipe.mcap') is None
+    assert content_digest(tmp_path / 'pipe.mcap') is None
+    folder = tmp_path / 'bag'
+    folder.mkdir()
+    (folder / 'metadata.yaml').write_text('m')
+    os.mkfifo(folder / 'bag_0.mcap')
+    assert file_digest(folder) is None

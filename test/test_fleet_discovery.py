@@ -70,3 +70,44 @@ def test_an_archive_inside_another_is_refused(tmp_path):
     touch(tmp_path / 'all' / 'sub' / 'r.mcap')
     with pytest.raises(ParameterError, match='is in two of the archives'):
         find_bags([tmp_path / 'all', tmp_path / 'all' / 'sub'])
+
+
+def test_only_regular_files_are_bags_and_the_others_are_named(tmp_path):
+    import os
+    rosbag2(tmp_path / 'run1')
+    os.mkfifo(tmp_path / 'pipe.mcap')                       # opening it would block
+    (tmp_path / 'loop.mcap').symlink_to('loop.mcap')        # resolve() raises on it
+    (tmp_path / 'gone.db3').symlink_to('nowhere.db3')
+    (tmp_path / 'null.bag').symlink_to('/dev/null')
+    touch(tmp_path / 'real.mcap')
+    (tmp_path / 'link.mcap').symlink_to('real.mcap')        # a link to a bag is that bag
+    (tmp_path / 'sub').mkdir()
+    (tmp_path / 'sub' / 'up').symlink_to('..')              # a folder loop: not searched
+    found = {b.name: b.problem for b in find_bags([tmp_path])}
+    assert set(found) == {'run1', 'pipe.mcap', 'loop.mcap', 'gone.db3', 'null.bag',
+                          'real.mcap', 'link.mcap'}
+    assert found['run1'] is None and found['real.mcap'] is None
+    assert found['link.mcap'] is None
+    assert 'FIFO' in found['pipe.mcap'] and 'not a regular file' in found['pipe.mcap']
+    assert 'symbolic link' in found['loop.mcap'] and 'loops' in found['loop.mcap']
+    assert 'does not exist' in found['gone.db3']
+    assert 'a device' in found['null.bag']
+    assert all('\n' not in (p or '') for p in found.values())
+
+
+def test_output_equal_to_the_archive_and_earlier_batch_outputs_are_never_searched(tmp_path):
+    from npts_ros.fleet.discovery import OUTPUT_MARKER
+    rosbag2(tmp_path / 'run1')
+    rosbag2(tmp_path / 'bags' / 'run1' / 'bag')             # a batch's output in the archive
+    touch(tmp_path / OUTPUT_MARKER)
+    # -o equal to the archive: its own bags/ is the output, the rest is the archive
+    assert [b.name for b in find_bags([tmp_path], exclude=tmp_path)] == ['run1']
+    # the same archive as a later run sees it (marked), without -o there
+    assert [b.name for b in find_bags([tmp_path], exclude=tmp_path / 'elsewhere')] == ['run1']
+    # an earlier batch's output below an archive (marked): skipped whole
+    outer = tmp_path / 'outer'
+    rosbag2(outer / 'drive')
+    rosbag2(outer / 'old-out' / 'bags' / 'drive' / 'bag')
+    touch(outer / 'old-out' / 'stray.mcap')
+    touch(outer / 'old-out' / OUTPUT_MARKER)
+    assert [b.name for b in find_bags([outer])] == ['drive']

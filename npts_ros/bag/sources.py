@@ -19,6 +19,7 @@ A damaged sqlite3 or ROS 1 file that rosbags cannot open gives a one-line
 
 from __future__ import annotations
 
+import os
 from collections import defaultdict
 from collections.abc import Collection, Iterator, Sequence
 from dataclasses import dataclass
@@ -276,6 +277,26 @@ def _storage_target(path: Path, notes: list[str]) -> Path:
     raise BagFormatError(msg)
 
 
+def _refuse_special_files(target: Path) -> None:
+    """Only regular files are read: a FIFO or device named like a bag (or in a rosbag2
+    folder) would block the reader forever, a link loop fail deep inside it.
+
+    :raises BagFormatError: one of them, named.
+    """
+    import stat
+
+    for file in ([target] if not target.is_dir() else sorted(target.iterdir())):
+        try:
+            mode = file.stat().st_mode
+        except OSError as err:
+            msg = f'not a bag: {file} cannot be read ({err.strerror})'
+            raise BagFormatError(msg) from None
+        if not (stat.S_ISREG(mode) or (stat.S_ISDIR(mode) and file != target)):
+            kind = 'a FIFO (named pipe)' if stat.S_ISFIFO(mode) else 'a device or socket'
+            msg = f'not a bag: {file} is {kind}, not a regular file (never opened)'
+            raise BagFormatError(msg)
+
+
 def _single_mcap(target: Path) -> Path | None:
     """The one MCAP file behind target, if it starts with the MCAP magic."""
     files = [target] if target.is_file() else sorted(target.glob('*.mcap'))
@@ -299,8 +320,12 @@ def _open(path: Path, typestore: Typestore, notes: list[str]) -> BagSource:
     """Open with AnyReader; fall back to lenient types, then to MCAP salvage."""
     if not path.exists():
         msg = f'bag not found: {path} does not exist'
+        if path.is_symlink():
+            msg = (f'bag not found: {path} is a symbolic link (to {os.readlink(path)}) that '
+                   'loops or points nowhere')
         raise BagNotFoundError(msg)
     target = _storage_target(path, notes)
+    _refuse_special_files(target)
     try:
         reader = AnyReader([target], default_typestore=typestore)
         reader.open()

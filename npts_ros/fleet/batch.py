@@ -27,8 +27,13 @@ from typing import Any, TextIO
 
 from npts_ros.config import Settings
 from npts_ros.errors import InputError, Interrupted, NptsError, ParameterError
-from npts_ros.fleet.digests import file_digest, model_digest, settings_digest
-from npts_ros.fleet.discovery import find_bags
+from npts_ros.fleet.digests import (
+    content_digest,
+    file_digest,
+    model_digest,
+    settings_digest,
+)
+from npts_ros.fleet.discovery import BAGS_FOLDER, OUTPUT_MARKER, FoundBag, find_bags
 from npts_ros.fleet.engine import dask_client, run_all, worker_count
 from npts_ros.fleet.jointfit import JointFit, SpectraJob, bag_spectra_or_reason, joint_fit
 from npts_ros.fleet.metadata import Metadata
@@ -39,8 +44,10 @@ from npts_ros.fleet.task import BagJob, reusable_row, run_job
 from npts_ros.offline.stop import raise_on_stop
 from npts_ros.report.metrics import write_json
 
-BAGS = 'bags'
+BAGS = BAGS_FOLDER
 FIT = 'fit'
+#: The status of a bag whose bytes are another bag's (counted once, under the first name).
+DUPLICATE = 'duplicate'
 
 
 @dataclasses.dataclass(frozen=True)
@@ -93,14 +100,21 @@ def run_batch(archives: Sequence[str | os.PathLike[str]], out: str | os.PathLike
             if column:
                 metadata.check_column(column, option)
     found = find_bags(archives, exclude=out)
-    out.mkdir(parents=True, exist_ok=True)
+    mark_output(out)
     options = {'imu_topic': imu_topic, 'plots': plots}
     sdigest, mdigest = settings_digest(settings, options), model_digest(settings.params)
     jobs = [BagJob(bag=str(bag.path), name=bag.name, out=str(out / BAGS / bag.name),
                    settings=settings, imu_topic=imu_topic, plots=plots, chunk_size=chunk_size,
-                   file_digest=file_digest(bag.path), settings_digest=sdigest,
-                   model_digest=mdigest) for bag in found]
-    rows: list[dict[str, Any] | None] = [reusable_row(job) for job in jobs]
+                   file_digest=None if bag.problem else file_digest(bag.path),
+                   settings_digest=sdigest, model_digest=mdigest) for bag in found]
+    rows: list[dict[str, Any] | None] = [
+        (failed_row(**job.given(), status='failed', reason=bag.problem, reused=False)
+         if bag.problem else None) for bag, job in zip(found, jobs)]
+    for i, original in _duplicates(found).items():
+        rows[i] = failed_row(**jobs[i].given(), status=DUPLICATE, reused=False,
+                             reason=f'the same bytes as {found[original].name} '
+                                    f'(content digest): counted once, not replayed')
+    rows = [row if row is not None else reusable_row(job) for row, job in zip(rows, jobs)]
     todo = [i for i, row in enumerate(rows) if row is None]
     run_info = {'archives': [str(a) for a in archives], 'params': params_file,
                 'settings_digest': sdigest, 'model_digest': mdigest, 'plots': plots,
@@ -131,8 +145,55 @@ def run_batch(archives: Sequence[str | os.PathLike[str]], out: str | os.PathLike
         raise type(engine.fit_error)(f'{engine.fit_error} (the table and fleet.html were '
                                      f'written to {out})')
     return BatchResult(rows=tuple(final), fits=tuple(engine.fits), paths=tuple(paths),
-                       replayed=len(todo), reused=len(jobs) - len(todo),
+                       replayed=len(todo), reused=sum(bool(r['reused']) for r in final),
                        workers=engine.workers)
+
+
+def mark_output(out: Path) -> None:
+    """Create ``out`` and mark it as a batch output (never searched for bags again)."""
+    from npts_ros.atomic import disk_error, is_disk_error
+
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        marker = out / OUTPUT_MARKER
+        if not marker.is_file():
+            write_json(marker, {'schema': 'npts_ros.fleet.output/1', 'note': (
+                'a python -m npts_ros batch output folder: never searched for bags')})
+    except OSError as err:
+        if is_disk_error(err):
+            raise disk_error(err, path=out, kept='nothing was written') from None
+        raise
+
+
+def _duplicates(found: Sequence[FoundBag]) -> dict[int, int]:
+    """Index of every bag whose content digest an earlier one (by name) has -> that one."""
+    first: dict[str, int] = {}
+    copies: dict[int, int] = {}
+    by_size: dict[int, list[int]] = {}
+    for i, bag in enumerate(found):         # only bags of equal size can be copies
+        if bag.problem is None:
+            by_size.setdefault(_size(bag.path), []).append(i)
+    for group in by_size.values():
+        if len(group) < 2:
+            continue
+        for i in group:
+            digest = content_digest(found[i].path)
+            if digest is None:
+                continue
+            if digest in first:
+                copies[i] = first[digest]
+            else:
+                first[digest] = i
+    return copies
+
+
+def _size(path: Path) -> int:
+    try:
+        if path.is_dir():
+            return sum(p.stat().st_size for p in path.rglob('*') if p.is_file())
+        return path.stat().st_size
+    except OSError:
+        return -1
 
 
 class _Engine:
@@ -227,8 +288,7 @@ def _write_fits(out: Path, fits: Sequence[JointFit]) -> list[Path]:
     folder = out / FIT
     folder.mkdir(exist_ok=True)
     paths = []
-    for fit in fits:
-        stem = 'all' if fit.group is None else re.sub(r'[^A-Za-z0-9_.=-]+', '_', fit.group)
+    for fit, stem in zip(fits, fit_file_stems(fits)):
         path = folder / f'{stem}.yaml'
         flagged = ', '.join(fit.flagged) or 'none'
         dump_parameters(fit.fitted, path, header=(
@@ -239,6 +299,20 @@ def _write_fits(out: Path, fits: Sequence[JointFit]) -> list[Path]:
     paths.append(write_json(folder / 'fit.json', {'schema': 'npts_ros.fleet.fit/1',
                                                   'fits': [f.as_dict() for f in fits]}))
     return paths
+
+
+def fit_file_stems(fits: Sequence[JointFit]) -> list[str]:
+    """A file name stem per fit, unique even where two groups clean to the same name
+    (``vehicle=a/b`` and ``vehicle=a_b``: the second becomes ``vehicle=a_b-2``)."""
+    stems: list[str] = []
+    for fit in fits:
+        base = 'all' if fit.group is None else re.sub(r'[^A-Za-z0-9_.=-]+', '_', fit.group)
+        stem, n = base, 1
+        while stem.lower() in (s.lower() for s in stems):  # case-insensitive file systems
+            n += 1
+            stem = f'{base}-{n}'
+        stems.append(stem)
+    return stems
 
 
 def _one_line(reason: object) -> str:

@@ -12,7 +12,15 @@ re-recorded (mtime), truncated or appended (size, last MiB: an MCAP's summary an
 ROS 1 bag's index, sqlite pages), or re-exported (first MiB: header, schemas). What it does
 not catch is an edit in the middle of a file that keeps its size and its mtime (a deliberate
 ``touch -r``); that is stated in ``docs/fleet.md``. A file that cannot be read has no digest
-(None): its bag is always redone.
+(None): its bag is always redone. Only regular files are read (a FIFO inside a rosbag2
+folder would block): a folder holding anything else has no digest either.
+
+:func:`content_digest` is the same without the bare file's name and the mtimes: two bags
+with the same bytes under two names (a copy) have the same content digest, so the batch
+replays one of them and names the other a duplicate of it. The same partial hash applies:
+two bags over 2 MiB that differ only in the middle, at equal size, would pass for copies
+(an MCAP's or ROS 1 bag's index at the end, which lists every chunk, makes that unlikely
+for real recordings).
 
 :func:`settings_digest` hashes every setting the replay used (:meth:`Settings.values`, the
 params file with the command line's overrides: model, input stage, mounting, PSD, metrics),
@@ -25,6 +33,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import stat
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -38,19 +47,40 @@ END_BYTES = 1 << 20
 FILE_METHOD = 'size-mtime-sha256-1MiB-ends'
 
 
+#: Prefix of the content digest.
+CONTENT_METHOD = 'size-sha256-1MiB-ends'
+
+
 def file_digest(path: str | os.PathLike[str]) -> str | None:
     """The digest of the bag at ``path`` (module docstring); None if it cannot be read."""
-    path = Path(path)
+    found = _digest(Path(path), stamps=True)
+    return None if found is None else f'{FILE_METHOD}:{found}'
+
+
+def content_digest(path: str | os.PathLike[str]) -> str | None:
+    """The digest of the bag's bytes alone (module docstring); None if it cannot be read."""
+    found = _digest(Path(path), stamps=False)
+    return None if found is None else f'{CONTENT_METHOD}:{found}'
+
+
+def _digest(path: Path, *, stamps: bool) -> str | None:
     h = hashlib.sha256()
     try:
-        files = ([path] if path.is_file()
-                 else sorted(p for p in path.rglob('*') if p.is_file()))
+        if path.is_dir():
+            entries = sorted(p for p in path.rglob('*') if not p.is_dir())
+            if any(not stat.S_ISREG(p.stat().st_mode) for p in entries):
+                return None             # a FIFO or device would block, a broken link fail
+            files = entries
+        else:
+            files = [path] if stat.S_ISREG(path.stat().st_mode) else []
         if not files:
             return None
         for file in files:
             st = file.stat()
-            name = file.name if file == path else file.relative_to(path).as_posix()
-            h.update(f'{name}\0{st.st_size}\0{st.st_mtime_ns}\0'.encode())
+            name = (('' if not stamps else file.name) if file == path
+                    else file.relative_to(path).as_posix())
+            stamp = st.st_mtime_ns if stamps else ''
+            h.update(f'{name}\0{st.st_size}\0{stamp}\0'.encode())
             with file.open('rb') as stream:
                 h.update(stream.read(END_BYTES))
                 if st.st_size > END_BYTES:
@@ -58,7 +88,7 @@ def file_digest(path: str | os.PathLike[str]) -> str | None:
                     h.update(stream.read(END_BYTES))
     except OSError:
         return None
-    return f'{FILE_METHOD}:{h.hexdigest()}'
+    return h.hexdigest()
 
 
 def settings_digest(settings: Settings, options: Mapping[str, object]) -> str:

@@ -7,8 +7,9 @@ Sections: the run (bags found, ok / partial / failed, reused, settings digest, e
 the distribution of the neonate's a_w (m/s^2) and VDV (m/s^1.75) across transports, overall
 and per value of every metadata column (figure, and a table of count, median, 90th
 percentile and maximum); the worst transports by neonate VDV, linked to their own reports
-(``bags/<name>/report.html``, or ``metrics.json`` when plots were off); the bags that failed
-or are partial, with their reasons; and, after ``--fit``, the joint fit(s) with every bag's
+(``bags/<name>/report.html``, or ``metrics.json`` when plots were off); the bags that failed,
+are partial or duplicate another (the same bytes, counted once), with their reasons; and,
+after ``--fit``, the joint fit(s) with every bag's
 residuals, the flagged ones highlighted.
 """
 
@@ -23,6 +24,7 @@ from urllib.parse import quote
 
 import numpy as np
 
+from npts_ros.atomic import write_text_atomically
 from npts_ros.fleet.jointfit import JointFit
 from npts_ros.fleet.metadata import PREFIX
 from npts_ros.report.html import _CSS, REPORT_HTML, _e, _fmt, _num, _table
@@ -47,18 +49,19 @@ def write_fleet_report(out: Path, rows: Sequence[Mapping[str, Any]], *,
         _run(rows, run), _distribution(good, metadata_columns),
         _worst(good, bool(run.get('plots'))),
         _failures(rows), _fits(fits), '</body></html>']
-    path = out / FLEET_HTML
-    path.write_text('\n'.join(parts) + '\n', encoding='utf-8')
-    return path
+    return write_text_atomically(out / FLEET_HTML, '\n'.join(parts) + '\n')
 
 
 def _run(rows: Sequence[Mapping[str, Any]], run: Mapping[str, Any]) -> str:
-    counts = {s: sum(r.get('status') == s for r in rows) for s in ('ok', 'partial', 'failed')}
+    counts = {s: sum(r.get('status') == s for r in rows)
+              for s in ('ok', 'partial', 'failed', 'duplicate')}
     reused = sum(bool(r.get('reused')) for r in rows)
     items = [('archives', 'run.archives', ', '.join(map(str, run.get('archives', ())))),
              ('bags found', 'run.bags', len(rows)),
              ('ok', 'run.ok', counts['ok']), ('partial', 'run.partial', counts['partial']),
              ('failed', 'run.failed', counts['failed']),
+             ('duplicates (the same bytes as another bag: counted once)', 'run.duplicate',
+              counts['duplicate']),
              ('reused from an earlier run', 'run.reused', reused),
              ('engine', 'run.engine', run.get('engine')),
              ('params file', 'run.params', run.get('params') or 'defaults'),
@@ -135,7 +138,8 @@ def _figure(groups: Sequence[tuple[str, str, Sequence[Mapping[str, Any]]]]) -> s
             for d, p in shown:
                 ax.plot(d, np.full(len(d), p), 'o', ms=3, alpha=0.6, color='tab:blue')
         ax.set_yticks(positions, [f'{c}: {v}' if c != 'all' else 'all'
-                                  for c, v, _ in groups], fontsize='small')
+                                  for c, v, _ in groups], fontsize='small',
+                      parse_math=False)       # user text: '$' is a dollar, not mathtext
         ax.set_xlabel(label)
         ax.grid(True, axis='x', alpha=0.3)
     fig.suptitle('Neonate a_w and VDV per transport, by group')
@@ -180,11 +184,11 @@ def _worst(rows: Sequence[Mapping[str, Any]], plots: bool) -> str:
 def _failures(rows: Sequence[Mapping[str, Any]]) -> str:
     bad = [r for r in rows if r.get('status') != 'ok']
     if not bad:
-        return '<h2 id="failures">Failed and partial bags</h2><p>None.</p>'
+        return '<h2 id="failures">Failed, partial and duplicate bags</h2><p>None.</p>'
     body = ''.join(f'<tr><td>{_e(r["name"])}</td>'
                    f'{_num("failures." + str(r["name"]) + ".status", r.get("status"))}'
                    f'<td>{_e(r.get("reason") or "")}</td></tr>' for r in bad)
-    return (f'<h2 id="failures">Failed and partial bags</h2>'
+    return (f'<h2 id="failures">Failed, partial and duplicate bags</h2>'
             f'{_table(body, ("bag", "status", "reason"))}')
 
 

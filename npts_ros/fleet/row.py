@@ -61,7 +61,8 @@ def _channel_columns(channel: str, title: str) -> list[Column]:
 COLUMNS: tuple[Column, ...] = (
     Column('name', '', 'str', None, 'bag name: its path relative to the archive'),
     Column('bag', '', 'str', None, 'bag path as given'),
-    Column('status', '', 'str', None, 'ok, partial (report of part of the bag) or failed'),
+    Column('status', '', 'str', None, 'ok, partial (report of part of the bag), failed, or '
+           'duplicate (the same bytes as the bag its reason names: counted once)'),
     Column('reason', '', 'str', None, 'why a bag failed or is partial (one line)'),
     Column('reused', '', 'bool', None, 'outputs of an earlier run kept (digests matched)'),
     Column('storage', '', 'str', 'input.storage', 'mcap, sqlite3 or rosbag1'),
@@ -137,6 +138,26 @@ def failed_row(**given: Any) -> dict[str, Any]:
     row = empty_row()
     row.update(given)
     return row
+
+
+_TYPES: dict[str, tuple[type, ...]] = {'str': (str,), 'float': (float, int), 'int': (int,),
+                                       'bool': (bool,)}
+
+
+def valid_row(row: Mapping[str, Any]) -> bool:
+    """Whether ``row`` has exactly the table's columns, each None or of its column's kind
+    (a row read back from a file: an ``int`` column holding ``'12'`` or ``True`` is not)."""
+    if set(row) != set(COLUMN_NAMES):
+        return False
+    for column in COLUMNS:
+        value = row[column.name]
+        if value is None:
+            continue
+        if not isinstance(value, _TYPES[column.kind]):
+            return False
+        if column.kind in ('int', 'float') and isinstance(value, bool):
+            return False
+    return True
 
 
 def empty_row() -> dict[str, Any]:

@@ -7,7 +7,12 @@ column's unit and meaning in its field metadata (``unit``, ``meaning``) and the 
 provenance in the schema metadata; the CSV header has the names only (units are in the names:
 ``_m_s2`` is m/s^2, ``_m_s1_75`` m/s^1.75, ``_hz`` Hz, ``_s`` s, ``_deg`` degrees, ``_db``
 dB). Missing values are empty in the CSV and null in Parquet. Both files are written through
-a temporary file and renamed, so a reader never sees half a table.
+a temporary file and renamed (:mod:`npts_ros.atomic`), so a reader never sees half a table.
+
+A text cell of the CSV that a spreadsheet would run as a formula (it starts with ``=``,
+``+``, ``-``, ``@``, a tab or a carriage return: a metadata cell ``=HYPERLINK(...)``) is
+written with a leading ``'`` (OWASP's advice against CSV injection), so it shows as the text
+it is; numbers are never changed, and the Parquet file keeps every value as given.
 """
 
 from __future__ import annotations
@@ -16,11 +21,11 @@ import csv
 import json
 import math
 import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from npts_ros.atomic import write_atomically
 from npts_ros.fleet.row import COLUMNS
 
 PARQUET = 'transports.parquet'
@@ -45,7 +50,7 @@ def write_tables(out: Path, rows: Sequence[Mapping[str, Any]], *,
     data = {name: [_value(row.get(name), kinds.get(name, 'str')) for row in rows]
             for name in names}
     table = pa.table(data, schema=schema)
-    parquet = _atomic(out / PARQUET, lambda path: pq.write_table(table, path))
+    parquet = write_atomically(out / PARQUET, lambda path: pq.write_table(table, path))
 
     def write_csv(path: Path) -> None:
         with path.open('w', newline='', encoding='utf-8') as stream:
@@ -53,7 +58,7 @@ def write_tables(out: Path, rows: Sequence[Mapping[str, Any]], *,
             writer.writerow(names)
             for i in range(len(rows)):
                 writer.writerow(_csv(data[name][i]) for name in names)
-    return parquet, _atomic(out / CSV, write_csv)
+    return parquet, write_atomically(out / CSV, write_csv)
 
 
 def read_table(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
@@ -80,17 +85,15 @@ def _csv(value: Any) -> str:
         return ''
     if isinstance(value, float):
         return repr(value)
+    if isinstance(value, str):
+        return spreadsheet_safe(value)
     return str(value)
 
 
-def _atomic(path: Path, write: Any) -> Path:
-    fd, temporary = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.tmp', dir=path.parent)
-    os.close(fd)
-    try:
-        write(Path(temporary))
-        os.chmod(temporary, 0o644)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    return path
+#: First characters that make a spreadsheet read a cell as a formula.
+FORMULA_STARTS = ('=', '+', '-', '@', '\t', '\r')
+
+
+def spreadsheet_safe(text: str) -> str:
+    """``text`` with a leading ``'`` if a spreadsheet would run it as a formula."""
+    return "'" + text if text.startswith(FORMULA_STARTS) else text

@@ -12,9 +12,11 @@ damaged bag whose first part was reported is ``partial`` with the replay's reaso
 Beside the replay's files it writes ``record.json`` (:data:`RECORD`), last: the digests
 (:mod:`npts_ros.fleet.digests`), the status and the row. :func:`reusable_row` is the
 resumption rule: an earlier record whose file and settings digests match, whose status is
-``ok`` or ``partial``, whose outputs are all there and whose row has the table's columns
-gives its row again (``reused``);
-anything else is redone. A killed run leaves no record for the bag in hand, so it is redone.
+``ok`` or ``partial``, whose outputs are all there at the sizes the record lists (a file
+truncated or rewritten since is not), whose ``metrics.json`` is a whole JSON document that
+says what the row says (``complete``), and whose row has the table's columns, each of its
+column's type, gives its row again (``reused``); anything else (a record edited by hand, of
+another version, with wrong types) is redone, never a traceback. A killed run leaves no record for the bag in hand, so it is redone.
 
 Runs in a Dask worker process: BLAS threads are kept to one per task by the workers' own
 environment, set before the worker process starts (:mod:`npts_ros.fleet.engine`; a worker
@@ -84,7 +86,9 @@ def run_job(job: BagJob) -> dict[str, Any]:
     except NptsError as err:
         row = failed_row(**job.given(), status='failed', reason=_one_line(err), reused=False)
     except Exception as err:  # noqa: BLE001 - a bag that breaks the replay stops only itself
-        reason = f'{type(err).__name__}: {err}'
+        from npts_ros.atomic import disk_error, is_disk_error
+        reason = (str(disk_error(err, kept='no outputs of this bag kept'))  # type: ignore
+                  if is_disk_error(err) else f'{type(err).__name__}: {err}')
         row = failed_row(**job.given(), status='failed', reused=False,
                          reason=_one_line(reason))
     else:
@@ -101,9 +105,12 @@ def run_job(job: BagJob) -> dict[str, Any]:
 
 def reusable_row(job: BagJob) -> dict[str, Any] | None:
     """The earlier row of this bag if its outputs can be kept (module docstring), else None."""
+    from npts_ros.fleet.row import valid_row
+    from npts_ros.offline.outputs import METRICS_JSON
+
     out = Path(job.out)
     try:
-        record = json.loads((out / RECORD).read_text())
+        record = json.loads((out / RECORD).read_text(encoding='utf-8'))
     except (OSError, ValueError):
         return None
     if not isinstance(record, dict) or record.get('schema') != RECORD_SCHEMA:
@@ -112,14 +119,32 @@ def reusable_row(job: BagJob) -> dict[str, Any] | None:
             or record.get('settings_digest') != job.settings_digest
             or record.get('status') not in KEPT):
         return None
-    if not all((out / name).exists() for name in record.get('outputs', ())):
+    sizes = record.get('sizes')
+    if not (isinstance(sizes, dict) and METRICS_JSON in sizes
+            and all(isinstance(n, str) and output_size(out / n) == size
+                    for n, size in sizes.items())):
         return None
-    from npts_ros.fleet.row import COLUMN_NAMES
-    row = dict(record.get('row') or {})
-    if set(row) != set(COLUMN_NAMES):       # a record of another table layout: redo
+    row = record.get('row')
+    if not isinstance(row, dict) or not valid_row(row) or row.get('status') != record['status']:
         return None
-    row.update(job.given(), reused=True, wall_s=0.0)
+    try:
+        metrics = json.loads((out / METRICS_JSON).read_text(encoding='utf-8'))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(metrics, dict) or metrics.get('complete') is not row.get('complete'):
+        return None
+    row = {**row, **job.given(), 'reused': True, 'wall_s': 0.0}
     return row
+
+
+def output_size(path: Path) -> int | None:
+    """Bytes of an output file, or of every file under an output folder; None if missing."""
+    try:
+        if path.is_dir():
+            return sum(p.stat().st_size for p in sorted(path.rglob('*')) if p.is_file())
+        return path.stat().st_size
+    except OSError:
+        return None
 
 
 def write_record(out: Path, job: BagJob, row: dict[str, Any]) -> Path:
@@ -130,11 +155,13 @@ def write_record(out: Path, job: BagJob, row: dict[str, Any]) -> Path:
 
     outputs = [METRICS_JSON, PREDICTED_CSV, BAG] + ([REPORT_HTML] if job.plots else [])
     out.mkdir(parents=True, exist_ok=True)
+    kept = row['status'] in KEPT
     document = {'schema': RECORD_SCHEMA, 'bag': job.bag, 'name': job.name,
                 'file_digest': job.file_digest, 'settings_digest': job.settings_digest,
                 'model_digest': job.model_digest, 'status': row['status'],
-                'reason': row['reason'],
-                'outputs': outputs if row['status'] in KEPT else [], 'row': row}
+                'reason': row['reason'], 'outputs': outputs if kept else [],
+                'sizes': {n: output_size(out / n) for n in outputs} if kept else {},
+                'row': row}
     return write_json(out / RECORD, document)
 
 

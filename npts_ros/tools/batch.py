@@ -107,8 +107,10 @@ def run(args: argparse.Namespace) -> int:
             print(f'npts_ros batch: warning: {metadata.source}: bag {name!r} is not in the '
                   'archive', file=sys.stderr)
     print(f'batch: {len(result.rows)} bags: {result.count("ok")} ok, '
-          f'{result.count("partial")} partial, {result.count("failed")} failed '
-          f'({result.replayed} replayed, {result.reused} reused; {result.workers} workers)')
+          f'{result.count("partial")} partial, {result.count("failed")} failed'
+          + (f', {result.count("duplicate")} duplicate (counted once)'
+             if result.count('duplicate') else '')
+          + f' ({result.replayed} replayed, {result.reused} reused; {result.workers} workers)')
     for row in result.rows:
         if row['status'] != 'ok':
             print(f'  {row["status"]}: {row["name"]}: {row["reason"]}')
