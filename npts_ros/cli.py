@@ -37,6 +37,11 @@ TOOLS: dict[str, tuple[str, str]] = {
 }
 
 
+#: What a failed write keeps, for a tool whose outputs are all written atomically.
+_KEPT = ('every output already written is whole, nothing half-written is left under an '
+         "output's name")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``python -m npts_ros <tool> [options]``."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -102,6 +107,12 @@ def run_tool(name: str, argv: Sequence[str]) -> int:
         return int(module.run(args) or 0)
     except NptsError as err:
         print(f'npts_ros {name}: error: {err}', file=sys.stderr)
+        return 2
+    except OSError as err:      # a full or read-only disk under an output: one line too
+        from npts_ros.atomic import disk_error, is_disk_error
+        if not is_disk_error(err):
+            raise
+        print(f'npts_ros {name}: error: {disk_error(err, kept=_KEPT)}', file=sys.stderr)
         return 2
     except Interrupted as err:
         by = '' if err.signal == signal.SIGINT else f' by {err.signal.name}'

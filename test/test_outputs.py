@@ -145,3 +145,174 @@ def test_synth_out_of_memory_is_one_line_and_leaves_no_bag(tmp_path, monkeypatch
     (line,) = err.strip().splitlines()
     assert line.startswith('npts_ros synth: error: out of memory synthesising 400 samples')
     assert not (tmp_path / 'bag').exists()             # the half-written bag was removed
+
+
+# --- a full or read-only disk (issue 25 item 7): every output atomic, one line, nothing
+# claiming to be complete. The faults are injected where the bytes go (no disk is filled).
+
+def _enospc(path: object = None) -> OSError:
+    import errno
+    return OSError(errno.ENOSPC, 'No space left on device')
+
+
+def _replay_fails(tmp_path, bag, capsys, *extra: str) -> str:
+    from npts_ros import cli
+    code = cli.main(['replay', str(bag), '-o', str(tmp_path / 'out'), *extra])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert 'Traceback' not in err
+    (line,) = err.strip().splitlines()
+    return line
+
+
+def _no_temporary_files(folder) -> None:
+    left = [p for p in folder.rglob('*') if p.name.endswith('.tmp')]
+    assert not left, left
+
+
+def test_report_html_cut_by_a_full_disk_leaves_neither_it_nor_a_complete_metrics(
+        tmp_path, bag, monkeypatch, capsys):
+    from npts_ros.atomic import write_atomically
+    from npts_ros.report import html
+
+    def half_then_full(path, text):
+        def write(temporary):
+            temporary.write_text(text[:len(text) // 2], encoding='utf-8')
+            raise _enospc()
+        return write_atomically(path, write)
+    monkeypatch.setattr(html, 'write_text_atomically', half_then_full)
+    line = _replay_fails(tmp_path, bag, capsys)
+    out = tmp_path / 'out'
+    assert line.startswith('npts_ros replay: error: cannot write ')
+    assert f'{out / "report.html"}: the disk is full (ENOSPC)' in line
+    assert 'kept in' in line and 'predicted.csv' in line
+    assert not (out / 'report.html').exists()           # never a cut report under its name
+    assert not (out / 'metrics.json').exists()          # nothing vouches for the report
+    _no_temporary_files(out)
+    from npts_ros.report import read_predicted_csv
+    assert len(read_predicted_csv(out / 'predicted.csv')['time_s']) == 2000   # whole
+
+
+def test_predicted_csv_on_a_full_disk_is_one_line_and_no_csv(tmp_path, bag, monkeypatch,
+                                                              capsys):
+    from npts_ros.report import csv as csv_module
+
+    class FillingFile:
+        """The file's own write() failing once the disk is full (a few rows in)."""
+
+        def __init__(self, file):
+            self.file, self.writes = file, 0
+
+        def write(self, text):
+            self.writes += 1
+            if self.writes > 2:
+                self.file.write(text[:100])
+                raise _enospc()
+            return self.file.write(text)
+
+        def __getattr__(self, name):
+            return getattr(self.file, name)
+
+    real = csv_module.PredictedCsvWriter.__init__
+
+    def init(self, *args, **kwargs):
+        real(self, *args, **kwargs)
+        self._file = FillingFile(self._file)
+    monkeypatch.setattr(csv_module.PredictedCsvWriter, '__init__', init)
+    line = _replay_fails(tmp_path, bag, capsys, '--chunk-size', '500', '--no-plots')
+    out = tmp_path / 'out'
+    assert f'cannot write {out / "predicted.csv"}: the disk is full (ENOSPC)' in line
+    assert not (out / 'predicted.csv').exists() and not (out / 'metrics.json').exists()
+    assert not (out / 'bag' / 'metadata.yaml').exists()
+    _no_temporary_files(out)
+
+
+def test_output_bag_on_a_full_disk_is_one_line_and_no_bag(tmp_path, bag, monkeypatch, capsys):
+    from npts_ros.bag import mcap_bulk
+
+    def summary(self, metadata):
+        self._file.write(b'\0' * 64)
+        raise _enospc()
+    monkeypatch.setattr(mcap_bulk.McapBulkWriter, '_write_summary', summary)
+    line = _replay_fails(tmp_path, bag, capsys, '--no-plots')
+    out = tmp_path / 'out'
+    assert f'cannot write {out / "bag"}: the disk is full (ENOSPC)' in line
+    assert 'bag (unfinished: no metadata.yaml)' in line
+    # the bag says it is unfinished (no metadata.yaml, as after a kill); nothing vouches
+    assert not (out / 'bag' / 'metadata.yaml').exists() and not (out / 'metrics.json').exists()
+    _no_temporary_files(out)
+
+
+def _read_only_below(monkeypatch, root) -> None:
+    """Every folder created below ``root`` fails as on a read-only file system (root
+    ignores permission bits, so a chmod'ed folder would not stop this test's writes)."""
+    import errno
+    import pathlib
+    real = pathlib.Path.mkdir
+
+    def mkdir(self, *args, **kwargs):
+        if str(self).startswith(str(root)):
+            raise OSError(errno.EROFS, 'Read-only file system', str(self))
+        return real(self, *args, **kwargs)
+    monkeypatch.setattr(pathlib.Path, 'mkdir', mkdir)
+
+
+def test_a_read_only_output_is_one_line_for_replay_and_batch(tmp_path, bag, monkeypatch,
+                                                              capsys):
+    from npts_ros import cli
+    _read_only_below(monkeypatch, tmp_path / 'out')
+    line = _replay_fails(tmp_path, bag, capsys)
+    assert f'cannot write {tmp_path / "out"}: the file system is read-only (EROFS)' in line
+    code = cli.main(['batch', str(bag), '-o', str(tmp_path / 'out'), '--quiet'])
+    err = capsys.readouterr().err
+    assert code == 2 and 'Traceback' not in err, err
+    (line,) = err.strip().splitlines()
+    assert line.startswith('npts_ros batch: error: cannot write ')
+    assert 'read-only (EROFS)' in line and str(tmp_path / 'out') in line
+    assert not (tmp_path / 'out').exists()
+
+
+def test_tables_and_json_on_a_full_disk_keep_the_earlier_files_whole(tmp_path, monkeypatch):
+    import pyarrow.parquet as pq
+
+    from npts_ros.fleet.row import failed_row
+    from npts_ros.fleet.table import write_tables
+    rows = [failed_row(name='a', status='ok', reused=False)]
+    write_tables(tmp_path, rows)
+    before = {n: (tmp_path / n).read_bytes() for n in ('transports.parquet', 'transports.csv')}
+    write_json(tmp_path / 'metrics.json', {'complete': True})
+
+    def full(table, where, **kwargs):
+        with open(where, 'wb') as stream:
+            stream.write(b'PAR1')
+        raise _enospc()
+    monkeypatch.setattr(pq, 'write_table', full)
+    with pytest.raises(OSError) as info:
+        write_tables(tmp_path, rows + rows)
+    assert info.value.filename == str(tmp_path / 'transports.parquet')
+    assert {n: (tmp_path / n).read_bytes() for n in before} == before
+    monkeypatch.setattr(json, 'dumps', lambda *a, **k: 'x' * 10)
+    monkeypatch.setattr(os, 'replace', lambda *a: (_ for _ in ()).throw(_enospc()))
+    with pytest.raises(OSError):
+        write_json(tmp_path / 'metrics.json', {'complete': False})
+    monkeypatch.undo()
+    assert json.loads((tmp_path / 'metrics.json').read_text()) == {'complete': True}
+    _no_temporary_files(tmp_path)
+
+
+def test_replay_on_a_real_full_tmpfs_if_this_machine_lets_us_mount_one(tmp_path, bag):
+    mount = tmp_path / 'small'
+    mount.mkdir()
+    made = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=256k', 'tmpfs', str(mount)],
+                          capture_output=True, text=True)
+    if made.returncode != 0:
+        pytest.skip(f'cannot mount a tmpfs here: {made.stderr.strip()}')
+    try:
+        result = run('replay', bag, '-o', mount / 'out')
+        line = one_line(result, 'the disk is full (ENOSPC)', 'no metrics.json')
+        assert str(mount / 'out') in line
+        assert not (mount / 'out' / 'metrics.json').exists()
+        assert not (mount / 'out' / 'report.html').exists()
+        _no_temporary_files(mount)
+    finally:
+        subprocess.run(['umount', str(mount)], check=False)

@@ -8,6 +8,7 @@ bag, and the Estimator run on the whole bag at once (the partial CSV must be its
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -48,11 +49,14 @@ def start_replay(bag: Path, out: Path) -> subprocess.Popen[bytes]:
 
 
 def wait_until_written(proc: subprocess.Popen[bytes], path: Path, size: int) -> None:
-    """Wait until ``path`` holds ``size`` bytes, while the replay still runs."""
+    """Wait until ``path`` holds ``size`` bytes, while the replay still runs (or, for a file
+    written atomically, its temporary file beside it: ``.predicted.csv.*.tmp``)."""
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and proc.poll() is None:
-        if path.exists() and path.stat().st_size > size:
-            return
+        for file in [path, *path.parent.glob(f'.{path.name}.*.tmp')]:
+            with contextlib.suppress(OSError):
+                if file.stat().st_size > size:
+                    return
         time.sleep(0.02)
     proc.kill()
     pytest.fail(f'replay ended (status {proc.returncode}) before {path} held {size} bytes')

@@ -27,6 +27,7 @@ from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 from ruamel.yaml import YAML
 
+from npts_ros.atomic import is_disk_error, write_text_atomically
 from npts_ros.bag.errors import BagFormatError, BagTopicError, one_line
 from npts_ros.bag.mcap_bulk import McapBulkWriter
 from npts_ros.bag.writer import RELIABLE_QOS, SENSOR_DATA_QOS, new_topic_name
@@ -73,6 +74,8 @@ class BulkBagWriter:
         try:
             self.path.mkdir(mode=0o755, parents=True)
         except OSError as exc:
+            if is_disk_error(exc):
+                raise
             msg = f'cannot create bag {self.path}: {one_line(str(exc))}'
             raise BagFormatError(msg) from exc
         self._closed = False
@@ -151,10 +154,15 @@ class BulkBagWriter:
         try:
             info = self._information(mcap)
             mcap.close({'rosbag2': {'serialized_metadata': _yaml(info).strip()}})
-            meta = self.path / 'metadata.yaml'
-            tmp = meta.with_suffix('.yaml.tmp')
-            tmp.write_text(_yaml({'rosbag2_bagfile_information': info}), 'utf8')
-            tmp.replace(meta)
+            write_text_atomically(self.path / 'metadata.yaml',
+                                  _yaml({'rosbag2_bagfile_information': info}))
+        except OSError as exc:
+            mcap.abort()
+            if is_disk_error(exc):      # the caller says what it kept (npts_ros.atomic)
+                exc.filename = exc.filename or str(self.path)
+                raise
+            msg = f'cannot finish bag {self.path}: {one_line(str(exc))}'
+            raise BagFormatError(msg) from exc
         except Exception as exc:
             mcap.abort()
             msg = f'cannot finish bag {self.path}: {one_line(str(exc))}'
@@ -162,6 +170,14 @@ class BulkBagWriter:
         except BaseException:
             mcap.abort()
             raise
+
+    def abort(self) -> None:
+        """Stop writing (idempotent): the ``.mcap`` stays without its summary and the folder
+        without ``metadata.yaml``, a bag that says it is unfinished (the reader salvages the
+        records in it, as after a kill)."""
+        if not self._closed:
+            self._closed = True
+            self._mcap.abort()
 
     def _information(self, mcap: McapBulkWriter) -> dict[str, object]:
         """``rosbag2_bagfile_information``, as rosbags' Writer writes it."""

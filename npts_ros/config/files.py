@@ -101,7 +101,8 @@ def dump_parameters(params: NptsParameters, path: str | Path, *, node_name: str 
         lines.append(f'      {name}: {value!r}  # {unit}, {meaning}')
     if surge_moment != 'paper':
         lines.append(f'      surge_moment: {surge_moment}  # the surge moment fitted with')
-    Path(path).write_text('\n'.join(lines) + '\n')
+    from npts_ros.atomic import write_text_atomically
+    write_text_atomically(path, '\n'.join(lines) + '\n')
 
 
 def settings_table() -> str:

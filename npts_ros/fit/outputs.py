@@ -18,7 +18,6 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import os
-import tempfile
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
@@ -153,17 +152,11 @@ def params_header(result: FitResult, data: FitData, *, bag: str, start: str,
 
 def _replace(path: Path, write: Callable[[Path], object]) -> Path:
     """Write ``path`` through a new temporary file in its folder, then rename it into place."""
+    from npts_ros.atomic import atomic_path
+
     path.parent.mkdir(parents=True, exist_ok=True)
-    handle, name = tempfile.mkstemp(prefix=f'.{path.name}.', suffix=path.suffix,
-                                    dir=path.parent)
-    os.close(handle)
-    temporary = Path(name)
-    try:
+    with atomic_path(path, mode=0o666 & ~_umask()) as temporary:
         write(temporary)
-        os.chmod(temporary, 0o666 & ~_umask())
-        os.replace(temporary, path)
-    finally:
-        temporary.unlink(missing_ok=True)
     return path
 
 

@@ -161,7 +161,7 @@ class OutputWorker(_Child):
         self.rows = 0
         self._csv_open = True
         super().__init__(writer, 'npts-output', figures=figures)
-        writer.close()      # the parent's copy; the child's descriptor stays open
+        writer.detach()     # the parent's copy; the child's finishes (and renames) the file
 
     # --- the writer's interface --------------------------------------------------------
 

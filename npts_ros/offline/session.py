@@ -18,6 +18,7 @@ of what was processed.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import multiprocessing
@@ -29,10 +30,11 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
+from npts_ros.atomic import disk_error, is_disk_error
 from npts_ros.bag.errors import BagDamagedError
 from npts_ros.bag.reader import BagReader
 from npts_ros.config import Settings
-from npts_ros.errors import BagError, InputError, NptsError, ParameterError
+from npts_ros.errors import BagError, InputError, NptsError, OutputError, ParameterError
 from npts_ros.estimator import Estimator, Health, Predictions
 from npts_ros.estimator.events import EVENT_CHANNELS, PredictionEvents
 from npts_ros.imu.guards import sample_problems
@@ -181,10 +183,19 @@ def replay_offline(bag: str | Path, out: str | Path, *, imu_topic: str | None = 
             damage = exc
         except NptsError as exc:        # e.g. a block the estimator could not process
             failure = exc
+        except OSError as exc:          # a full or read-only disk: nothing half-written kept
+            if not is_disk_error(exc):
+                raise
+            raise session.abandon(exc) from None
         finally:
             if bar:
                 bar.close()
-        return session.finish(plots=plots, damage=damage, failure=failure)
+        try:
+            return session.finish(plots=plots, damage=damage, failure=failure)
+        except OSError as exc:
+            if not is_disk_error(exc):
+                raise
+            raise session.abandon(exc) from None
 
 
 class _Session:
@@ -396,6 +407,28 @@ class _Session:
         return ReplayResult(out=self.out, metrics=metrics, paths=tuple(paths),
                             error=self._error(metrics, damage, failure, missing),
                             stop_signal=self.stop_signal)
+
+    def abandon(self, err: OSError) -> OutputError:
+        """After a failed write (a full or read-only disk): discard the files being written,
+        take back a ``metrics.json`` that would vouch for missing files, and return the one
+        line naming the path and what was kept (:func:`npts_ros.atomic.disk_error`)."""
+        for close in (getattr(self.csv, 'discard', None), getattr(self.csv, 'stop', None),
+                      None if self.bag is None else self.bag.writer.abort):
+            if close is not None:
+                with contextlib.suppress(Exception):
+                    close()
+        metrics = self.out / METRICS_JSON
+        with contextlib.suppress(OSError):
+            metrics.unlink(missing_ok=True)     # before the figures: it must not claim them
+            (self.out / BAG).rmdir()            # only if the aborted bag left it empty
+        kept = sorted(p.name for p in self.out.iterdir()
+                      if not p.name.startswith('.')) if self.out.is_dir() else []
+        unfinished = BAG in kept and not (self.out / BAG / 'metadata.yaml').exists()
+        described = ', '.join(f'{n} (unfinished: no metadata.yaml)' if n == BAG and unfinished
+                              else n for n in kept)
+        return disk_error(err, path=err.filename or f'in {self.out}', kept=(
+            f'kept in {self.out}: {described}' if kept else f'nothing kept in {self.out}')
+            + '; no metrics.json: no report claims completeness')
 
     def _figures(self, metrics: ReplayMetrics) -> list[Path]:
         """The PSD plots and report.html; with the output worker, drawn on the other core.

@@ -19,6 +19,7 @@ from types import TracebackType
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from npts_ros.atomic import named, temporary_beside
 from npts_ros.errors import InputError, OutputError
 from npts_ros.imu.samples import NS_PER_S
 
@@ -59,11 +60,13 @@ class PredictedCsvWriter:
     ``time_s`` is printed from the integer stamp as ``sec.nanosec`` (exact, 9 decimals), and
     ``time_from_start_s`` from the stamp minus the first row's, the same way;
     values with 10 significant digits (relative rounding 5e-11, far below any IMU's noise).
-    Rows are flushed to disk with every :meth:`write`, so an interrupted run leaves a
-    readable file.
+    Rows go to a temporary file beside ``path`` (:mod:`npts_ros.atomic`), flushed with every
+    :meth:`write`; :meth:`close` renames it onto ``path``, after any partial marker. A
+    write that failed (a full disk) leaves no ``predicted.csv`` at all, never a cut one
+    under its name: :meth:`close` then removes the temporary file (as :meth:`discard` does).
 
     :param path: file to create; it must not exist, not even as a dangling symbolic link
-        (the file is created exclusively, so no link is ever followed).
+        (the temporary file is created exclusively, so no link is ever followed).
     :raises OutputError: the path exists.
     """
 
@@ -74,13 +77,13 @@ class PredictedCsvWriter:
         self._extra = extra_columns
         self.rows = 0
         self._first_ns: int | None = None
-        try:
-            self._file: io.TextIOWrapper | None = self.path.open('x', encoding='ascii')
-        except FileExistsError as err:
+        if self.path.exists() or self.path.is_symlink():
             msg = f'{self.path} already exists (or is a symbolic link): not replaced'
-            raise OutputError(msg) from err
-        self._file.write(','.join(CSV_COLUMNS + extra_columns) + '\n')
-        self._file.flush()
+            raise OutputError(msg)
+        self._temporary = temporary_beside(self.path)
+        self._failed = False
+        self._file: io.TextIOWrapper | None = self._temporary.open('w', encoding='ascii')
+        self._write(','.join(CSV_COLUMNS + extra_columns) + '\n')
 
     def __enter__(self) -> PredictedCsvWriter:
         """Return self."""
@@ -88,7 +91,9 @@ class PredictedCsvWriter:
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  traceback: TracebackType | None) -> None:
-        """Close the file however the block ends."""
+        """Close the file however the block ends (an exception: discard it)."""
+        if exc is not None:
+            self.discard()
         self.close()
 
     def write(self, stamp_ns: ArrayLike, floor: ArrayLike, outputs: ArrayLike,
@@ -123,8 +128,7 @@ class PredictedCsvWriter:
         row = ('%d.%09d,' + ','.join([_VALUE_FORMAT] * values.shape[1]) + ',%d.%09d'
                + ''.join([',' + _VALUE_FORMAT] * added.shape[1]) + '\n')
         # what numpy.savetxt writes (each row: row % tuple(values)), in one format call
-        self._file.write((row * len(table)) % tuple(table.ravel().tolist()))
-        self._file.flush()
+        self._write((row * len(table)) % tuple(table.ravel().tolist()))
         self.rows += len(stamps)
         return len(stamps)
 
@@ -132,15 +136,54 @@ class PredictedCsvWriter:
         """End the file with ``# incomplete: <reason>`` (one line): it covers only part."""
         if self._file is None:
             raise InputError(f'{self.path} is closed')
-        self._file.write(PARTIAL_PREFIX + ' '.join(reason.split()) + '\n')
-        self._file.flush()
+        self._write(PARTIAL_PREFIX + ' '.join(reason.split()) + '\n')
+
+    def _write(self, text: str) -> None:
+        assert self._file is not None
+        try:
+            self._file.write(text)
+            self._file.flush()
+        except OSError as err:
+            self._failed = True
+            raise named(err, self.path) from None
+        except BaseException:
+            self._failed = True
+            raise
+
+    def detach(self) -> None:
+        """Close this process's descriptor only, neither renaming nor removing the file: a
+        forked child holding the same writer finishes it (its :meth:`close` renames)."""
+        if self._file is not None:
+            file, self._file = self._file, None
+            file.close()
+
+    def discard(self) -> None:
+        """Close and remove the file: nothing is left under ``path`` (idempotent)."""
+        self._failed = True
+        self.close()
 
     def close(self) -> None:
-        """Close the file (idempotent)."""
-        if self._file is not None:
-            self._file.close()
-            self._file = None
-
+        """Close the file and rename it onto ``path`` (idempotent; after a failed write or
+        :meth:`discard` the temporary file is removed instead)."""
+        if self._file is None:
+            return
+        file, self._file = self._file, None
+        try:
+            file.close()
+        except BaseException:
+            self._failed = True
+            raise
+        finally:
+            if self._failed:
+                self._temporary.unlink(missing_ok=True)
+        if self._failed:
+            return
+        try:
+            os.chmod(self._temporary, 0o644)
+            os.replace(self._temporary, self.path)
+        except BaseException:
+            self._temporary.unlink(missing_ok=True)
+            raise
 
 def read_predicted_csv(path: str | os.PathLike[str]) -> dict[str, NDArray[np.float64]]:
     """

@@ -26,6 +26,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from npts_ros.atomic import write_text_atomically
 from npts_ros.vibration.guidance import CREST_FACTOR_LIMIT, MTVV_RATIO_LIMIT, VDV_RATIO_LIMIT
 
 #: File name in the output folder.
@@ -279,7 +280,5 @@ def render_report(document: Mapping[str, Any], figures: Sequence[Figure], *,
 
 def write_report(path: str | Path, document: Mapping[str, Any],
                  figures: Sequence[Figure]) -> Path:
-    """Write :func:`render_report` to ``path`` (UTF-8); returns the path."""
-    path = Path(path)
-    path.write_text(render_report(document, figures), encoding='utf-8')
-    return path
+    """Write :func:`render_report` to ``path`` (UTF-8, atomically); returns the path."""
+    return write_text_atomically(path, render_report(document, figures))

@@ -25,7 +25,6 @@ import dataclasses
 import json
 import math
 import os
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Literal, Protocol, TypeAlias, runtime_checkable
@@ -135,18 +134,10 @@ def write_json(path: str | os.PathLike[str], document: object) -> Path:
     The temporary file is created exclusively beside ``path`` and renamed onto it, so no
     symbolic link is followed and a reader sees the old file or the new one, never half.
     """
-    path = Path(path)
+    from npts_ros.atomic import write_text_atomically
+
     text = json.dumps(json_ready(document), indent=2, allow_nan=False)
-    fd, temporary = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.tmp', dir=path.parent)
-    try:
-        with os.fdopen(fd, 'w', encoding='utf-8') as stream:
-            stream.write(text + '\n')
-        os.chmod(temporary, 0o644)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    return path
+    return write_text_atomically(path, text + '\n')
 
 
 # --- the document ----------------------------------------------------------------------

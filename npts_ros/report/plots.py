@@ -16,6 +16,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from npts_ros.atomic import write_atomically
+
 
 @dataclasses.dataclass(frozen=True)
 class PsdCurve:
@@ -62,5 +64,6 @@ def plot_psd(path: str | os.PathLike[str], curves: Sequence[PsdCurve], *, title:
     # fixed margins: tight_layout measured every text to place them, half the figure's time
     fig.subplots_adjust(left=0.13, right=0.97, top=0.92, bottom=0.17 if note else 0.12)
     path = Path(path)
-    fig.savefig(path)
-    return path
+    kind = path.suffix.lstrip('.').lower()
+    return write_atomically(path, lambda temporary: fig.savefig(
+        temporary, format=kind if kind in ('png', 'svg', 'pdf') else 'png'))
