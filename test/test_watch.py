@@ -142,3 +142,46 @@ def test_watch_without_a_node_says_so_in_one_line():
     assert run.stderr.strip().splitlines() == [
         "npts_ros watch: error: no /diagnostics from node 'estimator' in 2 s (is it "
         'running, on this ROS_DOMAIN_ID?)']
+
+
+@pytest.mark.ros
+def test_watch_says_no_node_then_marks_a_node_that_died_as_stale(tmp_path):
+    """Without a node the view says so (it stayed blank); after the node is killed the last
+    values are shown as STALE with their age (they read "input OK" under a fresh clock)."""
+    domain = _domain()
+    log_path = tmp_path / 'watch.log'
+    log = log_path.open('w+')
+    watch = subprocess.Popen([sys.executable, '-m', 'npts_ros', 'watch', '--period', '0.3',
+                              '--timeout', '1', '--stale', '2'], env=_env(domain),
+                             stdout=log, stderr=subprocess.STDOUT, text=True)
+    node = publisher = None
+    try:
+        _wait(lambda: 'no node: no /diagnostics from node' in log_path.read_text(),
+              'the "no node" view')
+        record = _floor_record(400, FS, seed=3)
+        node = NodeProcess(tmp_path, domain, *RELIABLE_INPUT)
+        publisher = Publisher(tmp_path, domain, record, rate=400.0)
+        _wait(lambda: 'last /diagnostics' in log_path.read_text(), 'a view of the node',
+              log=node)
+        publisher.go()
+        _wait(lambda: 'received 400' in _last_view(log_path.read_text()),
+              'the record received', log=node)
+        live = _last_view(log_path.read_text())
+        assert f'pid {node.proc.pid}' in live and 'STALE' not in live
+        node.proc.kill()                          # dies without a word
+        node.proc.wait()
+        _wait(lambda: 'STALE: no /diagnostics' in log_path.read_text(), 'the stale view')
+        watch.send_signal(signal.SIGINT)
+        assert watch.wait(timeout=30) == 0
+        view = _last_view(log_path.read_text())
+        assert "STALE: no /diagnostics from node 'estimator'" in view
+        assert 'input    STALE' in view and 'input    OK' not in view
+        assert 'received 400' in view                          # the last values, marked
+        assert 'Traceback' not in log_path.read_text()
+    finally:
+        if watch.poll() is None:
+            watch.kill()
+        for process in (publisher, node):
+            if process is not None:
+                process.kill()
+        log.close()

@@ -273,11 +273,14 @@ def vibration_status(name: str, channel: str, *, metrics: WbvMetrics,
 
 
 def model_status(name: str, *, params: Mapping[str, float], period_s: float,
-                 hold: str, surge_moment: str = 'paper') -> DiagnosticStatus:
+                 hold: str, surge_moment: str = 'paper', instance: str = '') -> DiagnosticStatus:
     """The model in use: parameters (paper symbols, SI), its surge moment, the hold and the
-    sample period it steps at."""
+    sample period it steps at; ``instance`` names the process (``host pid N``) so that a
+    watcher tells two nodes of one name apart (:mod:`npts_ros.tools.watchstate`)."""
     values: dict[str, object] = {f'model.{k}': v for k, v in params.items()}
     values.update({'model.surge_moment': surge_moment, 'period_s': period_s, 'hold': hold})
+    if instance:
+        values['instance'] = instance
     message = ('waiting for the sample period' if math.isnan(period_s)
                else f'stepping at {1.0 / period_s:.3f} Hz')
     return _status(OK, name, message, 'model', values)

@@ -48,6 +48,8 @@ from __future__ import annotations
 
 import copy
 import math
+import os
+import socket
 import sys
 import threading
 import time
@@ -447,7 +449,8 @@ class EstimatorNode(Node):
         statuses.append(diagnostics.model_status(
             f'{name}: model', params=self._estimator.params.as_dict(),
             period_s=self._estimator.period_s, hold=settings.estimator.hold,
-            surge_moment=settings.estimator.surge_moment))
+            surge_moment=settings.estimator.surge_moment,
+            instance=f'{socket.gethostname()} pid {os.getpid()}'))
         now = time.monotonic()
         statuses.append(diagnostics.estimation_status(
             f'{name}: estimation', measured=self._measured,

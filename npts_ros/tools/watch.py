@@ -10,6 +10,12 @@ that only subscribes. ``--count N`` prints N views and exits (``--once``: one), 
 Ctrl-C ends it cleanly. On a terminal each view replaces the last; piped, views follow each
 other, separated by a blank line.
 
+Staleness (:mod:`npts_ros.tools.watchstate`): every view says how old the node's last
+/diagnostics are; after ``--stale`` seconds without any (the node died) every status shows
+STALE with the time it was sent; two nodes of one name are named, and the live one shown.
+Without ``--count`` and with no node, the view says "no node" after ``--timeout`` seconds
+(until then "waiting").
+
 :func:`render_view` is the ROS-free part: statuses and a PSD snapshot to text.
 """
 
@@ -24,6 +30,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from npts_ros.errors import InputError, NptsError
+from npts_ros.tools.watchstate import STALE_PERIODS, NodeWatch
 
 _LEVELS = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
 _CLEAR = '\x1b[H\x1b[2J'
@@ -43,6 +50,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--timeout', type=float, default=30.0,
                         help='with --count/--once: give up after this many seconds without '
                              '/diagnostics from the node (30)')
+    parser.add_argument('--stale', type=float, default=None,
+                        help='seconds without /diagnostics after which the node is shown as '
+                             f'stopped (default: {STALE_PERIODS:g} periods of its '
+                             'diagnostics, at least 3)')
     parser.add_argument('--diagnostics-topic', default='/diagnostics')
     parser.add_argument('--psd-topic', default='/psd')
     parser.add_argument('--ros-args', nargs=argparse.REMAINDER, default=[],
@@ -110,6 +121,23 @@ def render_view(statuses: Statuses, psd: Any | None, *, node: str, stamp: str) -
     return '\n'.join(lines)
 
 
+def _no_node_view(node: str, waited_s: float, timeout_s: float) -> str:
+    """The view before any /diagnostics of ``node``: waiting, then "no node"."""
+    head = f'npts_ros watch: node {node!r}, {time.strftime("%H:%M:%S")} (Ctrl-C to stop)'
+    if waited_s <= timeout_s:
+        return f'{head}\nwaiting for /diagnostics from node {node!r} ({waited_s:.0f} s)'
+    return (f'{head}\nno node: no /diagnostics from node {node!r} for {waited_s:.0f} s '
+            '(is it running, on this ROS_DOMAIN_ID?)')
+
+
+def _nodes_named(watcher: Any, name: str) -> int:
+    """Nodes called ``name`` in the ROS graph now (any namespace)."""
+    try:
+        return sum(n == name for n, _ in watcher.get_node_names_and_namespaces())
+    except Exception:  # noqa: BLE001 - the graph is a hint only
+        return 1
+
+
 def run(args: argparse.Namespace) -> int:
     """Subscribe, print a view each period; 0 on Ctrl-C or after ``--count`` views."""
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -123,16 +151,19 @@ def run(args: argparse.Namespace) -> int:
 
     from npts_ros.node.messages import psd_from_message
 
+    stale = args.stale
+    if stale is not None and not (stale > 0.0 and math.isfinite(stale)):
+        raise InputError(f'--stale must be a number of seconds > 0, got {stale:g}')
     rclpy.init(args=['watch', '--ros-args', *args.ros_args])
-    statuses: dict[str, tuple[int, str, Mapping[str, str]]] = {}
+    watch = NodeWatch(args.node, stale_after_s=stale or 3.0, adaptive=stale is None)
     latest: dict[str, Any] = {}
 
     def on_diagnostics(msg: Any) -> None:
-        for status in msg.status:
-            statuses[status.name] = (int.from_bytes(status.level, 'little')
-                                     if isinstance(status.level, bytes) else int(status.level),
-                                     status.message, {kv.key: kv.value for kv in status.values})
-        latest['diagnostics'] = time.monotonic()
+        received = [(status.name, (int.from_bytes(status.level, 'little')
+                                   if isinstance(status.level, bytes) else int(status.level),
+                                   status.message, {kv.key: kv.value for kv in status.values}))
+                    for status in msg.status]
+        watch.add(received, time.monotonic())
 
     def on_psd(msg: Any) -> None:
         try:
@@ -152,15 +183,24 @@ def run(args: argparse.Namespace) -> int:
             if time.monotonic() < next_view:
                 continue
             next_view += args.period
-            if not any(name.startswith(f'{args.node}: ') for name in statuses):
-                if count and time.monotonic() - started > args.timeout:
+            now = time.monotonic()
+            if not watch.sources:
+                waited = now - started
+                if count and waited > args.timeout:
                     print(f'npts_ros watch: error: no /diagnostics from node {args.node!r} '
                           f'in {args.timeout:g} s (is it running, on this ROS_DOMAIN_ID?)',
                           file=sys.stderr)
                     return 1
+                if not count:       # never blank: say what it waits for
+                    print((_CLEAR if tty else ('\n' if shown else ''))
+                          + _no_node_view(args.node, waited, args.timeout), flush=True)
+                    shown += 1
                 continue
-            view = render_view(statuses, latest.get('psd'), node=args.node,
+            view = render_view(watch.statuses(now), latest.get('psd'), node=args.node,
                                stamp=time.strftime('%H:%M:%S'))
+            title, _, rest = view.partition('\n')
+            view = '\n'.join([title, *watch.lines(now, nodes_named=_nodes_named(
+                node, args.node)), rest])
             print((_CLEAR if tty else ('\n' if shown else '')) + view, flush=True)
             shown += 1
             if count and shown >= count:
