@@ -185,3 +185,40 @@ def test_watch_says_no_node_then_marks_a_node_that_died_as_stale(tmp_path):
             if process is not None:
                 process.kill()
         log.close()
+
+
+@pytest.mark.ros
+def test_two_nodes_of_one_name_are_named_and_the_live_one_shown(tmp_path):
+    """Two estimators named 'estimator', one fed, one idle: the view names both and shows
+    the fed one (it showed whichever spoke last, the idle one, silently)."""
+    domain = _domain()
+    (tmp_path / 'a').mkdir()
+    (tmp_path / 'b').mkdir()
+    fed = NodeProcess(tmp_path / 'a', domain, *RELIABLE_INPUT)
+    idle = NodeProcess(tmp_path / 'b', domain, *RELIABLE_INPUT, '-r', 'floor/imu:=/nobody')
+    publisher = Publisher(tmp_path, domain, _floor_record(400, FS, seed=4), rate=400.0)
+    probe = Probe(domain)
+    try:
+        _wait(probe.connected, 'the estimator on the graph', log=fed)
+        publisher.go()
+        _wait(lambda: probe.last_status(': input', lambda v: v['received'] == '400'),
+              'the fed node received the record', log=fed)
+        run = subprocess.run([sys.executable, '-m', 'npts_ros', 'watch', '--count', '4',
+                              '--period', '0.5'], env=_env(domain), capture_output=True,
+                             text=True, timeout=120)
+        assert run.returncode == 0, run.stdout + run.stderr
+        view = _last_view(run.stdout)
+        assert "warning: 2 nodes are named 'estimator'" in view, view
+        assert f'showing the live one ({_host()} pid {fed.proc.pid}, received 400)' in view
+        assert f'pid {idle.proc.pid}: received 0, idle' in view
+        assert 'received 400' in view.split('input    ')[1]
+    finally:
+        publisher.kill()
+        fed.kill()
+        idle.kill()
+        probe.close()
+
+
+def _host() -> str:
+    import socket
+    return socket.gethostname()
