@@ -112,7 +112,9 @@ def run_tool(name: str, argv: Sequence[str]) -> int:
         from npts_ros.atomic import disk_error, is_disk_error
         if not is_disk_error(err):
             raise
-        print(f'npts_ros {name}: error: {disk_error(err, kept=_KEPT)}', file=sys.stderr)
+        where = err.filename or getattr(args, 'output', None)   # write() names no file
+        print(f'npts_ros {name}: error: {disk_error(err, path=where, kept=_KEPT)}',
+              file=sys.stderr)
         return 2
     except Interrupted as err:
         by = '' if err.signal == signal.SIGINT else f' by {err.signal.name}'

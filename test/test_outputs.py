@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 
@@ -314,5 +315,9 @@ def test_replay_on_a_real_full_tmpfs_if_this_machine_lets_us_mount_one(tmp_path,
         assert not (mount / 'out' / 'metrics.json').exists()
         assert not (mount / 'out' / 'report.html').exists()
         _no_temporary_files(mount)
+        shutil.rmtree(mount / 'out')
+        line = one_line(run('synth', '-o', mount / 's', '--duration', '10'),
+                        f'cannot write {mount / "s"}: the disk is full (ENOSPC)')
+        assert not (mount / 's').exists()                   # synth removed its half bag
     finally:
         subprocess.run(['umount', str(mount)], check=False)

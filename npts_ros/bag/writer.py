@@ -222,6 +222,10 @@ class BagWriter:
         except Exception as exc:
             with suppress(Exception):
                 writer.abort()
+            from npts_ros.atomic import disk_error, is_disk_error
+            if is_disk_error(exc):      # full or read-only disk: the one line of every tool
+                raise disk_error(exc, path=self.path,  # type: ignore[arg-type]
+                                 kept='no bag finished there') from None
             msg = f'cannot finish bag {self.path}: {one_line(str(exc))}'
             raise BagFormatError(msg) from exc
         except BaseException:
