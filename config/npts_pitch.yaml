@@ -41,7 +41,7 @@ estimator:
       detrend: constant         # constant | linear | none
     metrics:
       tau_s: 1.0                # s, ISO 2631-1 running r.m.s. (MTVV)
-      exposure_s: 28800.0       # s, daily exposure for the Annex B caution zones
+      exposure_s: 0.0           # s, daily exposure for the Annex B caution zones (0: as recorded)
     validation:                 # NPTS / neonate IMUs against the model, either estimation.mode
       neonate_topic: neonate/imu   # '' for none (the NPTS IMU is estimation.npts_topic)
       bands_hz: 2-6, 6-10, 10-16   # Hz

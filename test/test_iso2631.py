@@ -22,7 +22,10 @@ from npts_ros.vibration import (
     weighting_filter,
     zone,
 )
-from npts_ros.vibration.weighting import weighting_coverage
+from npts_ros.vibration.display import bounds_text, duration_text, figure_text
+from npts_ros.vibration.guidance import exposure_for
+from npts_ros.vibration.weighting import (ISO_PREFERRED_RATE_HZ, RATE_TOLERANCE,
+                                          below_preferred_rate, weighting_coverage)
 
 # Weighting factors x 1000 at the one-third-octave bands, as printed in ISO 2631-1:1997.
 # Typed in by hand; NOT computed by any code. Band number x: exact centre 10^(x/10) Hz.
@@ -256,6 +259,45 @@ def test_health_guidance_extrapolates_vdv_to_the_daily_exposure() -> None:
     with pytest.raises(ParameterError, match='Wk or Wd'):
         health_guidance(WbvMetrics('We', 1, 1, 1, 1, 1, 1, 1, 1), 3600.0)
     assert g.as_dict()['rms_bounds'] == list(g.rms_bounds)
+
+
+def test_exposure_as_recorded_is_not_extrapolated_and_a_stated_one_is() -> None:
+    """No stated exposure: the record's own duration, VDV the measured one; a stated daily
+    total: VDV (T / t)^(1/4) (Annex B), flagged as extrapolated from the record's t."""
+    fs, amp, f0 = 1000.0, 0.9, 8.0
+    t = np.arange(int(80 * fs)) / fs
+    m = wbv_metrics(amp * np.sin(2 * np.pi * f0 * t), fs, skip_s=20.0)
+    recorded = health_guidance(m, exposure_for(0.0, m.duration_s))
+    assert recorded.exposure_s == m.duration_s and not recorded.extrapolated
+    assert recorded.vdv_daily == m.vdv and recorded.record_s == m.duration_s
+    # Eq. (B.1) at the record's 60 s: 3 sqrt(10) to 6 sqrt(10) m/s^2, outside Figure B.1
+    assert recorded.rms_bounds == pytest.approx((3 * math.sqrt(10), 6 * math.sqrt(10)),
+                                                rel=1e-3)
+    assert not recorded.within_figure_range
+    stated = health_guidance(m, exposure_for(3600.0, m.duration_s))
+    assert stated.extrapolated and stated.exposure_s == 3600.0
+    assert stated.vdv_daily == pytest.approx(m.vdv * (3600.0 / m.duration_s) ** 0.25)
+
+
+def test_rate_check_tolerates_the_estimate_of_a_500_hz_imu() -> None:
+    """A 500 Hz IMU estimated at 499.9 Hz is a 500 Hz IMU: its Wk coverage differs from the
+    nominal rate's by under 0.1 Hz (scipy's bilinear filters), and no warning fires."""
+    assert not below_preferred_rate(500.0) and not below_preferred_rate(499.9)
+    assert not below_preferred_rate(1000.0) and not below_preferred_rate(495.1)
+    assert below_preferred_rate(400.0) and below_preferred_rate(490.0)
+    assert abs(weighting_coverage(499.9).accurate_to_hz
+               - weighting_coverage(500.0).accurate_to_hz) < 0.5
+    assert RATE_TOLERANCE == 0.01 and ISO_PREFERRED_RATE_HZ == 500.0
+
+
+def test_one_rounding_rule_for_figures_and_durations() -> None:
+    assert figure_text(1.224744871391589) == '1.225'
+    assert figure_text(38.03530257631153, 'm/s^1.75') == '38.04 m/s^1.75'
+    assert figure_text(float('nan')) == '-' and figure_text(None) == '-'
+    assert bounds_text([1.224744871391589, 2.449489742783178], 'm/s^2') == '1.225-2.449 m/s^2'
+    assert duration_text(60.0008) == '60 s' and duration_text(20.0) == '20 s'
+    assert duration_text(600.0) == '10 min' and duration_text(3600.0) == '1 h'
+    assert duration_text(28800.0) == '8 h'
 
 
 # ISO 2631-1:1997 Table 3, Wk factors at 0.5 .. 80 Hz (bands x = -3 .. 19), typed in.

@@ -285,8 +285,9 @@ def _settings() -> tuple[Setting, ...]:
                 'running r.m.s. integration time, ISO 2631-1 6.3.1 (MTVV) [s]',
                 range=(0.01, 60.0)),
         Setting('metrics.exposure_s', cfg.exposure_s,
-                'daily exposure duration for the ISO 2631-1 Annex B caution zones [s]',
-                range=(1.0, 7 * 86400.0)),
+                'daily exposure duration for the ISO 2631-1 Annex B caution zones [s] (0: '
+                'the transport as recorded, its own duration; no extrapolation)',
+                range=(0.0, 7 * 86400.0)),
         Setting('estimation.mode', 'open_loop',
                 'open_loop: the model driven by the floor IMU alone; kalman: its state '
                 'corrected by the NPTS IMU (estimation.npts_topic) with a steady-state Kalman '

@@ -50,7 +50,8 @@ class EstimatorConfig:
     :param psd_window: scipy window name.
     :param psd_detrend: ``'constant'``, ``'linear'`` or ``False``.
     :param wbv_tau_s: running r.m.s. integration time (ISO 2631-1 6.3.1), s.
-    :param exposure_s: daily exposure duration for the Annex B caution zones, s.
+    :param exposure_s: daily exposure duration for the Annex B caution zones, s; 0 (the
+        default): the transport as recorded (each channel's duration so far).
     :param full_scale_m_s2: accelerometer full scale; samples at it are refused (clipped).
     :param max_specific_force_m_s2: plausibility limit per component, m/s^2.
     :param max_angular_velocity_rad_s: plausibility limit per component, rad/s.
@@ -75,7 +76,7 @@ class EstimatorConfig:
     psd_window: str = 'hann'
     psd_detrend: str | bool = 'constant'
     wbv_tau_s: float = 1.0
-    exposure_s: float = 8 * 3600.0
+    exposure_s: float = 0.0
     full_scale_m_s2: float | None = None
     max_specific_force_m_s2: float = MAX_SPECIFIC_FORCE_M_S2
     max_angular_velocity_rad_s: float = MAX_ANGULAR_VELOCITY_RAD_S
@@ -108,7 +109,10 @@ class EstimatorConfig:
         if self.surge_moment not in SURGE_MOMENTS:
             raise ParameterError(f"surge_moment must be 'paper' or 'dalembert', got "
                                  f'{self.surge_moment!r}')
-        for name in ('exposure_s', 'mounting_auto_s', 'tilt_warn_deg',
+        if not math.isfinite(self.exposure_s) or self.exposure_s < 0:
+            raise ParameterError(f'exposure_s must be finite and >= 0 (0: as recorded), got '
+                                 f'{self.exposure_s}')
+        for name in ('mounting_auto_s', 'tilt_warn_deg',
                      'max_specific_force_m_s2', 'max_angular_velocity_rad_s'):
             value = getattr(self, name)
             if not math.isfinite(value) or value <= 0:

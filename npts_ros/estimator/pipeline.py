@@ -31,7 +31,7 @@ from npts_ros.physics.equaliser import HoldEqualiser
 from npts_ros.physics.model import state_space
 from npts_ros.physics.params import NptsParameters
 from npts_ros.physics.stepper import ModelStepper
-from npts_ros.vibration.guidance import health_guidance
+from npts_ros.vibration.guidance import exposure_for, health_guidance
 from npts_ros.vibration.psd import RollingWelch
 from npts_ros.vibration.wbv import WbvMeter, WbvMetrics, combine_metrics
 
@@ -216,9 +216,13 @@ class Estimator:
                 for c in METRIC_CHANNELS}
 
     def guidance(self) -> dict[str, object]:
-        """Annex B caution zones per channel for ``config.exposure_s`` (exposure indices)."""
-        return {c: health_guidance(m, self._config.exposure_s)
-                for c, m in self.metrics().items() if m.samples}
+        """
+        Annex B caution zones per channel for ``config.exposure_s`` (exposure indices); for
+        0, the transport as recorded so far (each channel's own duration,
+        :func:`~npts_ros.vibration.guidance.exposure_for`).
+        """
+        return {c: health_guidance(m, exposure_for(self._config.exposure_s, m.duration_s))
+                for c, m in self.metrics().items() if m.samples and m.duration_s > 0.0}
 
     def health(self) -> Health:
         """Input health so far."""

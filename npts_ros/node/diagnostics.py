@@ -25,6 +25,7 @@ from npts_ros.imu.samples import NS_PER_S
 from npts_ros.imu.samples import ImuArrays
 from npts_ros.node.messages import PsdSnapshot
 from npts_ros.vibration import EXPOSURE_INDEX_NOTE, HealthGuidance, WbvMetrics
+from npts_ros.vibration.display import duration_text, figure_text
 from npts_ros.vibration.events import EventSettings, VibrationEvent
 
 #: DiagnosticStatus levels (diagnostic_msgs/msg/DiagnosticStatus bytes).
@@ -254,14 +255,22 @@ def vibration_status(name: str, channel: str, *, metrics: WbvMetrics,
             level = max(level, ERROR)
         elif value >= warn:
             level = max(level, WARN)
-    hours = guidance.exposure_s / 3600.0
-    message = (f'a_w {metrics.a_w:.3f} m/s^2 ({_ZONE_TEXT[guidance.rms_zone]}), '
-               f'VDV({hours:g} h) {guidance.vdv_daily:.2f} m/s^1.75 '
-               f'({_ZONE_TEXT[guidance.vdv_zone]})')
+    if guidance.extrapolated:
+        vdv = (f'VDV({duration_text(guidance.exposure_s)}, extrapolated from '
+               f'{duration_text(guidance.record_s)}) {figure_text(guidance.vdv_daily)} '
+               'm/s^1.75')
+    else:
+        vdv = (f'VDV {figure_text(guidance.vdv_daily)} m/s^1.75 as recorded '
+               f'({duration_text(guidance.record_s)})')
+    message = (f'a_w {figure_text(metrics.a_w)} m/s^2 ({_ZONE_TEXT[guidance.rms_zone]} for '
+               f'{duration_text(guidance.exposure_s)}), {vdv} ({_ZONE_TEXT[guidance.vdv_zone]})')
     if channel == 'neonate':
         message += ': exposure index, not a health verdict'
     values.update({
-        'exposure_s': guidance.exposure_s, 'k_factor': guidance.k_factor,
+        'exposure_s': guidance.exposure_s, 'exposure_basis': (
+            'stated' if guidance.extrapolated else 'as_recorded'),
+        'vdv_extrapolated_from_s': guidance.record_s if guidance.extrapolated else None,
+        'k_factor': guidance.k_factor,
         'rms_zone': guidance.rms_zone, 'rms_caution_zone': list(guidance.rms_bounds),
         'a_w_thresholds': list(rms_bounds), 'vdv_daily': guidance.vdv_daily,
         'vdv_zone': guidance.vdv_zone, 'vdv_caution_zone': list(guidance.vdv_bounds),

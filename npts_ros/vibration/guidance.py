@@ -76,7 +76,9 @@ class HealthGuidance:
     ``rms_bounds`` (m/s^2) and ``rms_zone`` compare ``k * a_w`` with Eq. (B.1)'s zone for
     ``exposure_s``; ``vdv_daily`` (m/s^1.75) is the VDV extrapolated to the daily
     exposure, ``vdv * (exposure_s / duration_s)^(1/4)`` (the measured period taken as
-    representative), compared with 8.5 to 17 m/s^1.75 (``vdv_zone``).
+    representative), compared with 8.5 to 17 m/s^1.75 (``vdv_zone``). ``record_s`` is the
+    duration the figures cover, s; ``extrapolated`` is True when ``exposure_s`` differs from
+    it (then ``vdv_daily`` is an extrapolation from ``record_s``, not a measured VDV).
     ``basic_method_adequate`` is False when 6.2.1/6.3.3 call for the additional methods
     (crest factor > 9, MTVV/a_w > 1.5 or VDV/(a_w T^(1/4)) > 1.75); then prefer the
     VDV form. ``within_figure_range`` is False outside 10 min to 24 h. ``note`` is
@@ -92,6 +94,8 @@ class HealthGuidance:
     vdv_zone: Zone | None
     basic_method_adequate: bool
     within_figure_range: bool
+    record_s: float = math.nan
+    extrapolated: bool = True
     note: str = EXPOSURE_INDEX_NOTE
 
     def as_dict(self) -> dict[str, object]:
@@ -140,4 +144,15 @@ def health_guidance(
         rms_zone=zone(k * metrics.a_w, bounds), vdv_daily=vdv_daily,
         vdv_bounds=VDV_CAUTION_ZONE, vdv_zone=zone(vdv_daily, VDV_CAUTION_ZONE),
         basic_method_adequate=adequate,
-        within_figure_range=FIGURE_B1_RANGE_S[0] <= exposure_s <= FIGURE_B1_RANGE_S[1])
+        within_figure_range=FIGURE_B1_RANGE_S[0] <= exposure_s <= FIGURE_B1_RANGE_S[1],
+        record_s=float(metrics.duration_s),
+        extrapolated=not math.isclose(exposure_s, metrics.duration_s, rel_tol=1e-9))
+
+
+def exposure_for(stated_s: float, record_s: float) -> float:
+    """
+    The exposure duration the caution zones judge, s: ``stated_s`` when one is stated
+    (> 0, a daily total), else the record's own duration ``record_s`` (the transport as
+    recorded: no extrapolation, ``vdv_daily`` is the measured VDV).
+    """
+    return float(stated_s) if stated_s > 0.0 else float(record_s)

@@ -276,6 +276,20 @@ class WeightingCoverage:
         return out
 
 
+#: The IMU rate ISO figures prefer, Hz (module docstring: Wk within 0.5 dB to ~79 Hz, a_w of
+#: a flat spectrum under 0.4 % low), and the tolerance of the check, a fraction: a rate
+#: estimated from stamps carries the estimate's own uncertainty and the IMU clock's offset
+#: (a nominal 500 Hz IMU may read 499.9 Hz), so rates within 1 % below count as 500 Hz.
+ISO_PREFERRED_RATE_HZ = 500.0
+RATE_TOLERANCE = 0.01
+
+
+def below_preferred_rate(fs: float) -> bool:
+    """True when ``fs`` (Hz, as estimated) is below :data:`ISO_PREFERRED_RATE_HZ` by more
+    than :data:`RATE_TOLERANCE`: then the ISO figures miss content and the report says so."""
+    return math.isfinite(fs) and fs < ISO_PREFERRED_RATE_HZ * (1.0 - RATE_TOLERANCE)
+
+
 def weighting_coverage(
     fs: float, *, weighting: str = 'k', tol_db: float = 0.5, points_per_decade: int = 200,
 ) -> WeightingCoverage:
