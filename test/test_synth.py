@@ -5,8 +5,10 @@ import sys
 
 import numpy as np
 import pytest
+import yaml
 
 from npts_ros.bag.reader import BagReader
+from npts_ros.bag.summary import read_custom_data, synthetic_statement
 from npts_ros.imu import remove_gravity
 from npts_ros.sim.synth import synthesize_recording
 from npts_ros.vibration.psd import welch_psd
@@ -61,8 +63,23 @@ def test_synth_tool_writes_a_readable_bag(tmp_path):
         counts = {t.name: t.message_count for t in bag.summary.topics}
         assert counts == {'/floor/imu': 1000, '/npts/imu': 1000, '/neonate/imu': 1000}
         floor = bag.read_imu('floor/imu')
+        stated = synthetic_statement(bag.summary.custom_data)
     assert np.median(np.linalg.norm(floor.linear_acceleration, axis=1)) == pytest.approx(
         9.80665, rel=0.01)
+    # the bag says it is synthetic, in its metadata, as rosbags itself reads it back
+    assert stated['synthetic'] == 'true'
+    assert stated['synthetic_measured_topics'] == '/npts/imu,/neonate/imu'
+    assert 'model' in stated['synthetic_note'] and 'noise' in stated['synthetic_note']
+    metadata = yaml.safe_load((out / 'metadata.yaml').read_text())
+    custom = metadata['rosbag2_bagfile_information']['custom_data']
+    assert custom['npts_ros.synthetic'] == 'true'
+
+
+def test_a_bag_without_the_statement_is_not_called_synthetic(tmp_path):
+    assert synthetic_statement({}) == {} and read_custom_data(tmp_path / 'none') == {}
+    assert synthetic_statement({'npts_ros.synthetic': 'false'}) == {}
+    (tmp_path / 'metadata.yaml').write_text('rosbag2_bagfile_information: {custom_data: null}')
+    assert read_custom_data(tmp_path) == {}
 
 
 def test_synth_refuses_an_existing_output(tmp_path):

@@ -1,15 +1,19 @@
 """What a bag holds: :class:`BagSummary`, one :class:`TopicSummary` per topic.
 
 IMU topics also get a :class:`TopicStamps` of their first messages: whether the header stamps
-can serve as sample times or the bag receive times must.
+can serve as sample times or the bag receive times must. ``custom_data`` is the rosbag2
+metadata's ``custom_data`` map (empty when absent or unreadable); ``synth`` states there that
+a bag's IMUs are synthetic (:data:`SYNTHETIC_KEY`, :func:`synthetic_statement`).
 """
 
 from __future__ import annotations
 
 from collections import defaultdict
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
+
+import yaml
 
 import numpy as np
 import numpy.typing as npt
@@ -26,7 +30,14 @@ __all__ = [
     'TopicStamps',
     'TopicSummary',
     'summarise',
+    'synthetic_statement',
 ]
+
+#: ``custom_data`` keys ``synth`` writes: ``'true'``; which topics are the model plus noise
+#: (comma separated); one sentence saying how the bag was made.
+SYNTHETIC_KEY = 'npts_ros.synthetic'
+SYNTHETIC_MEASURED_KEY = 'npts_ros.synthetic_measured_topics'
+SYNTHETIC_NOTE_KEY = 'npts_ros.synthetic_note'
 
 @dataclass(frozen=True)
 class TopicStamps:
@@ -121,6 +132,7 @@ class BagSummary:
     topics: tuple[TopicSummary, ...]
     damage: str | None = None
     notes: tuple[str, ...] = ()
+    custom_data: Mapping[str, str] = field(default_factory=dict)
 
     @property
     def duration_s(self) -> float:
@@ -174,4 +186,28 @@ def summarise(
         topics=tuple(topics),
         damage=opened.damage,
         notes=opened.notes,
+        custom_data=read_custom_data(path),
     )
+
+
+def read_custom_data(path: Path) -> dict[str, str]:
+    """The ``custom_data`` of a rosbag2 folder's ``metadata.yaml`` (``{}`` when the bag has
+    none, is a single file, or the metadata cannot be read: the bag's reader reports that)."""
+    metadata = Path(path) / 'metadata.yaml'
+    try:
+        document = yaml.safe_load(metadata.read_text(encoding='utf-8'))
+        found = document['rosbag2_bagfile_information'].get('custom_data') or {}
+    except (OSError, yaml.YAMLError, TypeError, KeyError, AttributeError, UnicodeError):
+        return {}
+    if not isinstance(found, dict):
+        return {}
+    return {str(k): str(v) for k, v in found.items()}
+
+
+def synthetic_statement(custom_data: Mapping[str, str]) -> dict[str, str]:
+    """The bag's statement that it is synthetic (its ``npts_ros.synthetic*`` entries, keys
+    without the prefix), or ``{}`` when it makes none (a recorded bag, or an older synth bag)."""
+    if custom_data.get(SYNTHETIC_KEY, '').strip().lower() != 'true':
+        return {}
+    return {k.removeprefix('npts_ros.'): v for k, v in custom_data.items()
+            if k.startswith(SYNTHETIC_KEY)}

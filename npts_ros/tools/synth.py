@@ -14,11 +14,13 @@ from __future__ import annotations
 import argparse
 import math
 import shutil
+from collections.abc import Mapping
 from contextlib import suppress
 from pathlib import Path
 
 import numpy as np
 
+from npts_ros.bag.summary import SYNTHETIC_KEY, SYNTHETIC_MEASURED_KEY, SYNTHETIC_NOTE_KEY
 from npts_ros.bag.writer import BagWriter
 from npts_ros.config import load_settings
 from npts_ros.imu.samples import NS_PER_S, ImuArrays
@@ -99,7 +101,8 @@ def run(args: argparse.Namespace) -> int:
         _check_stamps(recording, args.start_time)
         if args.overwrite:
             remove_earlier_bag(output)
-        write_bag(output, recording, compress=not args.no_compress)
+        write_bag(output, recording, compress=not args.no_compress,
+                  custom_data=synthetic_custom_data(args))
     except MemoryError:
         msg = (f'out of memory synthesising {samples} samples (about '
                f'{samples * BYTES_PER_SAMPLE / _GIB:.2g} GiB planned): shorten --duration or '
@@ -165,9 +168,28 @@ def _records(recording: RoadRecording) -> dict[str, ImuArrays]:
     return {name: record for name, record in records.items() if record is not None}
 
 
-def write_bag(output: Path, recording: RoadRecording, *, compress: bool) -> None:
+def synthetic_custom_data(args: argparse.Namespace) -> dict[str, str]:
     """
-    Write the recording's IMUs as a rosbag2 (mcap) at ``output``, which must not exist.
+    The bag's statement that it is synthetic, for its rosbag2 ``custom_data``
+    (:data:`~npts_ros.bag.summary.SYNTHETIC_KEY`): ``replay`` reads it and ``report.html``
+    says so, because the "measured" IMUs of a synth bag are the model plus noise.
+    """
+    measured = ([f'/{TOPICS[k][0]}' for k in ('npts', 'neonate')] if args.with_measured
+                else [])
+    note = (f'python -m npts_ros synth: /{TOPICS["floor"][0]} a simulated ISO 8608 class '
+            f'{args.road_class} road at {args.speed_kmh:g} km/h (seed {args.seed})')
+    if measured:
+        note += (f'; {" and ".join(measured)} the model ({args.params or "paper parameters"})'
+                 ' plus sensor noise')
+    return {SYNTHETIC_KEY: 'true', SYNTHETIC_MEASURED_KEY: ','.join(measured),
+            SYNTHETIC_NOTE_KEY: note}
+
+
+def write_bag(output: Path, recording: RoadRecording, *, compress: bool,
+              custom_data: Mapping[str, str] | None = None) -> None:
+    """
+    Write the recording's IMUs as a rosbag2 (mcap) at ``output``, which must not exist,
+    with ``custom_data`` in its metadata (:func:`synthetic_custom_data`).
 
     Stop signals raise at once here (:func:`~npts_ros.offline.stop.raise_on_stop`) and a bag
     that cannot be finished is removed, so a half-written bag never blocks the path.
@@ -175,6 +197,8 @@ def write_bag(output: Path, recording: RoadRecording, *, compress: bool) -> None
     with raise_on_stop():
         bag = BagWriter(output, compress=compress)      # refuses an existing path
         try:
+            for key, value in (custom_data or {}).items():
+                bag.set_custom_data(key, value)
             for name, record in _records(recording).items():
                 topic, frame_id = TOPICS[name]
                 stamps_ns = record.header_stamp_ns
