@@ -117,3 +117,22 @@ def test_unknown_keys_are_listed_and_ros_keys_are_not(tmp_path):
     path = _write(tmp_path, {'use_sim_time': True, 'psd': {'npersegg': 10},
                              'qos_overrides': {'/floor/imu': {'subscription': {'depth': 5}}}})
     assert load_settings(path).unknown == ('psd.npersegg',)
+
+
+def test_parameters_source_says_paper_fitted_or_assumed(tmp_path):
+    """What report.html's verdict states about the model's parameters."""
+    import dataclasses
+
+    from npts_ros.config import dump_parameters, load_settings
+    from npts_ros.config.provenance import FIT_HEADER, parameters_source
+
+    assert parameters_source(PAPER_PARAMETERS, None) == 'paper'
+    changed = dataclasses.replace(PAPER_PARAMETERS, k=6500.0)
+    typed, fitted = tmp_path / 'typed.yaml', tmp_path / 'fitted.yaml'
+    dump_parameters(changed, typed, header='values from the incubator maker')
+    dump_parameters(changed, fitted, header=f'{FIT_HEADER} (npts_ros 0) on today.\nbag: x')
+    assert load_settings(typed).params == changed
+    assert parameters_source(changed, typed) == 'assumed'
+    assert parameters_source(changed, fitted) == 'fitted'
+    assert parameters_source(changed, tmp_path / 'missing.yaml') == 'assumed'
+    assert parameters_source(PAPER_PARAMETERS, fitted) == 'paper'

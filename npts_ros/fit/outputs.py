@@ -28,6 +28,7 @@ from npts_ros.fit.bagdata import FitData
 from npts_ros.fit.result import FitResult
 from npts_ros.fit.spectra import TARGET_INFO
 from npts_ros.config import dump_parameters
+from npts_ros.config.provenance import FIT_HEADER
 from npts_ros.report import PsdCurve, plot_psd, write_json
 
 
@@ -135,7 +136,7 @@ def params_header(result: FitResult, data: FitData, *, bag: str, start: str,
                      for t in result.targets)
     how = 'from the data' if result.band_source == 'default' else 'given'
     lines = [
-        f'Fitted by `python -m npts_ros fit` (npts_ros {__version__}) on {now}.',
+        f'{FIT_HEADER} (npts_ros {__version__}) on {now}.',
         f'bag: {bag} ({data.span_s[1] - data.span_s[0]:.1f} s at {data.fs:.1f} Hz); '
         f'targets: {", ".join(result.targets)}; free: {", ".join(result.free)}',
         f'log-PSD least squares ({result.spectrum} PSD) over {result.band_hz[0]:g}-'

@@ -31,7 +31,9 @@ from scipy.spatial.transform import Rotation
 
 from npts_ros.bag.errors import BagDamagedError
 from npts_ros.bag.reader import BagReader
-from npts_ros.config import Settings
+from npts_ros.bag.summary import synthetic_statement
+from npts_ros.config import NODE_NAME, Settings
+from npts_ros.config.provenance import parameters_source
 from npts_ros.errors import BagError, InputError, NptsError, ParameterError
 from npts_ros.estimator import Estimator, Health, Predictions
 from npts_ros.estimator.events import EVENT_CHANNELS, PredictionEvents
@@ -75,8 +77,10 @@ from npts_ros.report.metrics import (
 )
 from npts_ros.report.spectra import RecordPsd, psd_peak_hz
 from npts_ros.vibration import EXPOSURE_INDEX_NOTE
-from npts_ros.vibration.guidance import HealthGuidance
-from npts_ros.vibration.weighting import weighting_coverage
+from npts_ros.vibration.guidance import HealthGuidance, exposure_for, health_guidance
+from npts_ros.vibration.wbv import WbvMetrics
+from npts_ros.vibration.weighting import (ISO_PREFERRED_RATE_HZ, RATE_TOLERANCE,
+                                          below_preferred_rate, weighting_coverage)
 
 _EVENTS_KEPT = 100
 _DISCRETE_NOTE = ('shocks: |a| over peak_factor x the background r.m.s.; transients: the 1 s '
@@ -493,12 +497,13 @@ class _Session:
         self._measured_psd = analysis.psds
         guidance = {k: g for k, g in est.guidance().items() if isinstance(g, HealthGuidance)}
         coverage = weighting_coverage(fs) if math.isfinite(fs) else None
-        if coverage and coverage.accurate_to_hz < 80.0:
+        if coverage and below_preferred_rate(fs):
             self.warnings.append(
                 f'at {fs:.1f} Hz the digital Wk weighting follows ISO 2631-1 Annex A within '
                 f'0.5 dB only up to {coverage.accurate_to_hz:.1f} Hz (Nyquist '
                 f'{coverage.nyquist_hz:.1f} Hz): a_w, MTVV and VDV miss content above that; '
-                'prefer IMU rates >= 500 Hz for ISO figures')
+                f'prefer IMU rates >= {ISO_PREFERRED_RATE_HZ:g} Hz for ISO figures (a rate within '
+                f'{RATE_TOLERANCE:.0%} below counts as {ISO_PREFERRED_RATE_HZ:g} Hz)')
         return ReplayMetrics(
             sample_rate_hz=fs, samples=len(pred),
             skipped_samples=health.skipped,
@@ -517,8 +522,7 @@ class _Session:
             comparison=analysis.comparison if analysis.measured else None,
             estimation=self.estimation,
             validation=self.validation,
-            exposure_indices=ExposureIndices(EXPOSURE_INDEX_NOTE, est.config.exposure_s,
-                                             guidance),
+            exposure_indices=self._exposure_indices(channels, guidance, duration),
             health=health, events=tuple(self.events), events_total=self.events_total,
             discrete_events=DiscreteEvents(
                 note=_DISCRETE_NOTE, channels=EVENT_CHANNELS, settings=self.discrete.settings,
@@ -527,14 +531,18 @@ class _Session:
             mounting=mounting, time_source=self.time_info, iso_weighting=coverage,
             input_stage=health.stamps, settings=self.settings.values(),
             model=ModelInfo(tuple(modes.tolist()), est.config.gravity_cutoff_hz,
-                            est.config.hold),
+                            est.config.hold,
+                            parameters_source=parameters_source(self.params, self._params_file),
+                            parameters_file=self._params_file,
+                            surge_moment=est.config.surge_moment),
             input=InputInfo(
                 bag=str(self.reader.path), storage=summary.storage,
                 ros_distro=summary.ros_distro, floor_topic=self.floor_topic,
                 floor_messages=self.reader.topic(self.floor_topic).message_count,
                 floor_samples_read=self.floor_read,
                 measured_topics={m.key: m.topic for m in self.measured.values()},
-                damage=str(damage) if damage else summary.damage, notes=tuple(summary.notes)),
+                damage=str(damage) if damage else summary.damage, notes=tuple(summary.notes),
+                synthetic=synthetic_statement(summary.custom_data)),
             output=OutputInfo(
                 predicted_csv=PREDICTED_CSV, csv_columns=CSV_COLUMNS, bag=BAG,
                 bag_topics=self.bag.message_counts, bag_note=_BAG_NOTE,
@@ -542,6 +550,35 @@ class _Session:
             complete=complete, interrupted=self.stop_signal is not None,
             interrupted_by=self.stop_signal.name if self.stop_signal is not None else None,
             warnings=tuple(self.warnings) + self._input_warnings(health))
+
+    @property
+    def _params_file(self) -> str | None:
+        """The params file the settings came from (None: the defaults, no file)."""
+        source = self.settings.source
+        return source if source != NODE_NAME and Path(source).is_file() else None
+
+    def _exposure_indices(self, channels: dict[str, WbvMetrics],
+                          guidance: dict[str, HealthGuidance],
+                          duration_s: float) -> ExposureIndices:
+        """
+        The zones for the stated exposure (``metrics.exposure_s`` > 0) or, without one, for
+        the transport as recorded; with a stated one that differs, the as-recorded zones too.
+        """
+        stated = self.settings.estimator.exposure_s
+        neonate = channels.get('neonate')
+        if neonate is not None and neonate.duration_s > 0.0:
+            duration_s = neonate.duration_s             # the span the figures cover
+        exposure = exposure_for(stated, duration_s)
+        extrapolated = any(g.extrapolated for g in guidance.values()) if guidance else (
+            stated > 0.0)
+        as_recorded = None
+        if stated > 0.0 and extrapolated:
+            as_recorded = {c: health_guidance(m, m.duration_s) for c, m in channels.items()
+                           if c in guidance and m.duration_s > 0.0}
+        return ExposureIndices(EXPOSURE_INDEX_NOTE, exposure, guidance,
+                               basis='stated' if stated > 0.0 else 'as_recorded',
+                               record_s=duration_s, extrapolated=extrapolated,
+                               as_recorded=as_recorded)
 
     def _input_warnings(self, health: Health) -> tuple[str, ...]:
         """What the input stage refused or noticed on the floor IMU, one line each."""

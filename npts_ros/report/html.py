@@ -4,11 +4,14 @@
 :func:`render_report` turns the metrics document (plain JSON values,
 :meth:`~npts_ros.report.metrics.ReplayMetrics.to_json`) and PNG figures into a single HTML
 file: inline CSS, images as base64 ``data:`` URIs, no script, no link to anything outside
-the file, so it opens offline and can be mailed as is. Sections: what was analysed (bag,
-topics, duration, rate, the input stage's data quality), the ISO 2631-1 table per channel
-(a_w, MTVV, VDV, crest factor; the 6.3 checks; the Annex B caution zones for the stated
-exposure, labelled as exposure indices for the neonate), the figures, the discrete events,
-the settings and model parameters, warnings and notes.
+the file, so it opens offline and can be mailed as is. Sections: the verdict box
+(:mod:`npts_ros.report.verdict`: the neonate's figures, the zone for the exposure judged, a
+sentence to repeat, what the figures are, the warnings that change the reading), the
+ISO 2631-1 table per channel (a_w, MTVV, VDV, crest factor; the 6.3 checks as ratios and
+yes/no; the Annex B caution zones, labelled as exposure indices for the neonate, every
+extrapolated VDV labelled so), the model validation, the figures, the discrete events, what
+was analysed (bag, topics, duration, rate; the data-quality tables collapsed), the settings
+and model parameters (the settings collapsed), warnings and notes.
 
 Every number shown sits in an element with ``data-key`` (its path in metrics.json, dots
 between keys, or a derived name such as ``iso.neonate.mtvv_ratio``) and ``data-value`` (the
@@ -20,12 +23,13 @@ from __future__ import annotations
 
 import base64
 import dataclasses
-import html
-import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from npts_ros.report.cells import cell, escape, fmt
+from npts_ros.report.verdict import verdict_section
+from npts_ros.vibration.display import bounds_text, duration_text
 from npts_ros.vibration.guidance import CREST_FACTOR_LIMIT, MTVV_RATIO_LIMIT, VDV_RATIO_LIMIT
 
 #: File name in the output folder.
@@ -44,6 +48,14 @@ th{background:#f2f2f2}td.num{text-align:right;font-variant-numeric:tabular-nums}
 .exceeds{background:#f6cccc;font-weight:bold}.note{color:#555;font-size:.9em}
 .warn{color:#8a4b00}img{max-width:100%;border:1px solid #ddd;margin:.4em 0}
 figure{margin:1em 0}figcaption{font-size:.9em;color:#444}
+.verdict{display:flex;gap:1.2em;border:3px solid #888;border-radius:6px;padding:.6em 1em;
+margin:.6em 0}.verdict h2{margin-top:0;border:none}.verdict .figs{flex:1 1 58%}
+.verdict .warns{flex:1 1 42%;font-size:.88em;color:#8a4b00}.verdict .warns h3{margin:.2em 0}
+.verdict ul{padding-left:1.1em;margin:.2em 0}.verdict .say{font-size:1.05em;margin:.3em 0}
+.verdict td.big{font-size:1.2em;font-weight:bold}.zone-below{border-color:#4a9a4a}
+.zone-caution{border-color:#d9a400}.zone-above{border-color:#c03030}
+.zone.below{background:#d8f0d8}.zone.caution{background:#fbe8b8}.zone.above{background:#f6cccc}
+.verdict .ok{color:#2d6b2d}details{margin:.8em 0}summary{cursor:pointer;font-weight:bold}
 """
 
 
@@ -57,25 +69,13 @@ class Figure:
     png: bytes
 
 
-def _e(text: object) -> str:
-    return html.escape(str(text), quote=True)
-
-
-def _fmt(value: object) -> str:
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return '—'
-    if isinstance(value, bool):
-        return 'yes' if value else 'no'
-    if isinstance(value, float):
-        return f'{value:.4g}'
-    return str(value)
+_e = escape
+_fmt = fmt
 
 
 def _num(key: str, value: object, css: str = 'num') -> str:
     """A table cell holding one figure, with its key and full value."""
-    full = 'null' if value is None else repr(value) if isinstance(value, float) else str(value)
-    return (f'<td class="{css}" data-key="{_e(key)}" data-value="{_e(full)}">'
-            f'{_e(_fmt(value))}</td>')
+    return cell(key, value, css)
 
 
 def _rows(prefix: str, values: Mapping[str, Any], units: Mapping[str, Any]) -> str:
@@ -127,18 +127,25 @@ def _analysed(doc: Mapping[str, Any]) -> str:
                    for label, key, value in rows)
     health = {k: v for k, v in doc['health'].items() if k != 'stamps'}
     return (f'<h2 id="analysed">What was analysed</h2>{_table(body)}'
-            '<h3>Data quality: the input stage (sample clock)</h3>'
+            '<details id="data-quality"><summary>Data quality: the input stage (sample '
+            'clock) and the input health</summary>'
+            '<h3>The input stage (sample clock)</h3>'
             f'{_table(_rows("input_stage", doc["input_stage"], units))}'
-            f'<h3>Input health</h3>{_table(_rows("health", health, units))}')
+            f'<h3>Input health</h3>{_table(_rows("health", health, units))}</details>')
 
 
 def _iso(doc: Mapping[str, Any]) -> str:
     exposure = doc['exposure_indices']
-    hours = exposure['exposure_s'] / 3600.0
+    record = duration_text(float(exposure.get('record_s') or doc['duration_s']))
+    hours = duration_text(float(exposure['exposure_s']))
+    extrapolated = bool(exposure.get('extrapolated', True))
+    vdv_head = (f'VDV({hours}) extrapolated from {record} (m/s^1.75)' if extrapolated
+                else f'VDV as recorded, {record} (m/s^1.75)')
     head = ('channel', 'a_w (m/s²)', 'MTVV (m/s²)', 'VDV (m/s^1.75)', 'crest factor',
-            'peak (m/s²)', 'PSD peak (Hz)', f'CF > {CREST_FACTOR_LIMIT:g}',
-            f'MTVV/a_w > {MTVV_RATIO_LIMIT:g}', f'VDV/(a_w T^¼) > {VDV_RATIO_LIMIT:g}',
-            f'a_w zone ({hours:g} h)', f'VDV({hours:g} h) (m/s^1.75)', 'VDV zone')
+            'peak (m/s²)', 'PSD peak (Hz)', 'MTVV/a_w', 'VDV/(a_w T^¼)',
+            f'CF > {CREST_FACTOR_LIMIT:g}', f'MTVV/a_w > {MTVV_RATIO_LIMIT:g}',
+            f'VDV/(a_w T^¼) > {VDV_RATIO_LIMIT:g}', f'a_w zone ({hours})', vdv_head,
+            'VDV zone')
     body = []
     for channel in CHANNELS:
         m = doc[channel]
@@ -147,15 +154,15 @@ def _iso(doc: Mapping[str, Any]) -> str:
         scaled = (a_w * duration ** 0.25 if isinstance(a_w, float) and duration else None)
         mtvv_ratio, vdv_ratio = _ratio(m.get('mtvv'), a_w), _ratio(m.get('vdv'), scaled)
         crest = m.get('crest_factor')
-        checks = [('crest_factor_check', crest, CREST_FACTOR_LIMIT),
-                  ('mtvv_ratio', mtvv_ratio, MTVV_RATIO_LIMIT),
-                  ('vdv_ratio', vdv_ratio, VDV_RATIO_LIMIT)]
         cells = [_num(f'{channel}.{k}', m.get(k))
                  for k in ('a_w', 'mtvv', 'vdv', 'crest_factor', 'peak', 'psd_peak_hz')]
-        for name, value, limit in checks:
-            over = value is not None and value > limit
-            key = f'iso.{channel}.{name}'
-            cells.append(_num(key, value, 'num exceeds' if over else 'num'))
+        cells += [_num(f'iso.{channel}.mtvv_ratio', mtvv_ratio),
+                  _num(f'iso.{channel}.vdv_ratio', vdv_ratio)]
+        for name, value, limit in (('crest_factor_over', crest, CREST_FACTOR_LIMIT),
+                                   ('mtvv_ratio_over', mtvv_ratio, MTVV_RATIO_LIMIT),
+                                   ('vdv_ratio_over', vdv_ratio, VDV_RATIO_LIMIT)):
+            over = None if not isinstance(value, (int, float)) else bool(value > limit)
+            cells.append(_num(f'iso.{channel}.{name}', over, 'exceeds' if over else ''))
         rms_zone, vdv_zone = g.get('rms_zone'), g.get('vdv_zone')
         cells += [_num(f'exposure_indices.{channel}.rms_zone', rms_zone, str(rms_zone)),
                   _num(f'exposure_indices.{channel}.vdv_daily', g.get('vdv_daily')),
@@ -163,18 +170,20 @@ def _iso(doc: Mapping[str, Any]) -> str:
         title = _CHANNEL_TITLES[channel] + (' — exposure index' if channel == 'neonate' else '')
         body.append(f'<tr><th>{_e(title)}</th>{"".join(cells)}</tr>')
     neonate = exposure.get('neonate') or {}
-    bounds = neonate.get('rms_bounds') or [None, None]
-    vdv_bounds = neonate.get('vdv_bounds') or [None, None]
+    basis = ('the stated daily exposure' if exposure.get('basis') == 'stated'
+             else 'the transport as recorded (no --exposure given)')
     return (
         '<h2 id="iso">ISO 2631-1 figures (Wk, vertical)</h2>'
         f'{_table("".join(body), head)}'
-        '<p class="note">Checks of ISO 2631-1 6.3: where one is exceeded (highlighted) the '
+        '<p class="note">Checks of ISO 2631-1 6.3: where one says yes (highlighted) the '
         'basic r.m.s. method may underestimate shocks; MTVV and VDV should be used. T is the '
-        'duration the figures cover. Caution zone (Annex B, Figure B.1) for the stated '
-        f'exposure of {_e(_fmt(hours))} h: a_w {_e(_fmt(bounds[0]))} to '
-        f'{_e(_fmt(bounds[1]))} m/s², VDV {_e(_fmt(vdv_bounds[0]))} to '
-        f'{_e(_fmt(vdv_bounds[1]))} m/s^1.75.</p>'
-        f'<p class="note"><b>Exposure index for the neonate:</b> {_e(exposure["note"])}</p>')
+        f'duration the figures cover ({_e(record)}). Caution zone (Annex B, Figure B.1) for '
+        f'{_e(basis)}, {_e(hours)}: a_w {_e(bounds_text(neonate.get("rms_bounds"), "m/s²"))}'
+        f', VDV {_e(bounds_text(neonate.get("vdv_bounds"), "m/s^1.75"))}.'
+        + (f' VDV({_e(hours)}) = VDV (T_exposure / T)^¼ is extrapolated from the {_e(record)}'
+           ' recorded (taken as representative), not measured.' if extrapolated else '')
+        + f'</p><p class="note"><b>Exposure index for the neonate:</b> {_e(exposure["note"])}'
+        '</p>')
 
 
 def _validation(doc: Mapping[str, Any]) -> str:
@@ -248,7 +257,8 @@ def _settings(doc: Mapping[str, Any]) -> str:
     settings = _rows('settings', doc['settings'], {})
     return (f'<h2 id="settings">Model parameters and settings</h2>'
             f'<h3>Model parameters (SI)</h3>{_table(params)}<h3>Model</h3>{_table(model)}'
-            f'<h3>Settings used (params-file names)</h3>{_table(settings)}')
+            '<details id="settings-used"><summary>Settings used (params-file names)</summary>'
+            f'{_table(settings)}</details>')
 
 
 def _notes(doc: Mapping[str, Any]) -> str:
@@ -262,6 +272,7 @@ def render_report(document: Mapping[str, Any], figures: Sequence[Figure], *,
                   title: str = 'NPTS neonatal transport vibration report') -> str:
     """The whole page (module docstring) as a string."""
     bag = Path(str(document['input']['bag'])).name
+    duration = duration_text(float(document['duration_s']))
     complete = '' if document.get('complete', True) else (
         '<p class="warn"><b>Partial report:</b> it covers only part of the bag (see the '
         'warnings).</p>')
@@ -269,10 +280,11 @@ def render_report(document: Mapping[str, Any], figures: Sequence[Figure], *,
         '<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">',
         f'<title>{_e(title)}: {_e(bag)}</title><style>{_CSS}</style></head><body>',
         f'<h1>{_e(title)}</h1><p>Bag <b>{_e(bag)}</b>, floor IMU '
-        f'{_e(document["input"]["floor_topic"])}; schema {_e(document["schema"])}.</p>',
-        complete, _analysed(document), _iso(document), _validation(document),
-        _figures(figures),
-        _events(document), _settings(document), _notes(document), '</body></html>',
+        f'{_e(document["input"]["floor_topic"])}, {_e(duration)} recorded; schema '
+        f'{_e(document["schema"])}.</p>',
+        complete, verdict_section(document), _iso(document), _validation(document),
+        _figures(figures), _events(document), _analysed(document), _settings(document),
+        _notes(document), '</body></html>',
     ]
     return '\n'.join(parts) + '\n'
 

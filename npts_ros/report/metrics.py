@@ -254,11 +254,25 @@ class Comparison:
 
 @dataclasses.dataclass(frozen=True)
 class ExposureIndices:
-    """ISO 2631-1 Annex B caution zones per channel (flattened), labelled exposure indices."""
+    """
+    ISO 2631-1 Annex B caution zones per channel (flattened), labelled exposure indices.
+
+    ``exposure_s`` the exposure the channels are judged for, s: the stated daily total
+    (``basis`` ``'stated'``, ``--exposure`` / ``metrics.exposure_s``) or the record's own
+    duration (``'as_recorded'``, the default); ``record_s`` the record's duration, s;
+    ``extrapolated`` True when the VDV(T) figures are extrapolated from ``record_s`` to
+    ``exposure_s``; ``as_recorded`` the zones for the transport as recorded, per channel,
+    when a stated exposure differs from it (both are shown).
+    """
 
     note: str
     exposure_s: float
     channels: Mapping[str, HealthGuidance] = dataclasses.field(metadata=flat())
+    basis: Literal['as_recorded', 'stated'] = 'stated'
+    record_s: float = math.nan
+    extrapolated: bool = True
+    as_recorded: Mapping[str, HealthGuidance] | None = dataclasses.field(
+        default=None, metadata=OMIT_IF_NONE)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -314,16 +328,34 @@ class TimeSourceInfo:
 
 @dataclasses.dataclass(frozen=True)
 class ModelInfo:
-    """The model's natural frequencies, Hz, and the estimator settings that shape the output."""
+    """
+    The model's natural frequencies, Hz, and the estimator settings that shape the output.
+
+    ``kind`` names the model; ``parameters_source`` where its parameters come from
+    (``'paper'``: the paper's Tables 1-2, ``'fitted'``: a params file ``fit`` wrote,
+    ``'assumed'``: other values given, neither; :func:`~npts_ros.config.provenance.
+    parameters_source`); ``parameters_file`` the params file (None: none given);
+    ``surge_moment`` the surge moment in use (``model.surge_moment``).
+    """
 
     natural_frequencies_hz: tuple[float, ...]
     gravity_cutoff_hz: float
     hold: str
+    kind: str = 'linear 3-DOF pitch-plane NPTS model (paper Eqs. 1-3)'
+    parameters_source: str = 'paper'
+    parameters_file: str | None = None
+    surge_moment: str = 'paper'
 
 
 @dataclasses.dataclass(frozen=True)
 class InputInfo:
-    """The bag read: path, storage, floor topic and its counts, measured topics, damage."""
+    """
+    The bag read: path, storage, floor topic and its counts, measured topics, damage.
+
+    ``synthetic`` the bag's own statement that its IMUs are synthetic (the
+    ``npts_ros.synthetic*`` entries of its rosbag2 ``custom_data``, which ``synth`` writes;
+    :data:`~npts_ros.bag.summary.SYNTHETIC_KEY`); empty for a recorded bag.
+    """
 
     bag: str
     storage: str
@@ -334,6 +366,7 @@ class InputInfo:
     measured_topics: Mapping[str, str]
     damage: str | None
     notes: tuple[str, ...]
+    synthetic: Mapping[str, str] = dataclasses.field(default_factory=dict)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -356,7 +389,7 @@ UNITS: Mapping[str, str | Mapping[str, str]] = {
     'rms': 'm/s^2 (unweighted; npts_pitch: rad/s^2)', 'psd_peak_hz': 'Hz',
     'psd_rmse_db': 'dB (10 log10 of the PSD)', 'time_rmse': 'm/s^2',
     'psd': '(m/s^2)^2/Hz, pitch (rad/s^2)^2/Hz', 'resolution_hz': 'Hz',
-    'exposure_s': 's', 'rms_bounds': 'm/s^2', 'vdv_daily': 'm/s^1.75',
+    'exposure_s': 's', 'record_s': 's', 'rms_bounds': 'm/s^2', 'vdv_daily': 'm/s^1.75',
     'vdv_bounds': 'm/s^1.75', 'roll_rad': 'rad', 'pitch_rad': 'rad', 'yaw_rad': 'rad',
     'gravity_from_up_deg': 'deg', 'header_minus_bag_s': 's', 'time_s': 's',
     'peak_time_s': 's', 'threshold': 'm/s^2',

@@ -43,6 +43,7 @@ from npts_ros.config import load_settings
 from npts_ros.errors import Interrupted, ParameterError
 from npts_ros.offline import ReplayResult, replay_offline
 from npts_ros.report.spectra import COMPARISON_BAND_HZ
+from npts_ros.report.verdict import verdict_sentence
 
 #: Gravity further than this from the vehicle's up axis is warned about (fit's default), deg.
 TILT_WARNING_DEG = 10.0
@@ -190,6 +191,7 @@ def summary_text(result: ReplayResult) -> str:
                    for name, channel in (('neonate', m.neonate), ('NPTS', m.npts),
                                          ('floor', m.floor)))
     lines.append(f'  a_w (ISO 2631-1 Wk, exposure index) m/s^2: {aw}')
+    lines.append(f'  verdict: {verdict_sentence(m.to_json())}')
     peaks = ', '.join(f"{key} {_fmt(peak, '.2f')}"
                       for key, peak in (('floor', m.floor.psd_peak_hz),
                                         ('npts', m.npts.psd_peak_hz),
@@ -202,6 +204,9 @@ def summary_text(result: ReplayResult) -> str:
     for key, item in (m.comparison.entries.items() if m.comparison else ()):
         lines.append(f"  measured vs predicted {key}: PSD RMSE {_fmt(item.psd_rmse_db, '.2f')} "
                      f'dB ({COMPARISON_BAND_HZ[0]}-{COMPARISON_BAND_HZ[1]} Hz)')
+    if m.input.synthetic:
+        lines.append('  synthetic bag: its measured IMUs are the model plus noise (its '
+                     'metadata says so); agreement here is no validation of the model')
     for warning in m.warnings:
         lines.append(f'  warning: {warning}')
     lines.append('wrote:')
