@@ -182,8 +182,15 @@ def test_resumes_skips_current_bags_and_redoes_changed_ones(tmp_path):
     assert fourth['vanB/d40']['exposure_s'] == 3600.0
     # VDV scaled to the stated exposure: VDV_T = VDV (T / t) ** 0.25 (ISO 2631-1 Annex B)
     row = fourth['vanB/d40']
-    ratio = row['neonate_vdv_daily_m_s1_75'] / third['vanB/d40']['neonate_vdv_daily_m_s1_75']
-    assert ratio == pytest.approx((3600.0 / 28800.0) ** 0.25, rel=1e-9)
+    # (the default judges each transport as recorded: VDV(t) itself, not extrapolated)
+    before = third['vanB/d40']
+    assert before['exposure_basis'] == 'as_recorded' and not before['vdv_extrapolated']
+    assert before['neonate_vdv_daily_m_s1_75'] == before['neonate_vdv_m_s1_75']
+    assert row['exposure_basis'] == 'stated' and row['vdv_extrapolated']
+    ratio = row['neonate_vdv_daily_m_s1_75'] / before['neonate_vdv_daily_m_s1_75']
+    # (an as-recorded row's exposure_s is the span its figures cover, the neonate's t)
+    assert before['exposure_s'] == pytest.approx(before['duration_s'], rel=0.01)
+    assert ratio == pytest.approx((3600.0 / before['exposure_s']) ** 0.25, rel=1e-9)
 
 
 def test_two_archives_with_the_same_file_names_stay_apart(tmp_path):

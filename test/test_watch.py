@@ -142,3 +142,47 @@ def test_watch_without_a_node_says_so_in_one_line():
     assert run.stderr.strip().splitlines() == [
         "npts_ros watch: error: no /diagnostics from node 'estimator' in 2 s (is it "
         'running, on this ROS_DOMAIN_ID?)']
+
+
+def _values(status) -> dict[str, str]:
+    return {kv.key: kv.value for kv in status.values}
+
+
+def test_watch_view_rounds_labels_extrapolation_and_keeps_the_neonate_together():
+    """A node status (diagnostics.vibration_status of a steady 8 Hz tone, the figures from
+    the core) rendered: one rounding rule (4 digits, zone limits too), the VDV the level
+    comes from shown, VDV(1 h) labelled as extrapolated from the 20 s recorded, the
+    neonate's exposure line under the neonate's own line."""
+    from npts_ros.config import DiagnosticThresholds
+    from npts_ros.node import diagnostics
+    from npts_ros.tools.watch import render_view
+    from npts_ros.vibration import health_guidance, wbv_metrics
+    from npts_ros.vibration.guidance import exposure_for
+
+    fs = 200.0
+    t = np.arange(int(30 * fs)) / fs
+    metrics = wbv_metrics(2.0 * np.sin(2 * np.pi * 8.0 * t), fs, skip_s=10.0)   # 20 s
+    statuses = {}
+    for channel, stated in (('neonate', 3600.0), ('npts', 0.0)):
+        guidance = health_guidance(metrics, exposure_for(stated, metrics.duration_s))
+        status = diagnostics.vibration_status(
+            f'estimator: {channel} vibration', channel, metrics=metrics, guidance=guidance,
+            running_rms=1.0, psd_peak_hz=8.0, thresholds=DiagnosticThresholds())
+        statuses[status.name] = (int.from_bytes(status.level, 'little'), status.message,
+                                 _values(status))
+    view = render_view(statuses, None, node='estimator', stamp='now')
+    lines = view.splitlines()
+    neonate = next(i for i, ln in enumerate(lines) if ln.startswith('neonate '))
+    assert lines[neonate + 1].lstrip().startswith('exposure judged 1 h')
+    assert not re.search(r'\d\.\d{5,}', view), view          # nothing beyond 4 digits
+    lo, hi = 3.0 * (600 / 3600) ** 0.5, 6.0 * (600 / 3600) ** 0.5     # Eq. (B.1) at 1 h
+    assert f'caution zone a_w {lo:.4g}-{hi:.4g} m/s^2' in lines[neonate + 1]
+    vdv_1h = metrics.vdv * (3600.0 / metrics.duration_s) ** 0.25
+    assert f'VDV(1 h extrapolated from 20 s) {vdv_1h:.4g} m/s^1.75' in lines[neonate]
+    npts = next(ln for ln in lines if ln.startswith('npts '))
+    assert 'extrapolated' not in npts and f'VDV {metrics.vdv:.4g} m/s^1.75 (zone' in npts
+    # the level shown comes from the a_w and VDV zones the line shows
+    grade = max(2 if vdv_1h > 17.0 else 1 if vdv_1h >= 8.5 else 0,
+                2 if metrics.a_w > hi else 1 if metrics.a_w >= lo else 0)
+    level = ('OK', 'WARN', 'ERROR')[grade]
+    assert f'  {level}  model prediction' in lines[neonate]

@@ -26,6 +26,7 @@ import numpy as np
 from npts_ros.fleet.jointfit import JointFit
 from npts_ros.fleet.metadata import PREFIX
 from npts_ros.report.html import _CSS, REPORT_HTML, _e, _fmt, _num, _table
+from npts_ros.vibration.display import duration_text
 
 FLEET_HTML = 'fleet.html'
 #: The distribution's two figures: column, label with unit.
@@ -62,10 +63,17 @@ def _run(rows: Sequence[Mapping[str, Any]], run: Mapping[str, Any]) -> str:
              ('reused from an earlier run', 'run.reused', reused),
              ('engine', 'run.engine', run.get('engine')),
              ('params file', 'run.params', run.get('params') or 'defaults'),
-             ('settings digest', 'run.settings_digest', run.get('settings_digest')),
-             ('stated exposure (s)', 'run.exposure_s', run.get('exposure_s'))]
+             ('settings digest', 'run.settings_digest', run.get('settings_digest'))]
     body = ''.join(f'<tr><th>{_e(label)}</th>{_num(key, value)}</tr>'
                    for label, key, value in items)
+    stated = run.get('exposure_s')
+    judged = (f'a stated daily exposure of {duration_text(float(stated))}: every VDV(T) is '
+              "extrapolated from its transport's recorded length"
+              if isinstance(stated, (int, float)) and stated > 0 else
+              'each transport as recorded (no --exposure: its own duration, no extrapolation)')
+    full = repr(float(stated)) if isinstance(stated, (int, float)) else 'null'
+    body += (f'<tr><th>zones judged for</th><td data-key="run.exposure_s" '
+             f'data-value="{_e(full)}">{_e(judged)}</td></tr>')
     return f'<h2 id="run">The run</h2>{_table(body)}'
 
 
@@ -111,8 +119,9 @@ def _distribution(rows: Sequence[Mapping[str, Any]], metadata_columns: Sequence[
     return ('<h2 id="distribution">Neonate exposure across transports</h2>'
             f'{figure}{_table("".join(body), head)}'
             '<p class="note">One value per transport (the whole bag); zones: ISO 2631-1 Annex B '
-            'caution zone for the stated exposure, an exposure index for the neonate (the '
-            'guidance is for seated adults). Group by any column of --metadata.</p>')
+            'caution zone for the exposure judged (see the run), an exposure index for the '
+            'neonate (the guidance is for seated adults). Group by any column of --metadata.'
+            '</p>')
 
 
 def _figure(groups: Sequence[tuple[str, str, Sequence[Mapping[str, Any]]]]) -> str:

@@ -51,9 +51,11 @@ def _channel_columns(channel: str, title: str) -> list[Column]:
         Column(f'{channel}_rms_zone', '', 'str', f'exposure_indices.{channel}.rms_zone',
                f'{title}: a_w against the Annex B caution zone for exposure_s'),
         Column(f'{channel}_vdv_daily_m_s1_75', 'm/s^1.75', 'float',
-               f'exposure_indices.{channel}.vdv_daily', f'{title}: VDV scaled to exposure_s'),
+               f'exposure_indices.{channel}.vdv_daily',
+               f'{title}: VDV at exposure_s (extrapolated from duration_s when '
+               'vdv_extrapolated)'),
         Column(f'{channel}_vdv_zone', '', 'str', f'exposure_indices.{channel}.vdv_zone',
-               f'{title}: daily VDV against the Annex B caution zone'),
+               f'{title}: VDV at exposure_s against the Annex B caution zone'),
     ]
 
 
@@ -86,7 +88,12 @@ COLUMNS: tuple[Column, ...] = (
     Column('tilt_deg', 'deg', 'float', 'mounting.gravity_from_up_deg',
            'gravity from the vehicle up axis after the mounting'),
     Column('exposure_s', 's', 'float', 'exposure_indices.exposure_s',
-           'stated daily exposure of the caution zones'),
+           'exposure the caution zones judge: the stated daily total, or the record\'s own '
+           'duration (exposure_basis)'),
+    Column('exposure_basis', '', 'str', 'exposure_indices.basis',
+           'as_recorded (no exposure stated: the transport as recorded) or stated'),
+    Column('vdv_extrapolated', '', 'bool', 'exposure_indices.extrapolated',
+           'the *_vdv_daily figures are extrapolated from duration_s to exposure_s'),
     *_channel_columns('floor', 'floor'),
     *_channel_columns('npts', 'NPTS'),
     *_channel_columns('neonate', 'neonate (exposure index)'),

@@ -2,8 +2,13 @@
 ``watch``: a terminal view of a running estimator node, from its /diagnostics and /psd.
 
 Refreshed every ``--period`` seconds (1 s): the neonate's (and NPTS', floor's) ISO 2631-1
-a_w, 1 s running r.m.s., MTVV and VDV, m/s^2 (VDV m/s^1.75), with the Annex B zone for the
-node's exposure (an exposure index for the neonate, not a health verdict); the input health
+a_w, 1 s running r.m.s., MTVV and VDV, m/s^2 (VDV m/s^1.75), with the Annex B zones of a_w
+and of the VDV judged (the status level beside them comes from these two) for the node's
+exposure: as recorded so far (``metrics.exposure_s`` 0) or a stated daily total, then the
+VDV(T) is labelled as extrapolated from the record length; the neonate's exposure and
+caution-zone bounds sit under its line (a model prediction, an exposure index for the
+neonate, not a health verdict). Every figure follows one rounding rule
+(:mod:`npts_ros.vibration.display`: 4 significant digits); the input health
 (rate, jitter, refused and missed samples); the rolling PSD's peaks, Hz; the latest shocks
 and transients. No ``ros2`` command is needed: it is a plain rclpy node (``npts_watch``)
 that only subscribes. ``--count N`` prints N views and exits (``--once``: one), for scripts;
@@ -24,6 +29,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from npts_ros.errors import InputError, NptsError
+from npts_ros.vibration.display import bounds_text, duration_text, figure_text
 
 _LEVELS = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
 _CLEAR = '\x1b[H\x1b[2J'
@@ -50,28 +56,63 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _g(values: Mapping[str, str], key: str, unit: str = '') -> str:
-    """A diagnostic value with 4 significant digits (and its unit), or '-'."""
-    text = values.get(key)
+    """A diagnostic value by the one rounding rule (:func:`~npts_ros.vibration.display.
+    figure_text`: 4 significant digits) with its unit, or '-'."""
+    return figure_text(values.get(key), unit)
+
+
+def _pair(text: str | None) -> tuple[float, float] | None:
+    """A ``'[lower, upper]'`` diagnostic value as two floats (None when it is not one)."""
     try:
-        number = float(text)  # type: ignore[arg-type]
+        lower, upper = (float(x) for x in str(text).strip('[]()').split(','))
     except (TypeError, ValueError):
-        return text or '-'
-    if not math.isfinite(number):
-        return '-'
-    return f'{number:.4g}{" " + unit if unit else ""}'
+        return None
+    return lower, upper
 
 
-def _channel_line(label: str, status: tuple[int, str, Mapping[str, str]] | None) -> str:
+def _extrapolated(v: Mapping[str, str]) -> bool:
+    """Whether the status's VDV(T) is extrapolated from the record (its exposure is not the
+    record's own duration); older nodes say nothing, so compare the two."""
+    if 'exposure_basis' in v:
+        return v['exposure_basis'] != 'as_recorded'
+    try:
+        return not math.isclose(float(v['exposure_s']), float(v['duration_s']), rel_tol=1e-6)
+    except (KeyError, ValueError):
+        return True
+
+
+def _vdv_text(v: Mapping[str, str]) -> str:
+    """The VDV the zone judges: measured over the record, or VDV(T) labelled extrapolated."""
+    if 'exposure_s' not in v:
+        return f'VDV {_g(v, "vdv", "m/s^1.75")}'
+    if not _extrapolated(v):
+        return f'VDV {_g(v, "vdv", "m/s^1.75")} (zone {v.get("vdv_zone", "-")})'
+    record = float(v.get('vdv_extrapolated_from_s') or v.get('duration_s') or 'nan')
+    return (f'VDV {_g(v, "vdv", "m/s^1.75")}, VDV({duration_text(float(v["exposure_s"]))} '
+            f'extrapolated from {duration_text(record)}) {_g(v, "vdv_daily", "m/s^1.75")} '
+            f'(zone {v.get("vdv_zone", "-")})')
+
+
+def _channel_lines(label: str, status: tuple[int, str, Mapping[str, str]] | None) -> list[str]:
+    """A channel's figures, its zones and level; for the neonate, its exposure and message."""
     if status is None:
-        return f'{label:<8} (no status yet)'
+        return [f'{label:<8} (no status yet)']
     level, message, v = status
-    zone = v.get('rms_zone', '-')
-    line = (f'{label:<8} a_w {_g(v, "a_w", "m/s^2")}  running r.m.s. '
-            f'{_g(v, "running_rms", "m/s^2")}  MTVV {_g(v, "mtvv", "m/s^2")}  VDV '
-            f'{_g(v, "vdv", "m/s^1.75")}  zone {zone} ({_LEVELS.get(level, level)})')
+    zone = f' (zone {v["rms_zone"]})' if 'rms_zone' in v else ''
+    what = '  model prediction, exposure index' if label == 'neonate' else ''
+    lines = [f'{label:<8} a_w {_g(v, "a_w", "m/s^2")}{zone}  running r.m.s. '
+             f'{_g(v, "running_rms", "m/s^2")}  MTVV {_g(v, "mtvv", "m/s^2")}  '
+             f'{_vdv_text(v)}  {_LEVELS.get(level, level)}{what}']
+    if label == 'neonate' and 'exposure_s' in v:
+        exposure = duration_text(float(v['exposure_s']))
+        basis = ('as recorded' if not _extrapolated(v)
+                 else 'stated daily exposure, VDV extrapolated from the record length')
+        lines.append(f'         exposure judged {exposure} ({basis}): caution zone a_w '
+                     f'{bounds_text(_pair(v.get("rms_caution_zone")), "m/s^2")}, VDV '
+                     f'{bounds_text(_pair(v.get("vdv_caution_zone")), "m/s^1.75")}')
     if label == 'neonate':
-        line += f'\n         {message}'
-    return line
+        lines.append(f'         {message}')
+    return lines
 
 
 def render_view(statuses: Statuses, psd: Any | None, *, node: str, stamp: str) -> str:
@@ -83,13 +124,7 @@ def render_view(statuses: Statuses, psd: Any | None, *, node: str, stamp: str) -
     """
     lines = [f'npts_ros watch: node {node!r}, {stamp} (Ctrl-C to stop)']
     for channel in ('neonate', 'npts', 'floor'):
-        lines.append(_channel_line(channel, statuses.get(f'{node}: {channel} vibration')))
-    neonate = statuses.get(f'{node}: neonate vibration')
-    if neonate is not None and 'exposure_s' in neonate[2]:
-        v = neonate[2]
-        lines.append(f'         exposure {_g(v, "exposure_s", "s")}: caution zone a_w '
-                     f'{v.get("rms_caution_zone", "-")} m/s^2; VDV({_g(v, "exposure_s")} s) '
-                     f'{_g(v, "vdv_daily", "m/s^1.75")} zone {v.get("vdv_zone", "-")}')
+        lines.extend(_channel_lines(channel, statuses.get(f'{node}: {channel} vibration')))
     health = statuses.get(f'{node}: input')
     if health is None:
         lines.append('input    (no status yet)')
