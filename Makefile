@@ -5,9 +5,15 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
-# Every ROS process started from here stays on loopback, on its own domain.
+# Every ROS process started from here stays on loopback, on a domain of its own run: one
+# per make invocation, drawn from the PID of make's shell in 100-200 (as test/conftest.py
+# does), so two demos on one machine do not see each other. Give ROS_DOMAIN_ID to choose
+# one, e.g. `make demo ROS_DOMAIN_ID=42` or `ROS_DOMAIN_ID=42 make demo`.
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
-export ROS_DOMAIN_ID ?= 57
+ifeq ($(origin ROS_DOMAIN_ID),undefined)
+ROS_DOMAIN_ID := $(shell echo $$(( $$$$ % 101 + 100 )))
+endif
+export ROS_DOMAIN_ID
 
 .PHONY: all venv test test-unit test-ros demo bench modes sample-bag clean
 
@@ -31,6 +37,7 @@ test-ros: $(STAMP)
 	$(PY) -m pytest -q -m ros
 
 demo: $(STAMP)
+	@echo "make demo: ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) (this run's own domain)"
 	$(PY) -m npts_ros demo
 
 modes: $(STAMP)
