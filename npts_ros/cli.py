@@ -34,6 +34,8 @@ TOOLS: dict[str, tuple[str, str]] = {
               'replay an archive of bags on Dask: one table, a fleet report, a joint fit'),
     'demo': ('npts_ros.tools.demo', 'the main job on the bundled sample bag'),
     'watch': ('npts_ros.tools.watch', "a terminal view of a running node's diagnostics and PSD"),
+    'record': ('npts_ros.tools.record',
+               'record IMU topics to an MCAP bag without a ROS install (Ctrl-C to stop)'),
 }
 
 

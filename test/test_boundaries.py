@@ -12,7 +12,7 @@ import pytest
 
 import npts_ros
 
-ROS_ONLY = ('npts_ros.node', 'npts_ros.tools.live_player')
+ROS_ONLY = ('npts_ros.node', 'npts_ros.tools.live_player', 'npts_ros.tools.recorder')
 ROS_PACKAGES = ('rclpy', 'sensor_msgs', 'geometry_msgs', 'std_msgs', 'diagnostic_msgs',
                 'rosgraph_msgs', 'builtin_interfaces')
 BAG_PACKAGES = ('rosbags', 'mcap', 'mcap_ros2')
