@@ -50,7 +50,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='sample times, as for replay (default: the params file, else auto)')
     parser.add_argument('--exposure', type=float, metavar='S',
                         help='daily exposure for the caution zones, s (default: the params '
-                             'file, else 28800)')
+                             'file, else 0 = each transport as recorded)')
     parser.add_argument('--estimation', choices=('open_loop', 'kalman'),
                         help='as for replay (default: the params file, else open_loop)')
     parser.add_argument('--no-plots', action='store_true',

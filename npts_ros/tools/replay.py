@@ -73,7 +73,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              'the params file, else auto)')
     parser.add_argument('--exposure', type=float, metavar='S',
                         help='daily exposure duration for the ISO 2631-1 Annex B caution '
-                             'zones, s (default: the params file, else 28800 = 8 h)')
+                             'zones, s; VDV(S) is then extrapolated from the record length '
+                             '(default: the params file, else 0 = the transport as '
+                             'recorded, its own duration)')
     parser.add_argument('--estimation', choices=('open_loop', 'kalman'),
                         help='open_loop, or kalman: the model corrected by the NPTS IMU '
                              '(default: the params file\'s estimation.mode, else open_loop)')
