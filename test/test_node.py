@@ -517,7 +517,9 @@ def test_parameter_set_is_validated_and_re_discretises_without_restart(tmp_path)
     record = _floor_record(2000, 1000.0, seed=7)
     record['segments'] = np.array([1000, 2000])
     domain = _domain()
-    node = NodeProcess(tmp_path, domain, *RELIABLE_INPUT)
+    # a stated 8 h day (the 2 s record as recorded would lie far below its own zone): the
+    # neonate is above the caution zone, an ERROR until the thresholds are raised
+    node = NodeProcess(tmp_path, domain, *RELIABLE_INPUT, '-p', 'metrics.exposure_s:=28800.0')
     publisher = Publisher(tmp_path, domain, record, rate=2000.0)
     probe = Probe(domain)
     try:
