@@ -20,6 +20,7 @@ from npts_ros.imu.samples import NS_PER_S
 from npts_ros.report.html import REPORT_HTML, Figure, write_report
 from npts_ros.report.metrics import ReplayMetrics
 from npts_ros.report.timeplots import running_rms_png, spectrogram_png, time_history_png
+from npts_ros.vibration.display import duration_text
 
 _PSD_TITLES = {
     'psd_npts_vertical.png': 'PSD: NPTS vertical acceleration (paper Fig. 6)',
@@ -37,6 +38,12 @@ def write_replay_report(out: Path, metrics: ReplayMetrics, time_figures: Sequenc
         figures.append(Figure(path.stem, title, f'{title}: Welch PSD ({path.name}).',
                               path.read_bytes()))
     return write_report(out / REPORT_HTML, metrics.to_json(), figures)
+
+
+def _basis(metrics: ReplayMetrics) -> str:
+    """', the transport as recorded' or ', a stated daily exposure' (the zones' basis)."""
+    return (', a stated daily exposure' if metrics.exposure_indices.basis == 'stated'
+            else ', the transport as recorded')
 
 
 #: The report's time figures, in their order.
@@ -63,8 +70,8 @@ def replay_time_figures(metrics: ReplayMetrics, predictions: Predictions, *,
             figures.append(Figure(
                 'running_rms', 'Running r.m.s. (1 s) and caution zones',
                 f'ISO 2631-1 6.3.1 running r.m.s. of the Wk-weighted acceleration; the bands '
-                f'are the Annex B caution zone for {exposure_h:g} h (exposure indices for the '
-                'neonate, not a health verdict).',
+                f'are the Annex B caution zone for {duration_text(exposure_h * 3600.0)}'
+                f'{_basis(metrics)} (exposure indices for the neonate, not a health verdict).',
                 running_rms_png(t, channels, fs, exposure_h=exposure_h,
                                 zone_bounds=neonate.rms_bounds if neonate else None,
                                 tau_s=float(metrics.settings.get('metrics.tau_s', 1.0)))))

@@ -20,6 +20,7 @@ import scipy.signal
 from numpy.typing import ArrayLike, NDArray
 
 from npts_ros.vibration import running_rms, weighted
+from npts_ros.vibration.display import duration_text
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -103,7 +104,7 @@ def running_rms_png(t: ArrayLike, channels: Mapping[str, ArrayLike], fs: float, 
                                          ('below caution zone', 'caution zone',
                                           'above caution zone')):
             ax.axhspan(a, b, color=colour, zorder=0,
-                       label=f'{label} ({exposure_h:g} h exposure index)')
+                       label=f'{label} ({duration_text(exposure_h * 3600.0)}, exposure index)')
         ax.set_ylim(0.0, top)
     ax.set_xlabel('time from start (s)')
     ax.set_ylabel('running r.m.s. (m/s²)')
