@@ -254,8 +254,15 @@ def test_a_stated_exposure_shows_both_and_labels_the_extrapolation(stated, repor
 
 def test_a_bag_that_says_it_is_synthetic_is_reported_so(report):
     from npts_ros.report.html import render_report
+    from npts_ros.bag.summary import read_custom_data, synthetic_statement
+
     document = json.loads((report / 'metrics.json').read_text())
-    assert not document['input']['synthetic']                # the bag predates the statement
+    # the sample bag's report says what the bag's own metadata says (synth writes it)
+    stated = synthetic_statement(read_custom_data(REPO / 'bags' / 'arterial_b70'))
+    assert document['input']['synthetic'] == stated
+    assert ('Synthetic data' in (report / 'report.html').read_text()) == bool(stated)
+    document['input']['synthetic'] = {}
+    assert 'Synthetic data' not in render_report(document, [])
     document['input']['synthetic'] = {'synthetic': 'true', 'synthetic_note': 'synth road',
                                       'synthetic_measured_topics': '/npts/imu,/neonate/imu'}
     page = render_report(document, [])
