@@ -24,7 +24,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from npts_ros.fleet.table import _atomic as atomic_write
+from npts_ros.atomic import write_atomically
 from npts_ros.whatif.optimisation import Optimum
 from npts_ros.whatif.variants import BASELINE, Variant
 
@@ -282,5 +282,5 @@ def write_whatif_html(out: Path, rows: Sequence[Mapping[str, Any]],
     """Write ``out/whatif.html``; returns its path."""
     text = render_whatif(rows, records, variants, optimum=optimum, warnings=warnings,
                          deflection_limit_mm=deflection_limit_mm)
-    return atomic_write(out / WHATIF_HTML, lambda path: path.write_text(text,
+    return write_atomically(out / WHATIF_HTML, lambda path: path.write_text(text,
                                                                         encoding='utf-8'))

@@ -12,7 +12,7 @@ neonate PSD peak, the static deflection and whether it exceeds the limit, and th
 status (``ok``; ``partial``: a damaged bag, the figures of what was read before the damage,
 as ``replay``; ``failed``) with the reason. The Parquet file (written when pyarrow is
 installed) carries each column's unit and meaning in its field metadata. Both are written
-through a temporary file and renamed (:func:`npts_ros.fleet.table.atomic_write`).
+through a temporary file and renamed (:func:`npts_ros.atomic.write_atomically`).
 """
 
 from __future__ import annotations
@@ -26,7 +26,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from npts_ros.fleet.table import _atomic as atomic_write
+from npts_ros.atomic import write_atomically
+from npts_ros.fleet.table import spreadsheet_safe
 from npts_ros.physics.params import PARAMETER_INFO
 from npts_ros.whatif.evaluation import VariantFigures
 from npts_ros.whatif.variants import Variant
@@ -162,6 +163,8 @@ def _csv_text(value: Any) -> str:
         return ''
     if isinstance(value, float):
         return repr(value) if math.isfinite(value) else ''
+    if isinstance(value, str):
+        return spreadsheet_safe(value)    # a variant's or bag's name is the user's text
     return str(value)
 
 
@@ -174,7 +177,7 @@ def write_tables(out: Path, rows: Sequence[Mapping[str, Any]], *,
             writer.writerow(NAMES)
             for row in rows:
                 writer.writerow(_csv_text(row.get(name)) for name in NAMES)
-    paths = [atomic_write(out / CSV_NAME, write_csv)]
+    paths = [write_atomically(out / CSV_NAME, write_csv)]
     try:
         import pyarrow as pa
         import pyarrow.parquet as pq
@@ -188,7 +191,7 @@ def write_tables(out: Path, rows: Sequence[Mapping[str, Any]], *,
     data = {c.name: [(_finite(r.get(c.name)) if c.kind == 'float' else r.get(c.name))
                      for r in rows] for c in COLUMNS}
     table = pa.table(data, schema=schema)
-    paths.append(atomic_write(out / PARQUET_NAME, lambda path: pq.write_table(table, path)))
+    paths.append(write_atomically(out / PARQUET_NAME, lambda path: pq.write_table(table, path)))
     return paths
 
 
