@@ -1,8 +1,8 @@
 """Tests of npts_ros.offline.output_worker: predicted.csv and the time figures in a child.
 
 Truth: the in-process writer (:class:`npts_ros.report.csv.PredictedCsvWriter`) fed the same
-rows, byte for byte; the time figures drawn in the test process; the replay's outputs with
-the child forced on and off.
+rows, byte for byte; the time figures drawn in the test process from the same rows' state;
+the replay's outputs with the child forced on and off.
 """
 
 from __future__ import annotations
@@ -17,12 +17,12 @@ from replay_bags import road, write_road_bag
 
 import npts_ros.offline.session as session
 from npts_ros.errors import InputError, OutputError
-from npts_ros.estimator import Predictions
 from npts_ros.offline import replay_offline
 from npts_ros.offline.output_worker import OutputWorker, fork_available
 from npts_ros.offline.report import TIME_FIGURES, replay_time_figures
 from npts_ros.report import partial_reason, read_predicted_csv
 from npts_ros.report.csv import PredictedCsvWriter
+from npts_ros.report.timeseries import TimeRecord
 
 pytestmark = pytest.mark.skipif(not fork_available(), reason='no fork on this platform')
 T0 = 1_700_000_000 * 10 ** 9
@@ -109,6 +109,7 @@ def test_time_figures_drawn_by_the_child_are_the_callers(tmp_path):
     floor = np.column_stack([csv['floor_z_acc'], csv['floor_pitch_rate'], csv['floor_x_acc']])
     outputs = np.column_stack([csv['npts_z_acc'], csv['npts_pitch_acc'], csv['neonate_z_acc']])
     worker = OutputWorker(tmp_path / 'w.csv')
+    worker.keep_record(400.0, 1.0)
     worker.write(stamps[:700], floor[:700], outputs[:700])
     worker.write(stamps[700:], floor[700:], outputs[700:])
     worker.close()
@@ -119,8 +120,9 @@ def test_time_figures_drawn_by_the_child_are_the_callers(tmp_path):
     assert done is not None
     theirs, (pid, total) = done
     assert pid not in (os.getpid(), None) and total == 90.0       # the job ran in a fork
-    ours = replay_time_figures(result.metrics, Predictions(stamp_ns=stamps, floor=floor,
-                                                           outputs=outputs))
+    record = TimeRecord(400.0, tau_s=1.0)
+    record.push(stamps, floor, outputs)
+    ours = replay_time_figures(result.metrics, record)
     assert theirs is not None and len(theirs) == len(ours) == 3
     for a, b in zip(theirs, ours, strict=True):
         assert (a.key, a.title, a.caption) == (b.key, b.title, b.caption)
@@ -160,6 +162,7 @@ def test_a_failing_job_beside_the_figures_is_none_and_the_figures_still_come(tmp
     metrics = replay_offline(bag, tmp_path / 'o', plots=False).metrics
     stamps = T0 + np.arange(100, dtype=np.int64) * 2_500_000
     worker = OutputWorker(tmp_path / 'w.csv')
+    worker.keep_record(400.0, 1.0)
     worker.write(stamps, np.zeros((100, 3)), np.zeros((100, 3)))
     worker.close()
     worker.draw_figures(metrics, ('time',), (_fails, (), {}))

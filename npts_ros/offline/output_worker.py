@@ -7,11 +7,13 @@ another ~0.6 s after matplotlib's import (~0.4 s). :class:`OutputWorker` creates
 its header here (a path that exists is refused at once, as before), then forks a child that
 owns the writer: the predictions go through a pipe (numpy arrays, pickled as buffers) and the
 same writer formats and flushes them on the other core, so the bytes are the writer's. The
-child imports matplotlib meanwhile, keeps the predictions, and at the end draws the time
-figures of :func:`~npts_ros.offline.report.replay_time_figures` from them (nothing more is
-sent) while a fork of it, matplotlib already imported and warm, draws the PSD plots: one
-matplotlib import and warm-up (~1 s of CPU) instead of one per process, during the replay's
-loop, when the second core also formats the rows and compresses the output bag.
+child imports matplotlib meanwhile, feeds the predictions to the time figures' decimated
+state (:class:`~npts_ros.report.timeseries.TimeRecord`, from :meth:`OutputWorker.keep_record`
+on: bounded memory for any record length), and at the end draws the time figures of
+:func:`~npts_ros.offline.report.replay_time_figures` from it (nothing more is sent) while a
+fork of it, matplotlib already imported and warm, draws the PSD plots: one matplotlib import
+and warm-up (~1 s of CPU) instead of one per process, during the replay's loop, when the
+second core also formats the rows and compresses the output bag.
 
 Stops: the child ignores SIGINT, SIGTERM and SIGHUP (the replay decides when to stop, and
 marks the file partial through :meth:`OutputWorker.mark_partial`). A parent that dies without
@@ -36,11 +38,11 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from npts_ros.errors import InputError, OutputError
-from npts_ros.estimator import Predictions
 from npts_ros.offline.stop import STOP_SIGNALS
 from npts_ros.report.csv import PredictedCsvWriter
 from npts_ros.report.html import Figure
 from npts_ros.report.metrics import ReplayMetrics
+from npts_ros.report.timeseries import TimeRecord
 
 __all__ = ['OutputWorker', 'fork_available']
 
@@ -150,8 +152,8 @@ class OutputWorker(_Child):
     and :meth:`time_figures` drawn there; :meth:`stop` ends the child.
 
     :param path: file to create (refused if it exists, as the writer does).
-    :param figures: keep the rows and import matplotlib for :meth:`draw_time_figures`
-        (False: the child only writes the file).
+    :param figures: import matplotlib and keep the time figures' state
+        (:meth:`keep_record`) for :meth:`draw_figures` (False: the child only writes the file).
     :raises OutputError: the path exists.
     """
 
@@ -193,6 +195,13 @@ class OutputWorker(_Child):
             raise OutputError(f'{self.path}: {self._failure}')
 
     # --- figures and the end -------------------------------------------------------------
+
+    def keep_record(self, fs: float, tau_s: float) -> None:
+        """From the next rows on, the child keeps the time figures' decimated state
+        (:class:`~npts_ros.report.timeseries.TimeRecord` at ``fs`` Hz, running r.m.s.
+        ``tau_s`` s) of the rows it is sent; without it, no time figure is drawn there."""
+        if self._process is not None and self._draws:
+            self._send(('record', float(fs), float(tau_s)))
 
     def draw_figures(self, metrics: ReplayMetrics, which: tuple[str, ...],
                      job: Job | None = None) -> None:
@@ -250,7 +259,8 @@ def _serve(conn: Connection, parent_end: Connection, writer: PredictedCsvWriter,
            figures: bool) -> None:
     """The child: write rows until ``close``, draw figures on request, end at ``stop``.
 
-    Only with ``figures`` does it import matplotlib and keep the rows it wrote.
+    Only with ``figures`` does it import matplotlib and keep the time figures' state
+    (after ``record``) of the rows it wrote.
     """
     for signum in STOP_SIGNALS:
         signal.signal(signum, signal.SIG_IGN)
@@ -258,7 +268,7 @@ def _serve(conn: Connection, parent_end: Connection, writer: PredictedCsvWriter,
     parent_end.close()
     warm = threading.Thread(target=_warm_up if figures else lambda: None, daemon=True)
     warm.start()
-    parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    record: TimeRecord | None = None
     try:
         while True:
             try:
@@ -268,8 +278,11 @@ def _serve(conn: Connection, parent_end: Connection, writer: PredictedCsvWriter,
             kind = message[0]
             if kind == 'rows':
                 writer.write(*message[1:])
+                if record is not None:
+                    record.push(*message[1:])
+            elif kind == 'record':
                 if figures:
-                    parts.append(message[1:])
+                    record = TimeRecord(message[1], tau_s=message[2])
             elif kind == 'partial':
                 writer.mark_partial(message[1])
             elif kind == 'close':
@@ -280,7 +293,7 @@ def _serve(conn: Connection, parent_end: Connection, writer: PredictedCsvWriter,
                 metrics, which, job = message[1:]
                 side = _fork_call(job) if job is not None else None
                 try:
-                    drawn = _figures(metrics, which, parts)
+                    drawn = _figures(metrics, which, record)
                 finally:        # the fork is done before anyone draws its files again
                     result = _forked_result(*side) if side else None
                 conn.send(('figures', (drawn, result)))
@@ -337,9 +350,6 @@ def _forked_result(pid: int, reader: Connection) -> Any:
 
 
 def _figures(metrics: ReplayMetrics, which: tuple[str, ...],
-             parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> list[Figure]:
+             record: TimeRecord | None) -> list[Figure]:
     from npts_ros.offline.report import replay_time_figures
-    predictions = Predictions.concatenate([
-        Predictions(stamp_ns=np.asarray(s, dtype=np.int64), floor=np.asarray(f, dtype=float),
-                    outputs=np.asarray(o, dtype=float)) for s, f, o in parts])
-    return replay_time_figures(metrics, predictions, which=which)
+    return replay_time_figures(metrics, record, which=which)

@@ -11,6 +11,13 @@ the measured-vs-predicted comparison (:mod:`npts_ros.offline.measured`), ``metri
 is the input stage's rule, as live; the folder's names and safety
 :mod:`npts_ros.offline.outputs`.
 
+Memory: the predictions are not kept. What the report needs of the whole record streams
+into :class:`~npts_ros.offline.predicted.PredictedRecord` (counts, pitch figures, the record
+PSD) and :class:`~npts_ros.report.timeseries.TimeRecord` (the time figures' decimated state),
+both bounded for any record length. Only a bag with measured IMUs (the comparison and the
+model validation) or ``estimation.mode kalman`` (filtered at the end) keeps the predictions,
+and the measured IMUs' samples, for the whole record.
+
 A damaged bag gets the report of what was read before the damage, then the error; a stop
 request (:mod:`npts_ros.offline.stop`) ends the run after the chunk in hand with the report
 of what was processed.
@@ -37,7 +44,6 @@ from npts_ros.estimator import Estimator, Health, Predictions
 from npts_ros.estimator.events import EVENT_CHANNELS, PredictionEvents
 from npts_ros.imu.guards import sample_problems
 from npts_ros.imu.samples import NS_PER_S, ImuArrays
-from npts_ros.imu.stamps import analyse_stamps
 from npts_ros.offline.figures import PLOTS, plot_replay_psds
 from npts_ros.offline.inputs import Mounting, check_rate, time_source_of, with_overrides
 from npts_ros.offline.measured import (
@@ -49,7 +55,7 @@ from npts_ros.offline.measured import (
 from npts_ros.offline.outbag import OutputBag, measured_out_topic
 from npts_ros.offline.output_worker import OutputWorker, fork_available
 from npts_ros.offline.outputs import BAG, METRICS_JSON, PREDICTED_CSV, check_output
-from npts_ros.offline.predicted import predicted_spectra
+from npts_ros.offline.predicted import PredictedRecord
 from npts_ros.offline.progress import PROGRESS_MIN_MESSAGES, Progress
 from npts_ros.offline.report import (
     TIME_FIGURES,
@@ -74,6 +80,7 @@ from npts_ros.report.metrics import (
     write_json,
 )
 from npts_ros.report.spectra import RecordPsd, psd_peak_hz
+from npts_ros.report.timeseries import TimeRecord
 from npts_ros.vibration import EXPOSURE_INDEX_NOTE
 from npts_ros.vibration.guidance import HealthGuidance
 from npts_ros.vibration.weighting import weighting_coverage
@@ -208,7 +215,11 @@ class _Session:
                                  and not multiprocessing.current_process().daemon)
         self.floor_messages = reader.topic(floor_topic).message_count
         self.bag: OutputBag | None = None
+        # the predictions themselves: only for the measured comparison and the Kalman filter
         self.parts: list[Predictions] = []
+        self.record = PredictedRecord()
+        self.time_record: TimeRecord | None = None
+        self._time_record_started = False
         self.events: list[str] = []
         self.events_total = 0
         self.discrete = PredictionEvents(keep=_EVENTS_KEPT)
@@ -220,6 +231,7 @@ class _Session:
         self._measured_psd: dict[str, RecordPsd] = {}
         # estimation.mode kalman: predictions are filtered at the end, CSV and bag then
         self.kalman = settings.values()['estimation.mode'] == 'kalman'
+        self._keep_parts = self.kalman or bool(self.measured)
         self.estimation: dict[str, object] | None = None
         self.validation: dict[str, object] | None = None
 
@@ -306,13 +318,37 @@ class _Session:
         self.events.extend(predictions.events[:max(room, 0)])
         if not len(predictions):
             return
-        self.parts.append(predictions)
+        if self._keep_parts:
+            self.parts.append(predictions)
         self.discrete.push(predictions, self.estimator.period_s if self.estimator else math.nan)
         if self.kalman:
             return
+        self._keep_record(predictions)
         assert self.csv is not None
         self.csv.write(predictions.stamp_ns, predictions.floor, predictions.outputs)
         self.bag.write_predictions(predictions)
+
+    def _keep_record(self, predictions: Predictions) -> None:
+        """The whole record's streaming state; the time figures' in the output worker if any.
+
+        The time figures' state starts at the estimator's rate of the first predictions.
+        """
+        self.record.push(predictions)
+        if not self.plots:
+            return
+        if not self._time_record_started:
+            self._time_record_started = True
+            period = self.estimator.period_s if self.estimator else math.nan
+            fs = 1.0 / period if math.isfinite(period) and period > 0 else math.nan
+            tau = float(self.settings.values().get('metrics.tau_s', 1.0))
+            if not math.isfinite(fs):
+                return
+            if isinstance(self.csv, OutputWorker):
+                self.csv.keep_record(fs, tau)     # the child keeps it, from these rows on
+            else:
+                self.time_record = TimeRecord(fs, tau_s=tau)
+        if self.time_record is not None:
+            self.time_record.push(predictions.stamp_ns, predictions.floor, predictions.outputs)
 
     def _filter(self) -> None:
         """estimation.mode kalman: filter the record's predictions, write CSV and bag."""
@@ -330,6 +366,7 @@ class _Session:
                                       extra_columns=(OPEN_LOOP_COLUMN,))
         if len(result.predictions):
             p = result.predictions
+            self._keep_record(p)
             self.csv.write(p.stamp_ns, p.floor, p.outputs, result.open_loop_neonate)
             self.bag.write_predictions(p)
 
@@ -400,9 +437,10 @@ class _Session:
     def _figures(self, metrics: ReplayMetrics) -> list[Path]:
         """The PSD plots and report.html; with the output worker, drawn on the other core.
 
-        The output worker draws the time figures of the rows it wrote (it has them: nothing
-        is sent) and, in a fork of itself, the PSD plots, in about the same time (~0.6 s
-        each for a 278 s, 1 kHz record); whatever it could not do is drawn here.
+        The output worker draws the time figures of the rows it wrote (it has their
+        decimated state: nothing is sent) and, in a fork of itself, the PSD plots, in about
+        the same time (~0.6 s each for a 278 s, 1 kHz record); the PSD plots it could not
+        draw are drawn here (its time figures' state is its own: without it, none).
         """
         worker = self.csv if isinstance(self.csv, OutputWorker) else None
         job = None if self._spectra is None else (
@@ -416,7 +454,7 @@ class _Session:
         if psd_plots is None:
             psd_plots = [] if job is None else job[0](*job[1], **job[2])
         if figures is None:
-            figures = replay_time_figures(metrics, Predictions.concatenate(self.parts))
+            figures = replay_time_figures(metrics, self.time_record)
         return [*psd_plots, write_replay_report(self.out, metrics, figures, psd_plots)]
 
     def _incomplete(self, damage: BagDamagedError | None, failure: NptsError | None,
@@ -471,15 +509,12 @@ class _Session:
         health = est.health()
         mounting = self._mounting_info()
         summary = self.reader.summary
-        pred = Predictions.concatenate(self.parts)
-        fs = health.rate_hz if math.isfinite(health.rate_hz) else (
-            analyse_stamps(pred.stamp_ns).rate_hz if len(pred) > 2 else math.nan)
-        duration = (float(pred.stamp_ns[-1] - pred.stamp_ns[0]) / NS_PER_S
-                    if len(pred) > 1 else 0.0)
+        record = self.record
+        fs = health.rate_hz if math.isfinite(health.rate_hz) else record.stamp_rate_hz
+        duration = record.duration_s
         modes = modal_analysis(self.params).natural_frequencies_hz
         channels = est.metrics()
-        pitch = pred.outputs[:, 1] if len(pred) else np.zeros(0)
-        predicted = predicted_spectra(pred, fs, float(np.max(modes)))
+        predicted = record.spectra(fs, float(np.max(modes)))
         self.warnings.extend(predicted.warnings)
         spectra = self._spectra = predicted.spectra
 
@@ -487,7 +522,8 @@ class _Session:
             return psd_peak_hz(spectra.f_hz, spectra.psd[row]) if spectra else None
 
         analysis = analyse_measured(
-            list(self.measured.values()), pred, spectra, time_source=self.time_source,
+            list(self.measured.values()), Predictions.concatenate(self.parts), spectra,
+            time_source=self.time_source,
             rotation=(None if self.settings.estimator.mounting_mode == 'auto'
                       else est.rotation))
         self._measured_psd = analysis.psds
@@ -500,7 +536,7 @@ class _Session:
                 f'{coverage.nyquist_hz:.1f} Hz): a_w, MTVV and VDV miss content above that; '
                 'prefer IMU rates >= 500 Hz for ISO figures')
         return ReplayMetrics(
-            sample_rate_hz=fs, samples=len(pred),
+            sample_rate_hz=fs, samples=record.samples,
             skipped_samples=health.skipped,
             implausible_samples=sum(n for reason, n in health.bad.items()
                                     if 'implausible' in reason),
@@ -509,8 +545,7 @@ class _Session:
             npts=ChannelMetrics(channels['npts'], peak(1)),
             neonate=ChannelMetrics(channels['neonate'], peak(3)),
             npts_pitch=PitchMetrics(
-                rms=float(np.sqrt(np.mean(pitch ** 2))) if len(pitch) else None,
-                peak=float(np.max(np.abs(pitch))) if len(pitch) else None,
+                rms=record.pitch_rms, peak=record.pitch_peak,
                 psd_peak_hz=peak(2)),
             psd=predicted.info,
             measured=analysis.measured or None,

@@ -6,7 +6,9 @@ the running r.m.s. is ISO 2631-1 6.3.1's (Wk weighted, linear, tau = 1 s) with t
 caution zone for the stated exposure drawn as bands (below / caution / above). The PNGs
 carry no metadata (no software name or address), so a report embedding them stays free of
 any link. matplotlib is imported by the first figure drawn (its import takes ~0.5 s), so
-importing this module costs nothing.
+importing this module costs nothing. The curves come from the decimated state of
+:mod:`npts_ros.report.timeseries` (every sample of a short record; of a long one a min/max
+envelope and averaged spectrogram columns, which the figure then says under its axes).
 """
 
 from __future__ import annotations
@@ -16,17 +18,13 @@ from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import scipy.signal
-from numpy.typing import ArrayLike, NDArray
-
-from npts_ros.vibration import running_rms, weighted
+from numpy.typing import ArrayLike
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 #: Zone band colours: below, in and above the caution zone.
 ZONE_COLOURS = ('#d8f0d8', '#fbe8b8', '#f6cccc')
-_MAX_POINTS = 20_000
 
 
 def _figure(**kwargs: Any) -> Figure:
@@ -48,53 +46,54 @@ def _png(fig: Figure) -> bytes:
     return buffer.getvalue()
 
 
-def _thin(t: NDArray[np.float64], y: NDArray[np.float64],
-          ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """At most about :data:`_MAX_POINTS` points: min and max of each bucket (keeps peaks)."""
-    if t.size <= _MAX_POINTS:
-        return t, y
-    step = int(np.ceil(2 * t.size / _MAX_POINTS))
-    n = t.size // step * step
-    tb, yb = t[:n].reshape(-1, step), y[:n].reshape(-1, step)
-    lo, hi = yb.argmin(axis=1), yb.argmax(axis=1)
-    rows = np.arange(len(tb))
-    first, second = np.minimum(lo, hi), np.maximum(lo, hi)
-    return (np.column_stack([tb[rows, first], tb[rows, second]]).ravel(),
-            np.column_stack([yb[rows, first], yb[rows, second]]).ravel())
+def _decimation_note(fig: Figure, what: str | None) -> None:
+    """Say under the axes that the curves are decimated (None: every sample is drawn)."""
+    if what:
+        fig.text(0.01, 0.01, what, fontsize=6.5, color='0.3')
 
 
-def time_history_png(t: ArrayLike, channels: Mapping[str, ArrayLike]) -> bytes:
-    """One panel per channel (name -> vertical acceleration, m/s^2) against time, s."""
-    t = np.asarray(t, dtype=float)
+def time_history_png(channels: Mapping[str, tuple[ArrayLike, ArrayLike]], *,
+                     decimated: str | None = None) -> bytes:
+    """
+    One panel per channel (name -> (time s, vertical acceleration m/s^2)).
+
+    :param channels: the points to draw (every sample, or a min/max envelope:
+        :class:`~npts_ros.report.timeseries.Envelope`).
+    :param decimated: the note saying how the envelope was decimated (None: not).
+    """
     fig = _figure(figsize=(10, 2.0 * len(channels)))
     axes = fig.subplots(len(channels), 1, sharex=True, squeeze=False)
-    for ax, (name, y) in zip(axes[:, 0], channels.items()):
-        ax.plot(*_thin(t, np.asarray(y, dtype=float)), linewidth=0.5, color='C0')
+    for ax, (name, (t, y)) in zip(axes[:, 0], channels.items()):
+        ax.plot(np.asarray(t, dtype=float), np.asarray(y, dtype=float), linewidth=0.5,
+                color='C0')
         ax.set_ylabel(f'{name}\n(m/s²)')
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel('time from start (s)')
     fig.suptitle('Vertical acceleration (gravity removed)')
     fig.subplots_adjust(left=0.09, right=0.98, top=0.93, bottom=0.22 / len(channels))
+    _decimation_note(fig, decimated)
     return _png(fig)
 
 
-def running_rms_png(t: ArrayLike, channels: Mapping[str, ArrayLike], fs: float, *,
+def running_rms_png(channels: Mapping[str, tuple[ArrayLike, ArrayLike]], *,
                     zone_bounds: Sequence[float] | None, exposure_h: float,
-                    tau_s: float = 1.0) -> bytes:
+                    tau_s: float = 1.0, decimated: str | None = None) -> bytes:
     """
-    The 1 s running r.m.s. of each channel's Wk-weighted acceleration, m/s^2, with zones.
+    The running r.m.s. (``tau_s``) of each channel's Wk-weighted acceleration, m/s^2, with
+    zones.
 
+    :param channels: name -> (time s, running r.m.s. m/s^2), the points to draw
+        (:class:`~npts_ros.report.timeseries.RunningRms`).
     :param zone_bounds: the caution zone (lower, upper), m/s^2, for ``exposure_h`` hours.
+    :param decimated: the note saying how the envelope was decimated (None: not).
     """
-    t = np.asarray(t, dtype=float)
     fig = _figure(figsize=(10, 3.2))
     ax = fig.subplots()
     top = 0.0
-    m = max(1, int(round(tau_s * fs)))
-    for i, (name, y) in enumerate(channels.items()):
-        rr = running_rms(weighted(np.asarray(y, dtype=float), fs), fs, tau_s=tau_s)
+    for i, (name, (t, rr)) in enumerate(channels.items()):
+        rr = np.asarray(rr, dtype=float)
         if rr.size:
-            ax.plot(*_thin(t[m - 1:], rr), linewidth=0.8, color=f'C{i}', label=name)
+            ax.plot(np.asarray(t, dtype=float), rr, linewidth=0.8, color=f'C{i}', label=name)
             top = max(top, float(rr.max()))
     if zone_bounds is not None:
         low, high = zone_bounds
@@ -111,24 +110,31 @@ def running_rms_png(t: ArrayLike, channels: Mapping[str, ArrayLike], fs: float, 
     ax.legend(fontsize=7, loc='upper left', ncol=2)
     ax.grid(alpha=0.3)
     fig.subplots_adjust(left=0.07, right=0.98, top=0.88, bottom=0.16)
+    _decimation_note(fig, decimated)
     return _png(fig)
 
 
-def spectrogram_png(y: ArrayLike, fs: float, *, f_max_hz: float = 50.0,
-                    title: str = 'Neonate vertical acceleration') -> bytes:
-    """Spectrogram (Hann, 2 s segments, 50 % overlap), dB re 1 (m/s^2)^2/Hz, to f_max."""
-    y = np.asarray(y, dtype=float)
-    nperseg = int(min(max(16, round(2.0 * fs)), max(16, y.size)))
-    f, t, sxx = scipy.signal.spectrogram(y, fs=fs, window='hann', nperseg=nperseg,
-                                         noverlap=nperseg // 2, detrend='constant')
-    band = f <= min(f_max_hz, fs / 2.0)
+def spectrogram_png(f_hz: ArrayLike, t_s: ArrayLike, sxx: ArrayLike, *, segment_s: float,
+                    title: str = 'Neonate vertical acceleration',
+                    decimated: str | None = None) -> bytes:
+    """
+    Spectrogram (Hann, ``segment_s`` segments, 50 % overlap), dB re 1 (m/s^2)^2/Hz.
+
+    :param f_hz: (nf,) the bins drawn, Hz; :param t_s: (nt,) column times, s;
+    :param sxx: (nf, nt) density, (m/s^2)^2/Hz
+        (:class:`~npts_ros.report.timeseries.Spectrogram`).
+    :param decimated: the note saying how columns were averaged (None: not).
+    """
+    sxx = np.asarray(sxx, dtype=float)
     fig = _figure(figsize=(10, 3.2))
     ax = fig.subplots()
-    mesh = ax.pcolormesh(t, f[band], 10.0 * np.log10(np.maximum(sxx[band], 1e-12)),
-                         shading='auto', cmap='viridis')
+    mesh = ax.pcolormesh(np.asarray(t_s, dtype=float), np.asarray(f_hz, dtype=float),
+                         10.0 * np.log10(np.maximum(sxx, 1e-12)), shading='auto',
+                         cmap='viridis')
     fig.colorbar(mesh, ax=ax, label='dB re 1 (m/s²)²/Hz')
     ax.set_xlabel('time from start (s)')
     ax.set_ylabel('frequency (Hz)')
-    ax.set_title(f'{title}: spectrogram (Hann, {nperseg / fs:g} s segments, 50 % overlap)')
+    ax.set_title(f'{title}: spectrogram (Hann, {segment_s:g} s segments, 50 % overlap)')
     fig.subplots_adjust(left=0.07, right=1.0, top=0.88, bottom=0.16)
+    _decimation_note(fig, decimated)
     return _png(fig)

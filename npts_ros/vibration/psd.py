@@ -16,6 +16,7 @@ ring with their running sum, so each completed hop costs one FFT of one segment,
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Literal, Union
 
 import numpy as np
@@ -190,6 +191,7 @@ class RollingWelch:
         window: Window = 'hann',
         detrend: Detrend = 'constant',
         cross: tuple[tuple[int, int], ...] = (),
+        on_segment: Callable[[NDArray[np.float64]], None] | None = None,
     ) -> None:
         """
         Build an empty estimator.
@@ -203,6 +205,10 @@ class RollingWelch:
         :param detrend: ``'constant'``, ``'linear'`` or ``False``, per segment.
         :param cross: channel pairs ``(i, j)`` whose cross-spectral density :meth:`csd`
             keeps too (``scipy.signal.csd(x_i, x_j)``: ``conj(X_i) X_j``), for coherence.
+        :param on_segment: called with each completed segment's unscaled one-sided
+            periodogram ``(n_channels, nfreq)`` (times :attr:`density_scale`: that
+            segment's density), for whole-record sums and spectrograms; it must not keep
+            the array without copying it.
         :raises ParameterError: for any invalid option.
         """
         self._fs = check_fs(fs)
@@ -235,6 +241,7 @@ class RollingWelch:
         self._ring_cross = np.zeros((self._n_segments, len(self._cross), self._nfreq),
                                     dtype=complex)
         self._sum_cross = np.zeros((len(self._cross), self._nfreq), dtype=complex)
+        self._on_segment = on_segment
         self.reset()
 
     def reset(self) -> None:
@@ -313,6 +320,11 @@ class RollingWelch:
             return (0, 0)
         stop = self._nperseg + (self._segments_total - 1) * self._hop
         return (stop - self._nperseg - (self._segments_ready - 1) * self._hop, stop)
+
+    @property
+    def density_scale(self) -> float:
+        """``1 / (fs sum(w^2))``: a stored periodogram times this is a density, (unit)^2/Hz."""
+        return 1.0 / (self._fs * float(np.sum(self._window ** 2)))
 
     @property
     def f_hz(self) -> NDArray[np.float64]:
@@ -450,6 +462,8 @@ class RollingWelch:
             self._segments_ready += 1
         self._ring[slot] = periodogram
         self._sum += periodogram
+        if self._on_segment is not None:
+            self._on_segment(periodogram)
         self._slot = (slot + 1) % self._n_segments
         self._segments_total += 1
         if resum or self._slot == 0:
