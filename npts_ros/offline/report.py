@@ -77,8 +77,9 @@ def replay_time_figures(metrics: ReplayMetrics, record: TimeRecord | None, *,
     if spectrogram is not None:
         f_hz, t_s, sxx, nperseg = spectrogram
         width = record.spectrogram.width
-        note = (f'decimated for drawing: each column the mean of {width} segments '
-                f'({width * nperseg / 2 / record.fs:g} s)' if width > 1 else None)
+        hop_s = (nperseg - nperseg // 2) / record.fs
+        note = (f'drawn decimated: each column the mean of {width} segments (one every '
+                f'{width * hop_s:.3g} s)' if width > 1 else None)
         figures.append(Figure('spectrogram', 'Spectrogram of the neonate acceleration',
                               'Power spectral density over time, dB re 1 (m/s^2)^2/Hz.',
                               spectrogram_png(f_hz, t_s, sxx, segment_s=nperseg / record.fs,
@@ -90,5 +91,5 @@ def _envelope_note(envelope: Envelope) -> str | None:
     """What the figure says of a decimated envelope (None: every sample drawn)."""
     if not envelope.decimated:
         return None
-    return (f'decimated for drawing: min and max of each {envelope.width} samples '
-            f'({envelope.samples} samples in all); every peak is kept')
+    return (f'drawn decimated: min and max of each {envelope.width} samples '
+            f'(of {envelope.samples}), peaks kept')

@@ -48,8 +48,8 @@ def _png(fig: Figure) -> bytes:
 
 def _decimation_note(fig: Figure, what: str | None) -> None:
     """Say under the axes that the curves are decimated (None: every sample is drawn)."""
-    if what:
-        fig.text(0.01, 0.01, what, fontsize=6.5, color='0.3')
+    if what:         # bottom right: clear of the centred axis label
+        fig.text(0.99, 0.005, what, fontsize=6.5, color='0.3', ha='right', va='bottom')
 
 
 def time_history_png(channels: Mapping[str, tuple[ArrayLike, ArrayLike]], *,
