@@ -244,3 +244,29 @@ def test_a_replays_metrics_are_the_batch_figures_of_its_predictions(tmp_path):
     for name, row in (('floor', 0), ('npts', 1), ('neonate', 3)):
         assert doc[name]['psd_peak_hz'] == psd_peak_hz(truth.f_hz, truth.psd[row])
     assert doc['npts_pitch']['psd_peak_hz'] == psd_peak_hz(truth.f_hz, truth.psd[2])
+
+
+def _replay_peak_bytes(tmp_path, seconds: float) -> int:
+    """Peak of the Python heap (tracemalloc: numpy's buffers included) of a whole replay."""
+    import tracemalloc
+    bag = write_road_bag(tmp_path / f'bag{seconds:g}', road(int(seconds * FS), seed=12),
+                         measured=False)
+    tracemalloc.start()
+    try:
+        result = replay_offline(bag, tmp_path / f'out{seconds:g}', plots=False,
+                                helper_processes=False)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert result.error is None
+    return peak
+
+
+@pytest.mark.slow
+def test_a_replays_memory_does_not_grow_with_the_record(tmp_path):
+    # keeping the predictions costs 56 B a sample, the batch figures at the end about as
+    # much again (the code before: 111 B a sample here, 12 MB for the 108 000 more samples);
+    # what does not depend on the length still moves by a few MB between runs (the output
+    # bag's writer thread queues up to 4 chunks of 1 MB)
+    short, long_ = _replay_peak_bytes(tmp_path, 30.0), _replay_peak_bytes(tmp_path, 300.0)
+    assert long_ - short < 5e6, (short, long_)
