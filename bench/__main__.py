@@ -3,7 +3,8 @@
 
 Sections run in the order core, offline, archive, live, memory; each one's failure is recorded in
 the results (``error``) and the others still run. ``--quick`` shortens the live ramp and
-the memory feed (for trying the harness, not for quoting).
+the memory feed and skips the long replays of the memory section (for trying the harness,
+not for quoting).
 """
 
 from __future__ import annotations
@@ -43,6 +44,11 @@ TARGETS = (
      'defaults, 1 kHz: p99 <= relay + 2 ms'),
     ('live', 'default_cpu_percent', '<=', 25.0, 'defaults, 1 kHz: node CPU <= 25 %'),
     ('live', 'max_zero_loss_rate_hz', '>=', 4000.0, 'defaults: zero loss at >= 4 kHz'),
+    # issue 25
+    ('memory.replay.2h_400hz', 'peak_pss_mb', '<=', 400.0,
+     'replay 2 h at 400 Hz: memory (PSS) <= 400 MB'),
+    ('memory.replay.2h_1000hz', 'peak_pss_mb', '<=', 400.0,
+     'replay 2 h at 1 kHz: memory (PSS) <= 400 MB'),
 )
 
 
@@ -125,6 +131,11 @@ def _table(results: dict[str, Any]) -> str:
         f'{get("live", "relay_cpu_percent"):>12s} {"":>8s}',
         f'{"node RSS start -> end (MB)":46s} {get("memory", "rss_start_mb"):>12s} '
         f'{get("memory", "rss_end_mb"):>12s} {"":>8s}',
+        *[f'{f"replay peak PSS / own RSS (MB), {key}":46s} '
+          f'{_fmt(case.get("peak_pss_mb")):>12s} '
+          f'{_fmt(case.get("peak_rss_replay_process_mb")):>12s} {"":>8s}'
+          for key, case in results.get('memory', {}).get('replay', {}).items()
+          if isinstance(case, dict)],
         '',
         f'executors: node {results.get("live", {}).get("node_executor", "-")}; relay '
         + ', '.join(f'{name} {v.get("max_zero_loss_rate_hz")} Hz (idle CPU '
@@ -193,7 +204,7 @@ def main(argv: list[str] | None = None) -> int:
         results['memory'] = memory.run(
             domain, rate_hz=rate,
             block_samples_per_s=results.get('estimator', {}).get('block_samples_per_s'),
-            feed_s=20.0 if args.quick else memory.FEED_S)
+            feed_s=20.0 if args.quick else memory.FEED_S, replay=not args.quick)
     results['targets'] = _targets(results)
     results['total_s'] = time.monotonic() - started
     args.output.write_text(json.dumps(rounded(results), indent=2) + '\n')
