@@ -43,7 +43,7 @@ from npts_ros.errors import BagError, InputError, NptsError, ParameterError
 from npts_ros.estimator import Estimator, Health, Predictions
 from npts_ros.estimator.events import EVENT_CHANNELS, PredictionEvents
 from npts_ros.imu.guards import sample_problems
-from npts_ros.imu.samples import NS_PER_S, ImuArrays
+from npts_ros.imu.samples import ImuArrays
 from npts_ros.offline.figures import PLOTS, plot_replay_psds
 from npts_ros.offline.inputs import Mounting, check_rate, time_source_of, with_overrides
 from npts_ros.offline.measured import (
