@@ -159,7 +159,7 @@ def test_kernel_reproduces_white_noise_welch_level_at_every_bin():
 
 def test_recovers_known_parameters_from_the_paper_start():
     u, measured, _ = simulate(TRUE, seed=11)
-    result = fit_parameters(measured_spectra(u, measured, FS))
+    result = fit_parameters(measured_spectra(u, measured, FS), spectrum='auto')
     assert result.success and not result.held and not result.warnings
     for name in STIFFNESS_DAMPING:
         estimate = result.estimate(name)
@@ -202,12 +202,16 @@ def test_report_is_complete_and_json_ready(true_fit):
     summary = true_fit.summary()
     for name in STIFFNESS_DAMPING:
         assert f'\n{name} ' in summary
-    # Plot arrays: pitch shown as acceleration, (2 pi f)^2 times the rate PSD.
+    # Plot arrays: pitch shown as acceleration, (2 pi f)^2 times the rate PSD; an FRF fit
+    # (the default on these coherent data) shows the floor-coherent PSD S_yu S_uu^-1 S_uy.
+    assert true_fit.spectrum == 'frf'
     i = true_fit.targets.index('pitch')
     bins = np.searchsorted(true_fit.spectra.f_hz, true_fit.plot_f_hz)
-    rate = true_fit.spectra.s_yy[bins, true_fit.spectra.target_index('pitch')]
+    s_yu = true_fit.spectra.s_yu[bins, true_fit.spectra.target_index('pitch')]
+    rate = np.einsum('fa,fab,fb->f', s_yu, np.linalg.inv(true_fit.spectra.s_uu[bins]),
+                     np.conj(s_yu)).real
     np.testing.assert_allclose(true_fit.measured[:, i], (2 * np.pi * true_fit.plot_f_hz) ** 2
-                               * rate, rtol=1e-12)
+                               * rate, rtol=1e-9)
 
 
 def test_npts_alone_cannot_see_the_mattress(true_data):

@@ -1,9 +1,10 @@
 """
 Parameter identification: fit the Table III stiffness and damping to measured PSDs.
 
-Log-PSD least squares (:func:`scipy.optimize.least_squares` over log-parameters) of the
-model's Welch-consistent predicted spectra against the measured ones; the modules, in the
-order the data flow:
+Least squares (:func:`scipy.optimize.least_squares` over log-parameters, from a screened
+multi-start) of the model's Welch-consistent predicted frequency response or spectra
+against the measured ones, judged against their noise; the modules, in the order the data
+flow:
 
 - :mod:`npts_ros.fit.bagdata`: a bag's IMUs on one time grid (:func:`~npts_ros.fit.bagdata.
   read_fit_data`).
@@ -11,6 +12,8 @@ order the data flow:
   spectra, coherence (:func:`measured_spectra`).
 - :mod:`npts_ros.fit.predictor`: expected Welch spectra of the model (:class:`SpectrumPredictor`).
 - :mod:`npts_ros.fit.band`: the fit band and its checks against the data (:func:`check_band`).
+- :mod:`npts_ros.fit.noise`: each residual's noise level and the Welch bin correlation.
+- :mod:`npts_ros.fit.multistart`: the global search (screened multi-start, least squares).
 - :mod:`npts_ros.fit.identify`: the fit itself (:func:`fit_parameters`, :func:`check_free`).
 - :mod:`npts_ros.fit.confidence`: standard errors and identifiability (:class:`ParameterEstimate`).
 - :mod:`npts_ros.fit.result`: the outcome, report and summary (:class:`FitResult`).

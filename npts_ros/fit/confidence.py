@@ -1,16 +1,25 @@
 """
 Confidence of fitted parameters: standard errors, sensitivities, correlations, identifiability.
 
-From the Jacobian ``J`` of the dB residuals with respect to the log-parameters at the
-solution, ``cov = s^2 (J^T J)^-1 * ENBW`` where ``s^2`` is the residual variance and ``ENBW``
-(1.5 for Hann) the window's equivalent noise bandwidth in bins (:func:`enbw_bins`), which
-accounts for the correlation of neighbouring Welch bins. The square roots of its diagonal
-are approximate relative standard errors; they assume the misfit is random, which a model
-error is not, so read them as orders of magnitude. A parameter is flagged as not
-identifiable from the chosen targets when the targets barely see it (+10 % changes the dB
-residuals by less than 0.05 dB r.m.s.), when its standard error exceeds 20 %, when it is
-almost perfectly correlated with another free parameter (|rho| > 0.98: only their
-combination is determined), or when it ends on a bound.
+Standard errors that cover the truth. The fit minimises ``|W r|^2`` over the log-parameters
+(``r`` the dB residuals, ``W`` their weights: 1 for the PSD criteria, ``1 / sigma`` for the
+coherence-weighted FRF criterion). With ``J`` the Jacobian of ``W r`` at the solution and
+``Sigma`` the covariance of ``W r`` at the truth (:mod:`npts_ros.fit.noise`: each residual's
+noise level, and the correlation of Welch bins ``l`` apart, 4/9 and 1/36 for Hann, which
+treating the bins as independent ignores), the sandwich
+``cov = (J^T J)^-1 J^T Sigma J (J^T J)^-1`` is the covariance of the estimate. It is scaled
+up (never down) by the ratio of the observed ``|W r|^2`` to its expectation at the truth,
+``tr(Sigma) - tr((J^T J)^-1 J^T Sigma J)``: a residual above the noise (model error) widens
+the errors instead of leaving them at the noise's. The square root of that ratio is the fit's
+``residual / noise`` (about 1 when the model fits to the noise). Over seeds of simulated
+bags the true value lies within 2 such standard errors in at least 90 % of cases (test and
+``bench/fit_coverage.py``); the former ``s^2 (J^T J)^-1 x ENBW`` covered 80-90 %.
+
+A parameter is flagged as not identifiable from the chosen targets when the targets barely
+see it (+10 % changes the dB residuals by less than 0.05 dB r.m.s.), when its standard error
+exceeds 20 %, when it is almost perfectly correlated with another free parameter
+(|rho| > 0.98: only their combination is determined), or when it ends on a bound. Pairs
+correlated beyond :data:`CORRELATED` are named in the report.
 """
 
 from __future__ import annotations
@@ -30,6 +39,8 @@ from npts_ros.physics.params import PARAMETER_INFO, NptsParameters
 _MIN_SENSITIVITY_DB = 0.05
 _MAX_REL_STD_ERROR = 0.2
 _MAX_CORRELATION = 0.98
+#: Pairs of estimates correlated beyond this are named in the report.
+CORRELATED = 0.8
 
 #: dB residuals as a function of the log-parameters.
 Residuals = Callable[[NDArray[np.float64]], NDArray[np.float64]]
@@ -80,11 +91,6 @@ class ParameterEstimate:
         }
 
 
-def enbw_bins(window: NDArray[np.float64]) -> float:
-    """Equivalent noise bandwidth of the window in bins, ``N sum w^2 / (sum w)^2``."""
-    return float(len(window) * np.sum(window ** 2) / np.sum(window) ** 2)
-
-
 def central_jacobian(function: Residuals, theta: NDArray[np.float64], limit: float,
                      step: float = 1e-4) -> NDArray[np.float64]:
     """Central-difference Jacobian in log-parameters (one-sided at a bound)."""
@@ -97,35 +103,60 @@ def central_jacobian(function: Residuals, theta: NDArray[np.float64], limit: flo
     return np.column_stack(columns)
 
 
+@dataclasses.dataclass(frozen=True)
+class Covariance:
+    """
+    The estimate's covariance in log-parameters (``matrix``; module docstring), the
+    ``noise_ratio`` (observed over expected weighted residual, square-rooted: the fit's
+    residual / noise) and the Wald distance of the solution from the start,
+    ``theta^T cov^-1 theta`` (chi-square with ``n`` degrees of freedom if the start were true).
+    """
+
+    matrix: NDArray[np.float64]
+    noise_ratio: float
+    start_distance: float
+
+
 def confidence(free: tuple[str, ...], base: NDArray[np.float64], fitted: NptsParameters,
                jacobian: NDArray[np.float64], residual: NDArray[np.float64],
-               theta: NDArray[np.float64], limit: float, enbw: float,
+               noise_covariance: NDArray[np.float64], theta: NDArray[np.float64],
+               limit: float, jacobian_db: NDArray[np.float64] | None = None,
                ) -> tuple[tuple[ParameterEstimate, ...], NDArray[np.float64], dict[str, float],
-                          float]:
+                          float, Covariance]:
     """
     Standard errors, sensitivities, correlations and identifiability flags (module docstring).
 
     :param free: names of the fitted parameters, in the Jacobian's column order.
     :param base: their start values; :param fitted: the parameters at the solution.
-    :param jacobian: (m, n) dB residuals per log-parameter at the solution.
-    :param residual: (m,) dB residuals there; :param theta: (n,) log-parameters there.
-    :param limit: the bound on ``|theta|``; :param enbw: the window's ENBW in bins.
+    :param jacobian: (m, n) weighted residuals per log-parameter at the solution.
+    :param residual: (m,) weighted residuals there; :param theta: (n,) log-parameters there.
+    :param noise_covariance: (m, m) covariance of the weighted residuals at the truth.
+    :param limit: the bound on ``|theta|``.
+    :param jacobian_db: (m, n) Jacobian of the unweighted dB residuals, for the
+        sensitivities (default ``jacobian``).
     :returns: the estimates, the correlation matrix, the weakest direction (unit vector
-        over ``free``) and the condition number of the Jacobian.
+        over ``free``), the condition number of the Jacobian, and the covariance.
     """
     m, n = jacobian.shape
-    sensitivity = np.linalg.norm(jacobian, axis=0) / math.sqrt(m) * math.log(1.1)
-    variance = float(np.sum(residual ** 2)) / max(m - n, 1) * enbw
-    _, singular, vt = np.linalg.svd(jacobian, full_matrices=False)
-    # (J^T J)^-1 through the SVD; a direction the data do not see at all (singular value
-    # ~0) gets a huge but finite variance, so standard errors and correlations stay defined
-    # (+-1 between the parameters that only move together) instead of becoming NaN.
+    in_db = jacobian if jacobian_db is None else jacobian_db
+    sensitivity = np.linalg.norm(in_db, axis=0) / math.sqrt(m) * math.log(1.1)
+    left, singular, vt = np.linalg.svd(jacobian, full_matrices=False)
+    # The sandwich through the SVD J = U S V^T: cov = V S^-1 (U^T Sigma U) S^-1 V^T. A
+    # direction the data do not see at all (singular value ~0) gets a huge but finite
+    # variance, so standard errors and correlations stay defined (+-1 between the
+    # parameters that only move together) instead of becoming NaN.
     floor = max(singular[0], 1e-300) * 1e-8
-    covariance = variance * np.einsum('ki,k,kj->ij', vt, 1.0 / np.maximum(singular, floor) ** 2,
-                                      vt)
+    inverse_s = 1.0 / np.maximum(singular, floor)
+    projected = left.T @ noise_covariance @ left
+    sandwich = (vt.T * inverse_s) @ projected @ (inverse_s[:, None] * vt)
+    expected = float(np.trace(noise_covariance) - np.trace(projected))
+    observed = float(np.sum(residual ** 2))
+    ratio = observed / max(expected, 1e-300)
+    covariance = sandwich * max(ratio, 1.0)
     std = np.sqrt(np.diag(covariance))
     correlation = np.clip(covariance / np.outer(std, std), -1.0, 1.0)
     np.fill_diagonal(correlation, 1.0)
+    distance = float(theta @ np.linalg.pinv(covariance, hermitian=True) @ theta)
     estimates = []
     for i, name in enumerate(free):
         others = [j for j in range(n) if j != i]
@@ -152,7 +183,8 @@ def confidence(free: tuple[str, ...], base: NDArray[np.float64], fitted: NptsPar
     weakest = {name: float(v) for name, v in zip(free, vt[-1] * np.sign(vt[-1][np.argmax(
         np.abs(vt[-1]))]))}
     condition = float(singular[0] / singular[-1]) if singular[-1] > 0 else math.inf
-    return tuple(estimates), correlation, weakest, condition
+    return (tuple(estimates), correlation, weakest, condition,
+            Covariance(covariance, math.sqrt(max(ratio, 0.0)), distance))
 
 
 def _percent(value: float) -> str:

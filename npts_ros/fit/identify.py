@@ -1,17 +1,26 @@
 """
-Parameter identification: fit stiffness and damping to measured acceleration PSDs.
+Parameter identification: fit stiffness and damping to the measured response to the floor.
 
 The paper tuned ``K1, K2, k, C1, C2, c`` (Table III) by hand "to drive the peak values of the
 vertical PSDs toward the objective values and reduce the root-mean-square error between the
 curves" (Sec. V) and names automatic optimisation as future work. :func:`fit_parameters`
-does it by log-PSD least squares (:func:`scipy.optimize.least_squares`) over a band
-(:mod:`npts_ros.fit.band`), comparing the measured spectra (:mod:`npts_ros.fit.spectra`)
-with the model's Welch-consistent prediction from the measured floor input matrix
-(:mod:`npts_ros.fit.predictor`): no re-simulation.
+does it by least squares over a band (:mod:`npts_ros.fit.band`), comparing the measured
+spectra (:mod:`npts_ros.fit.spectra`) with the model's Welch-consistent prediction from the
+measured floor input matrix (:mod:`npts_ros.fit.predictor`): no re-simulation. The search
+is global (:mod:`npts_ros.fit.multistart`), and the residual is judged against its noise
+level (:mod:`npts_ros.fit.noise`), which gives the status (:func:`judge`): ``ok``, ``no
+significant change`` (the start values are kept), ``local minimum or model mismatch``
+(never reported as ok) or ``not converged``.
 
-Two measured quantities can be fitted (``spectrum``):
+Three measured quantities can be fitted (``spectrum``; ``'choose'``, the default, takes
+``'frf'`` when every target is coherent with the floor, else ``'auto'``):
 
-- ``'auto'`` (default, the paper's criterion): the measured auto-PSD of each target.
+- ``'frf'``: the complex frequency response from the floor, ``H1 = S_yu S_uu^-1``,
+  magnitude and phase: the residual is ``(H1_model - H1) S_uu^(1/2)`` (whitened over the
+  three inputs) relative to the floor-coherent output amplitude, real and imaginary parts
+  (log-magnitude and phase errors, dB-equivalent), each divided by its noise level, which
+  weights the bins by their coherence. Sensor noise on the measured IMUs drops out.
+- ``'auto'`` (the paper's criterion): the log of the measured auto-PSD of each target.
   Sensor noise and motion the floor does not explain add to it, and the fit then inflates
   the response (less damping) where they matter.
 - ``'coherent'``: the part of each target's PSD that is linearly explained by the floor,
@@ -26,10 +35,10 @@ the start, so they stay positive and the problem is scaled. Only the Table III s
 damping may be freed: masses and lengths are measured (Table I), and scaling all of ``M, C, K``
 together leaves every transmissibility unchanged, so they could not be fitted alongside.
 
-Confidence (:mod:`npts_ros.fit.confidence`): standard errors from the Jacobian of the dB
-residuals, sensitivities, correlations; parameters the targets do not determine are by
-default held at their start values and the others refitted, so a fitted file never carries
-a value the data did not determine.
+Confidence (:mod:`npts_ros.fit.confidence`): standard errors from the Jacobian with the
+correlation of neighbouring Welch bins (sandwich), sensitivities, correlations; parameters
+the targets do not determine are by default held at their start values and the others
+refitted, so a fitted file never carries a value the data did not determine.
 
 Coherence. Bins where a target's multiple coherence with the three floor inputs is below
 ``min_coherence`` (default 0.5) are left out for that target, and the report warns where it
@@ -48,13 +57,16 @@ from collections.abc import Sequence
 from typing import Literal
 
 import numpy as np
-import scipy.optimize
+import scipy.stats
 from numpy.typing import NDArray
 
 from npts_ros.errors import InputError, ParameterError
 from npts_ros.fit.band import choose_band
-from npts_ros.fit.confidence import (ParameterEstimate, Residuals, central_jacobian, confidence,
-                                     enbw_bins)
+from npts_ros.fit.confidence import (Covariance, ParameterEstimate, Residuals, central_jacobian,
+                                     confidence)
+from npts_ros.fit.multistart import Search, global_least_squares
+from npts_ros.fit.noise import (bin_correlation, residual_covariance, residual_noise_db,
+                                welch_segments)
 from npts_ros.fit.predictor import SpectrumPredictor
 from npts_ros.fit.result import FitResult
 from npts_ros.fit.spectra import GOOD_COHERENCE, TARGETS, MeasuredSpectra, Spectrum
@@ -69,17 +81,21 @@ Loss = Literal['linear', 'soft_l1', 'huber', 'cauchy', 'arctan']
 def fit_parameters(spectra: MeasuredSpectra, *, start: NptsParameters = PAPER_PARAMETERS,
                    free: Sequence[str] = STIFFNESS_DAMPING,
                    targets: Sequence[str] | None = None,
-                   band_hz: Sequence[float] | None = None, spectrum: Spectrum = 'auto',
+                   band_hz: Sequence[float] | None = None,
+                   spectrum: Spectrum | Literal['choose'] = 'choose',
                    min_coherence: float = 0.5, bound_factor: float = 10.0,
                    loss: Loss = 'linear',
                    unidentifiable: Literal['hold', 'keep'] = 'hold',
+                   search: Search = 'global',
                    surge_moment: SurgeMoment = 'paper') -> FitResult:
     """
-    Fit the free stiffness and damping parameters to measured PSDs (log-PSD least squares).
+    Fit the free stiffness and damping parameters to the measured spectra.
 
-    Minimises ``sum_targets sum_bins (10 log10(P_model / P_measured))^2`` over the bins of
-    ``band_hz`` (closed band) with :func:`scipy.optimize.least_squares` (``'trf'``, bounds),
-    varying ``log(p / p_start)`` within ``[1/bound_factor, bound_factor]`` of the start.
+    Minimises the criterion of ``spectrum`` (module docstring) over the bins of ``band_hz``
+    (closed band), varying ``log(p / p_start)`` within ``[1/bound_factor, bound_factor]`` of
+    the start: screened multi-start, then :func:`scipy.optimize.least_squares` (``'trf'``,
+    bounds; :mod:`npts_ros.fit.multistart`). The residual is judged against its noise level
+    (:mod:`npts_ros.fit.noise`): :attr:`FitResult.status`.
 
     :param spectra: from :func:`measured_spectra`.
     :param start: starting (and fixed, for the others) parameters; default the paper's.
@@ -87,7 +103,9 @@ def fit_parameters(spectra: MeasuredSpectra, *, start: NptsParameters = PAPER_PA
     :param targets: targets to fit (default: all in ``spectra``).
     :param band_hz: ``(f_lo, f_hi)``, Hz (see :func:`npts_ros.fit.band.check_band`), or None
         (default) for the band the data support (:func:`npts_ros.fit.band.choose_band`).
-    :param spectrum: ``'auto'`` or ``'coherent'`` (see the module docstring).
+    :param spectrum: ``'frf'``, ``'auto'``, ``'coherent'`` or ``'choose'`` (default):
+        ``'frf'`` when every target's mean coherence with the floor over the band is at least
+        :data:`~npts_ros.fit.spectra.GOOD_COHERENCE`, else the paper's ``'auto'``.
     :param min_coherence: bins where a target's multiple coherence with the floor inputs is
         below this (0..1) are left out for that target: with the default 0.5, bins where
         less than half the measured PSD is explained by the floor (sensor noise, roll, other
@@ -99,17 +117,20 @@ def fit_parameters(spectra: MeasuredSpectra, *, start: NptsParameters = PAPER_PA
         (see :class:`ParameterEstimate`) are put back to their start values and the rest is
         refitted, until every fitted parameter is identifiable; they are reported in
         :attr:`FitResult.held`. ``'keep'``: report them but keep their fitted values.
+    :param search: ``'global'`` (default, :mod:`npts_ros.fit.multistart`) or ``'single'``
+        (one least-squares fit from the start: the former method, which can stop in a local
+        minimum; kept for comparison).
     :param surge_moment: the model's surge moment (``model.surge_moment``), as the estimator
         that will use the fitted parameters has it.
     :raises ParameterError: unknown or non-fittable free parameter, zero start value,
-        bad band, coherence threshold, bound factor, spectrum or loss.
+        bad band, coherence threshold, bound factor, spectrum, loss or search.
     :raises InputError: a requested target was not measured, has no power in the band, or
         keeps fewer than 3 bins above ``min_coherence``.
     """
     t_start = time.perf_counter()
     free = check_free(free, start)
     targets = _check_targets(spectra, targets)
-    _check_options(spectrum, loss, unidentifiable, bound_factor, min_coherence)
+    _check_options(spectrum, loss, unidentifiable, bound_factor, min_coherence, search)
     chosen = choose_band(spectra, targets, band_hz=band_hz, start=start)
     band = chosen.hz
     bins = _band_bins(spectra.f_hz, band)
@@ -117,6 +138,8 @@ def fit_parameters(spectra: MeasuredSpectra, *, start: NptsParameters = PAPER_PA
         raise ParameterError(f'band {band[0]:g}-{band[1]:g} Hz holds {len(bins)} PSD bins of '
                              f'{spectra.resolution_hz:g} Hz; need at least 3 and more '
                              f'residuals than the {len(free)} free parameters')
+    if spectrum == 'choose':
+        spectrum = choose_spectrum(spectra, bins, targets)
     objective = _Objective(spectra, bins, targets, start, spectrum, min_coherence,
                            surge_moment)
     limit = math.log(bound_factor)
@@ -126,17 +149,16 @@ def fit_parameters(spectra: MeasuredSpectra, *, start: NptsParameters = PAPER_PA
     fitting = free
     while True:
         residuals = objective.residuals_for(fitting)
-        solution = scipy.optimize.least_squares(
-            residuals, np.zeros(len(fitting)), bounds=(-limit, limit), method='trf',
-            loss=loss, x_scale=1.0, xtol=1e-10, ftol=1e-10, gtol=1e-10,
-            max_nfev=200 * (len(fitting) + 1))
-        nfev += int(solution.nfev)
+        found = global_least_squares(residuals, len(fitting), limit, search=search, loss=loss)
+        solution = found.solution
+        nfev += found.nfev
         theta = solution.x
         fitted = objective.params(fitting, theta)
-        estimates, correlation, weakest, condition = confidence(
+        estimates, correlation, weakest, condition, covariance = confidence(
             fitting, objective.base(fitting), fitted,
-            central_jacobian(residuals, theta, limit), solution.fun, theta, limit,
-            enbw_bins(spectra.window))
+            central_jacobian(residuals, theta, limit), residuals(theta),
+            objective.noise_covariance(), theta, limit,
+            central_jacobian(objective.residuals_for(fitting, weighted=False), theta, limit))
         message, success = str(solution.message), bool(solution.success)
         bad = [e for e in estimates if not e.identifiable]
         if unidentifiable == 'keep' or not bad:
@@ -146,13 +168,18 @@ def fit_parameters(spectra: MeasuredSpectra, *, start: NptsParameters = PAPER_PA
         if not fitting:
             fitted, estimates = start, ()
             correlation, weakest, condition = np.zeros((0, 0)), {}, math.nan
+            covariance = Covariance(np.zeros((0, 0)), objective.noise_ratio(start), 0.0)
             message, success = 'no free parameter is identifiable: all held at start', False
             break
+    status = judge(covariance, len(fitting), success)
+    if status == NO_CHANGE:
+        fitted = start
 
     f = spectra.f_hz
     plot_bins = np.flatnonzero((f > 0) & (f <= 2.0 * band[1])
                                & (2 * np.arange(len(f)) < spectra.nperseg))
     plot = SpectrumPredictor(spectra, plot_bins, targets=targets, surge_moment=surge_moment)
+    shown: Spectrum = 'coherent' if spectrum == 'frf' else spectrum
     display = _display_scale(plot.f_hz, targets)
     used = np.zeros((len(plot_bins), len(targets)), dtype=bool)
     used[np.searchsorted(plot_bins, bins)] = objective.mask
@@ -168,13 +195,58 @@ def fit_parameters(spectra: MeasuredSpectra, *, start: NptsParameters = PAPER_PA
         incoherent_bins=objective.incoherent_bins(),
         residual_rms_db=objective.rms_db(fitted), success=success, message=message,
         nfev=nfev, runtime_s=time.perf_counter() - t_start, plot_f_hz=plot.f_hz,
-        fitted_bins=used, measured=plot.measured(spectrum) * display,
-        predicted_start=plot.psd(start, spectrum) * display,
-        predicted_fitted=plot.psd(fitted, spectrum) * display, spectra=spectra)
+        fitted_bins=used, measured=plot.measured(shown) * display,
+        predicted_start=plot.psd(start, shown) * display,
+        predicted_fitted=plot.psd(fitted, shown) * display, spectra=spectra,
+        status=status, search=search, noise_db=objective.noise_db(),
+        noise_ratio=covariance.noise_ratio, noise_ratio_start=objective.noise_ratio(start),
+        start_distance=covariance.start_distance, minima_found=len(found.minima),
+        start_fit_was_local=found.start_fit_was_local)
+
+
+#: The fit's statuses (:func:`judge`).
+OK = 'ok'
+NO_CHANGE = 'no significant change'
+MISMATCH = 'local minimum or model mismatch'
+NOT_CONVERGED = 'not converged'
+#: A fitted residual above this many times its noise level is a local minimum or a model
+#: mismatch, never "ok".
+MISMATCH_RATIO = 3.0
+#: The change from the start is significant when its Wald distance exceeds the chi-square
+#: quantile of this probability (n degrees of freedom).
+SIGNIFICANCE = 0.99
+
+
+def judge(covariance: Covariance, n_free: int, success: bool) -> str:
+    """
+    The status of a fit (module docstring): :data:`NO_CHANGE` when the fitted values are
+    within the uncertainty of the start (Wald distance below the chi-square quantile of
+    :data:`SIGNIFICANCE`); else :data:`MISMATCH` when the residual is above
+    :data:`MISMATCH_RATIO` times the noise; else :data:`NOT_CONVERGED` or :data:`OK`.
+    """
+    if n_free and covariance.start_distance < scipy.stats.chi2.ppf(SIGNIFICANCE, n_free):
+        return NO_CHANGE
+    if covariance.noise_ratio > MISMATCH_RATIO:
+        return MISMATCH
+    return OK if success else NOT_CONVERGED
+
+
+def choose_spectrum(spectra: MeasuredSpectra, bins: NDArray[np.int64],
+                    targets: Sequence[str]) -> Spectrum:
+    """``'frf'`` when every target's mean coherence over ``bins`` is at least
+    :data:`~npts_ros.fit.spectra.GOOD_COHERENCE`, else ``'auto'``."""
+    columns = [spectra.target_index(t) for t in targets]
+    coherence = spectra.coherence()[bins][:, columns]
+    return 'frf' if bool(np.all(np.mean(coherence, axis=0) >= GOOD_COHERENCE)) else 'auto'
 
 
 class _Objective:
-    """dB residuals of the fitted quantity at the band bins, for any set of free names."""
+    """dB residuals of the fitted quantity at the band bins, for any set of free names.
+
+    Residual matrix (n_bins, n_targets, n_components): one component for the PSD criteria,
+    six for ``'frf'`` (real and imaginary parts of the whitened relative H1 error, module
+    docstring); ``mask`` (n_bins, n_targets) the bins each target is fitted on.
+    """
 
     def __init__(self, spectra: MeasuredSpectra, bins: NDArray[np.int64],
                  targets: tuple[str, ...], start: NptsParameters, spectrum: Spectrum,
@@ -184,10 +256,17 @@ class _Objective:
         self._start = start
         self._spectrum = spectrum
         self._targets = targets
-        measured = self._predictor.measured(spectrum)
-        _check_power(measured, self._predictor.f_hz, targets, spectrum)
-        self._log_measured = 10.0 * np.log10(measured)
         columns = [spectra.target_index(t) for t in targets]
+        if spectrum == 'frf':
+            measured = self._predictor.measured('coherent')
+            _check_power(measured, self._predictor.f_hz, targets, 'coherent')
+            self._s_yu = spectra.s_yu[bins][:, columns]
+            self._whiten = _inverse_sqrt(spectra.s_uu[bins])
+            self._scale = _DB_AMPLITUDE / np.sqrt(measured)
+        else:
+            measured = self._predictor.measured(spectrum)
+            _check_power(measured, self._predictor.f_hz, targets, spectrum)
+            self._log_measured = 10.0 * np.log10(measured)
         self._coherence = spectra.coherence()[bins][:, columns]
         self.mask = self._coherence >= min_coherence
         for i, target in enumerate(targets):
@@ -196,6 +275,11 @@ class _Objective:
                     f'target {target} keeps {np.count_nonzero(self.mask[:, i])} of '
                     f'{len(bins)} bins with coherence >= {min_coherence:g} (max '
                     f'{self._coherence[:, i].max():.3f}); lower min_coherence or drop it')
+        self._sigma = residual_noise_db(spectra, bins, columns, spectrum)
+        self._weights = (1.0 / self._sigma[self.mask].ravel() if spectrum == 'frf'
+                         else np.ones(self._sigma[self.mask].size))
+        self._correlation = bin_correlation(spectra.window, spectra.nperseg - spectra.noverlap,
+                                            welch_segments(spectra))
 
     def base(self, names: tuple[str, ...]) -> NDArray[np.float64]:
         return np.array([getattr(self._start, name) for name in names])
@@ -205,13 +289,39 @@ class _Objective:
         return self._start.replace(**dict(zip(names, values.tolist())))
 
     def matrix_db(self, params: NptsParameters) -> NDArray[np.float64]:
+        """(n_bins, n_targets, n_components) residuals, dB (model minus measured)."""
+        if self._spectrum == 'frf':
+            error = self._predictor.cross_spectra(params) - self._s_yu
+            whitened = np.einsum('fta,fab->ftb', error, self._whiten) * self._scale[:, :, None]
+            return np.concatenate([whitened.real, whitened.imag], axis=2)
         predicted = np.maximum(self._predictor.psd(params, self._spectrum), 1e-300)
-        return 10.0 * np.log10(predicted) - self._log_measured
+        return (10.0 * np.log10(predicted) - self._log_measured)[:, :, None]
 
-    def residuals_for(self, names: tuple[str, ...]) -> Residuals:
+    def residuals_for(self, names: tuple[str, ...], *, weighted: bool = True) -> Residuals:
+        weights = self._weights if weighted else 1.0
+
         def residuals(theta: NDArray[np.float64]) -> NDArray[np.float64]:
-            return self.matrix_db(self.params(names, theta))[self.mask]
+            return self.matrix_db(self.params(names, theta))[self.mask].ravel() * weights
         return residuals
+
+    def noise_covariance(self) -> NDArray[np.float64]:
+        """Covariance of the weighted residual vector at the truth (:mod:`..noise`)."""
+        shape = self._sigma.shape
+        bins, targets, components = np.meshgrid(np.arange(shape[0]), np.arange(shape[1]),
+                                                np.arange(shape[2]), indexing='ij')
+        sigma = self._sigma[self.mask].ravel() * self._weights
+        series = (targets * shape[2] + components)[self.mask].ravel()
+        return residual_covariance(sigma, bins[self.mask].ravel(), series, self._correlation)
+
+    def noise_ratio(self, params: NptsParameters) -> float:
+        """r.m.s. of the residuals in units of their noise level (1 at the truth)."""
+        z = self.matrix_db(params)[self.mask] / self._sigma[self.mask]
+        return float(np.sqrt(np.mean(z ** 2)))
+
+    def noise_db(self) -> dict[str, float]:
+        """Each target's noise level, r.m.s. over its fitted bins and components, dB."""
+        return {t: float(np.sqrt(np.mean(self._sigma[self.mask[:, i], i] ** 2)))
+                for i, t in enumerate(self._targets)}
 
     def rmse_db(self, params: NptsParameters) -> dict[str, float]:
         errors = self.matrix_db(params)
@@ -236,6 +346,17 @@ class _Objective:
         return found
 
 
+_DB_AMPLITUDE = 20.0 / math.log(10.0)
+
+
+def _inverse_sqrt(matrices: NDArray[np.complex128]) -> NDArray[np.complex128]:
+    """``S^(-1/2)`` of Hermitian positive semi-definite matrices (silent directions: 0)."""
+    values, vectors = np.linalg.eigh(matrices)
+    top = np.max(values, axis=-1, keepdims=True)
+    inverse = np.where(values > 1e-10 * top, 1.0 / np.sqrt(np.maximum(values, 1e-300)), 0.0)
+    return np.einsum('fab,fb,fcb->fac', vectors, inverse, np.conj(vectors))
+
+
 #: One bag's residuals for any free set: what a joint fit of several bags sums
 #: (:mod:`npts_ros.fleet.jointfit`); ``band_bins`` the bins of a band.
 Objective = _Objective
@@ -255,9 +376,12 @@ def _check_targets(spectra: MeasuredSpectra, targets: Sequence[str] | None) -> t
 
 
 def _check_options(spectrum: str, loss: str, unidentifiable: str, bound_factor: float,
-                   min_coherence: float) -> None:
-    if spectrum not in ('auto', 'coherent'):
-        raise ParameterError(f"spectrum must be 'auto' or 'coherent', got {spectrum!r}")
+                   min_coherence: float, search: str = 'global') -> None:
+    if spectrum not in ('choose', 'frf', 'auto', 'coherent'):
+        raise ParameterError(f"spectrum must be 'choose', 'frf', 'auto' or 'coherent', got "
+                             f"{spectrum!r}")
+    if search not in ('global', 'single'):
+        raise ParameterError(f"search must be 'global' or 'single', got {search!r}")
     if loss not in ('linear', 'soft_l1', 'huber', 'cauchy', 'arctan'):
         raise ParameterError(f'loss must be one of linear, soft_l1, huber, cauchy, arctan, '
                              f'got {loss!r}')

@@ -45,6 +45,11 @@ KERNEL_MEMORY_LIMIT_BYTES = 2 ** 30
 # the padded DFT weights, its power, the kernels): 36 measured with tracemalloc, rounded up.
 _KERNEL_BYTES_PER_POINT = 40
 
+#: Fine-grid points where every bin's Welch kernel is below this fraction of the largest
+#: kernel value are left out of the prediction: 611 of 2001 points for 1000-point segments
+#: at 500 Hz over 0.5-30 Hz, changing the predicted spectra by 1e-6 dB (3x faster fits).
+KERNEL_CUTOFF = 1e-6
+
 _PITCH_RATE_STATE = STATE_NAMES.index('npts_pitch_rate')
 
 
@@ -84,12 +89,19 @@ class SpectrumPredictor:
         self._corrected = spectra.fine_nperseg > spectra.nperseg
         if self._corrected:
             _check_kernel_memory(spectra, len(self._bins))
-            self._f = spectra.fine_f_hz
-            self._at_bins = self._bins * (spectra.fine_nperseg // spectra.nperseg)
             plus, minus = welch_kernels(spectra, self._bins)
+            # Only the fine-grid points the kernels reach (above KERNEL_CUTOFF of their
+            # peak) are evaluated: the model's response costs one 6 x 6 solve per point.
+            reach = np.max(np.abs(plus) + np.abs(minus), axis=0)
+            keep = np.flatnonzero(reach > KERNEL_CUTOFF * reach.max())
+            self._f = spectra.fine_f_hz[keep]
+            self._at_bins = np.searchsorted(
+                keep, self._bins * (spectra.fine_nperseg // spectra.nperseg))
             # Real and imaginary parts separately: real matrix products, no complex copies.
-            self._even, self._odd = plus + minus, plus - minus
-            self._smoothed_s_uu = self._smooth(spectra.fine_s_uu)
+            self._even = np.ascontiguousarray((plus + minus)[:, keep])
+            self._odd = np.ascontiguousarray((plus - minus)[:, keep])
+            self._fine_s_uu = spectra.fine_s_uu[keep]
+            self._smoothed_s_uu = self._smooth(self._fine_s_uu)
         else:
             self._f = spectra.f_hz[self._bins]
             self._at_bins = np.arange(len(self._bins))
@@ -125,7 +137,7 @@ class SpectrumPredictor:
         naive = np.einsum('fta,fab,ftb->ft', h_bins, self._s_uu, np.conj(h_bins)).real
         if not self._corrected:
             return naive
-        fine = np.einsum('fta,fab,ftb->ft', h, self._spectra.fine_s_uu, np.conj(h)).real
+        fine = np.einsum('fta,fab,ftb->ft', h, self._fine_s_uu, np.conj(h)).real
         smoothed = _apply(self._even, fine)
         expected = np.einsum('fta,fab,ftb->ft', h_bins, self._smoothed_s_uu,
                              np.conj(h_bins)).real
@@ -138,7 +150,7 @@ class SpectrumPredictor:
         naive = np.einsum('fta,fab->ftb', h_bins, self._s_uu)
         if not self._corrected:
             return naive
-        smoothed = self._smooth(np.einsum('fta,fab->ftb', h, self._spectra.fine_s_uu))
+        smoothed = self._smooth(np.einsum('fta,fab->ftb', h, self._fine_s_uu))
         return naive + smoothed - np.einsum('fta,fab->ftb', h_bins, self._smoothed_s_uu)
 
     def psd(self, params: NptsParameters, spectrum: Spectrum) -> NDArray[np.float64]:

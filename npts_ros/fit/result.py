@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from npts_ros.errors import ParameterError
-from npts_ros.fit.confidence import ParameterEstimate, finite_or_none
+from npts_ros.fit.confidence import CORRELATED, ParameterEstimate, finite_or_none
 from npts_ros.fit.spectra import GOOD_COHERENCE, MeasuredSpectra, Spectrum
 from npts_ros.physics.model import modal_analysis
 from npts_ros.physics.params import NptsParameters
@@ -76,6 +76,38 @@ class FitResult:
     predicted_start: NDArray[np.float64]
     predicted_fitted: NDArray[np.float64]
     spectra: MeasuredSpectra = dataclasses.field(repr=False)
+    status: str = 'ok'
+    search: str = 'global'
+    noise_db: dict[str, float] = dataclasses.field(default_factory=dict)
+    noise_ratio: float = float('nan')
+    noise_ratio_start: float = float('nan')
+    start_distance: float = float('nan')
+    minima_found: int = 1
+    start_fit_was_local: bool = False
+
+    @property
+    def correlated_pairs(self) -> tuple[tuple[str, str, float], ...]:
+        """Pairs of fitted parameters whose estimates correlate beyond
+        :data:`~npts_ros.fit.confidence.CORRELATED`, strongest first."""
+        names = self.fitted_names
+        pairs = [(names[i], names[j], float(self.correlation[i, j]))
+                 for i in range(len(names)) for j in range(i + 1, len(names))
+                 if abs(self.correlation[i, j]) > CORRELATED]
+        return tuple(sorted(pairs, key=lambda p: -abs(p[2])))
+
+    @property
+    def status_line(self) -> str:
+        """The status with what it rests on: residual / noise, Wald distance."""
+        line = (f'{self.status}: residual {self.noise_ratio:.2f} x its noise level '
+                f'(start {self.noise_ratio_start:.2f} x), Wald distance from the start '
+                f'{self.start_distance:.1f}')
+        if self.status == 'no significant change':
+            line += ('; the fitted values lie within the uncertainty of the start, so the '
+                     'start values are kept')
+        elif self.status == 'local minimum or model mismatch':
+            line += ('; the model does not reach the noise: the fit stopped in a local '
+                     'minimum or the model cannot describe these data; do not use the values')
+        return line
 
     @property
     def not_identifiable(self) -> tuple[str, ...]:
@@ -93,6 +125,16 @@ class FitResult:
     def warnings(self) -> tuple[str, ...]:
         """What a user must know before trusting the fitted file (one line each)."""
         notes = []
+        if self.status == 'local minimum or model mismatch':
+            notes.append(self.status_line)
+        elif self.noise_ratio > 3.0:
+            notes.append(f'the model does not reach the noise: residual {self.noise_ratio:.1f} x '
+                         f'its noise level at the start and after the fit (model mismatch: '
+                         'a delay between the IMUs, another mount, sensor filtering); the '
+                         'start values are kept')
+        if self.start_fit_was_local:
+            notes.append(f'a single fit from the start stops in a local minimum: '
+                         f'{self.minima_found} distinct minima found, the best is reported')
         if not self.success:
             notes.append(f'the optimiser did not converge: {self.message}')
         if self.not_identifiable:
@@ -117,8 +159,12 @@ class FitResult:
         spectra = self.spectra
         return {
             'method': {
-                'criterion': 'log-PSD least squares (dB residuals), scipy.optimize.'
-                             'least_squares over log(p / p_start)',
+                'criterion': ('complex H1 frequency response (magnitude and phase), '
+                              'coherence-weighted' if self.spectrum == 'frf' else
+                              'log-PSD least squares (dB residuals)')
+                + ', scipy.optimize.least_squares over log(p / p_start)',
+                'search': ('screened multi-start (Sobol points, then least squares from the '
+                           'best)' if self.search == 'global' else 'single start'),
                 'prediction': 'S_yy = H S_uu H^H from the measured floor cross-spectral '
                               'matrix, Welch-consistent (window kernel applied)',
                 'spectrum': self.spectrum, 'min_coherence': self.min_coherence,
@@ -132,6 +178,14 @@ class FitResult:
             },
             'sample_rate_hz': spectra.fs, 'samples': spectra.samples,
             'duration_s': spectra.duration_s,
+            'status': self.status, 'status_line': self.status_line,
+            'noise_ratio': finite_or_none(self.noise_ratio),
+            'noise_ratio_start': finite_or_none(self.noise_ratio_start),
+            'wald_distance_from_start': finite_or_none(self.start_distance),
+            'noise_db': self.noise_db, 'minima_found': self.minima_found,
+            'start_fit_was_local': self.start_fit_was_local,
+            'correlated_pairs': [{'names': [a, b], 'correlation': rho}
+                                 for a, b, rho in self.correlated_pairs],
             'success': self.success, 'message': self.message, 'nfev': self.nfev,
             'runtime_s': self.runtime_s, 'warnings': list(self.warnings),
             'parameters_start': self.start.as_dict(),
@@ -160,23 +214,30 @@ class FitResult:
                  f'{self.bins_in_band} bins per target): '
                  f'{"converged" if self.success else "NOT converged"} after {self.nfev} '
                  f'evaluations in {self.runtime_s:.2f} s',
+                 f'status: {self.status_line}',
                  '', f'{"target":<8} {"RMSE start dB":>13} {"RMSE fitted dB":>14} '
-                 f'{"coherence":>9} {"bins":>5}']
+                 f'{"noise dB":>8} {"coherence":>9} {"bins":>5}']
         for t in self.targets:
             lines.append(f'{t:<8} {self.rmse_db_start[t]:>13.2f} {self.rmse_db_fitted[t]:>14.2f}'
+                         f' {self.noise_db.get(t, float("nan")):>8.2f}'
                          f' {self.mean_coherence[t]:>9.3f} {self.bins_used[t]:>5}')
         lines += ['', f'{"param":<6} {"start":>11} {"fitted":>11} {"ratio":>6} {"+-1 s.e.":>9} '
                   f'{"dB/10%":>7}  note']
         for e in self.estimates:
             se = f'{100 * e.rel_std_error:.2g} %' if e.rel_std_error <= 10 else '> 1000 %'
+            verdict = self.status if self.status != 'no significant change' else 'kept at start'
             note = ('; '.join(e.problems) if e.problems else
-                    'ok' + (f' (corr. {e.correlation:+.2f} with {e.correlated_with})'
-                            if e.correlated_with and abs(e.correlation) > 0.8 else ''))
+                    verdict + (f' (corr. {e.correlation:+.2f} with {e.correlated_with})'
+                               if e.correlated_with and abs(e.correlation) > CORRELATED
+                               else ''))
             lines.append(f'{e.name:<6} {e.start:>11.5g} {e.value:>11.5g} {e.ratio:>6.3f} '
                          f'{se:>9} {e.sensitivity_db:>7.3f}  {note}')
         for e in self.held:
             lines.append(f'{e.name:<6} {e.start:>11.5g} {"(held)":>11} {"":>6} {"":>9} '
                          f'{e.sensitivity_db:>7.3f}  held at start: {"; ".join(e.problems)}')
+        if self.correlated_pairs:
+            lines.append('correlated estimates: ' + ', '.join(
+                f'{a}-{b} ({rho:+.2f})' for a, b, rho in self.correlated_pairs))
         before, after = modal_analysis(self.start), modal_analysis(self.fitted)
         lines += ['', 'natural frequencies (Hz): start '
                   + ', '.join(f'{v:.2f}' for v in before.natural_frequencies_hz)

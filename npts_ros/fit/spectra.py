@@ -36,8 +36,9 @@ from npts_ros.errors import InputError, ParameterError
 from npts_ros.msgs.topics import NEONATE_IMU_TOPIC, NPTS_IMU_TOPIC
 from npts_ros.vibration.psd import Detrend, Window, welch_psd
 
-#: What is fitted: the measured auto-PSD, or its floor-coherent part.
-Spectrum = Literal['auto', 'coherent']
+#: What is fitted: the complex frequency response from the floor (H1, magnitude and phase),
+#: the measured auto-PSD (the paper's criterion), or its floor-coherent part.
+Spectrum = Literal['frf', 'auto', 'coherent']
 
 #: Target names, in the model's output order.
 TARGETS = ('npts', 'pitch', 'neonate')
@@ -101,6 +102,41 @@ class MeasuredSpectra:
     fine_nperseg: int
     fine_f_hz: NDArray[np.float64]
     fine_s_uu: NDArray[np.complex128]
+    fine_s_yu: NDArray[np.complex128] | None = None
+    fine_s_yy: NDArray[np.float64] | None = None
+
+    @property
+    def fine_segments(self) -> int:
+        """Number of Welch segments of the fine-grid estimates."""
+        factor = self.fine_nperseg // self.nperseg
+        step = factor * (self.nperseg - self.noverlap)
+        return max(1 + (self.samples - self.fine_nperseg) // step, 1)
+
+    def unexplained_psd(self) -> NDArray[np.float64]:
+        """
+        Each target's PSD the floor does not explain, ``N = S_yy - S_yu S_uu^-1 S_uy``, at the
+        target bins (n_f, n_targets), from the fine grid when there is one: at the coarse
+        bins a resonance narrower than the window's kernel lowers the estimated coherence
+        (leakage) without any noise; ``fine_factor`` times longer segments cut that bias
+        by its square. Corrected for the three inputs' degrees of freedom (``E[N^] = N (K -
+        3) / K``) and averaged over the fine bins of each coarse bin.
+        """
+        if self.fine_s_yu is None or self.fine_s_yy is None:
+            segments = max(1 + (self.samples - self.nperseg) // (self.nperseg - self.noverlap),
+                           1)
+            raw = np.maximum(self.s_yy - self.coherent_psd(), 0.0)
+            return raw * segments / max(segments - 3, 1)
+        segments = self.fine_segments
+        fine = np.maximum(self.fine_s_yy - coherent_output_psd(self.fine_s_yu, self.fine_s_uu),
+                          0.0) * segments / max(segments - 3, 1)
+        factor = self.fine_nperseg // self.nperseg
+        kernel = np.ones(factor + 1)
+        kernel[[0, -1]] = 0.5
+        kernel /= kernel.sum()
+        padded = np.pad(fine, ((factor // 2, factor // 2), (0, 0)), mode='edge')
+        smooth = np.stack([np.convolve(padded[:, t], kernel, mode='valid')
+                           for t in range(fine.shape[1])], axis=1)
+        return smooth[::factor][:len(self.f_hz)]
 
     @property
     def duration_s(self) -> float:
@@ -196,18 +232,23 @@ def measured_spectra(floor_inputs: ArrayLike, measured: Mapping[str, ArrayLike],
     while factor > 1 and len(u) < (8 + 1) * factor * nperseg // 2:
         factor -= 1
     fine_nperseg = factor * nperseg
+    fine_s_yu, fine_s_yy = None, None
     if factor == 1:
         fine_f, fine_s_uu = f_hz, s_uu
     else:
         fine_window = window if isinstance(window, (str, tuple)) else 'hann'
-        fine_f, fine_s_uu = _spectral_matrix(
-            u.T, u.T, fs=float(fs), window=fine_window, nperseg=fine_nperseg,
-            noverlap=round(noverlap * factor), detrend=detrend, with_f=True)
+        fine_options = dict(fs=float(fs), window=fine_window, nperseg=fine_nperseg,
+                            noverlap=round(noverlap * factor), detrend=detrend)
+        fine_f, fine_s_uu = _spectral_matrix(u.T, u.T, with_f=True, **fine_options)
+        fine_s_yu = _spectral_matrix(u.T, y, **fine_options)
+        _, fine_s_yy = welch_psd(y, fs, nperseg=fine_nperseg, noverlap=round(noverlap * factor),
+                                 window=fine_window, detrend=detrend, axis=-1)
+        fine_s_yy = np.ascontiguousarray(fine_s_yy.T)
     return MeasuredSpectra(
         fs=float(fs), nperseg=int(nperseg), noverlap=noverlap, window=win, detrend=detrend,
         targets=targets, samples=len(u), f_hz=f_hz, s_uu=s_uu, s_yu=s_yu,
         s_yy=np.ascontiguousarray(s_yy.T), fine_nperseg=fine_nperseg, fine_f_hz=fine_f,
-        fine_s_uu=fine_s_uu)
+        fine_s_uu=fine_s_uu, fine_s_yu=fine_s_yu, fine_s_yy=fine_s_yy)
 
 
 def _spectral_matrix(x: NDArray[np.float64], y: NDArray[np.float64], *, with_f: bool = False,

@@ -2,22 +2,24 @@
 One parameter set fitted jointly to several bags, with each bag's residual so that a
 condition that does not fit stands out.
 
-The criterion is the single-bag fit's (:mod:`npts_ros.fit.identify`): log-PSD least squares
-of the model's Welch-consistent spectra against each bag's measured ones, over the bins of
-each bag's own band (:func:`npts_ros.fit.band.choose_band`) and coherence mask, varying
-``log(p / p_start)``. The joint residual vector is every bag's residuals, bag ``i``'s scaled
-by ``sqrt(w_i / mean(w))`` (``--fit-weight``: a metadata column; default 1 each, so bags with
-the same segment length count equally per bin).
+The criterion is the single-bag fit's paper criterion (:mod:`npts_ros.fit.identify`): log-
+PSD least squares of the model's Welch-consistent spectra against each bag's measured ones,
+over the bins of each bag's own band (:func:`npts_ros.fit.band.choose_band`) and coherence
+mask, varying ``log(p / p_start)``, searched the same way: screened multi-start then least
+squares (:func:`npts_ros.fit.multistart.global_least_squares`). The joint residual vector is
+every bag's residuals, bag ``i``'s scaled by ``sqrt(w_i / mean(w))`` (``--fit-weight``: a
+metadata column; default 1 each, so bags with the same segment length count equally per
+bin).
 
 Flagging (:data:`FLAG_FACTOR`): a PSD estimated by Welch's method from ``K`` segments
 scatters about its expectation by ``10 / ln 10 x sqrt(v / K)`` dB r.m.s. (a log-chi-square
 with ``2K / v`` degrees of freedom; ``v`` is the variance factor of the window's overlap,
-1.06 for Hann at 50 %): :func:`welch_noise_db`. A bag that agrees with the shared
-parameters has an r.m.s. residual below it (the prediction uses the bag's own measured
-floor spectra, so much of that scatter is common to both sides: 0.3-0.35 of it in the
-tests). After a fit, a bag whose residual is above :data:`FLAG_FACTOR` times its noise level
-is flagged and left out, and the rest is fitted again, until the bags within it no longer
-change (every bag is judged against each fit; :data:`MAX_ROUNDS` at most). The result
+1.06 for Hann at 50 %): :func:`npts_ros.fit.noise.welch_noise_db`. A bag that agrees with
+the shared parameters has an r.m.s. residual below it (the prediction uses the bag's own
+measured floor spectra, so much of that scatter is common to both sides: 0.3-0.35 of it in
+the tests). After a fit, a bag whose residual is above :data:`FLAG_FACTOR` times its noise
+level is flagged and left out, and the rest is fitted again, until the bags within it no
+longer change (every bag is judged against each fit; :data:`MAX_ROUNDS` at most). The result
 reports every bag's residuals at the start and at the final fit, its noise level, whether it
 was used, and the flagged ones: a bag simulated with another mount sits at 3.9 times its
 noise level in the tests.
@@ -34,12 +36,13 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
-import scipy.optimize
 
 from npts_ros.errors import InputError, NptsError, ParameterError
 from npts_ros.fit import MeasuredSpectra, check_free, measured_spectra
 from npts_ros.fit.band import choose_band
 from npts_ros.fit.identify import Objective, band_bins
+from npts_ros.fit.multistart import GlobalSolution, Search, global_least_squares
+from npts_ros.fit.noise import welch_noise_db
 from npts_ros.physics.params import NptsParameters
 
 #: A bag is flagged when its r.m.s. residual exceeds this many times its Welch noise level.
@@ -138,13 +141,15 @@ def joint_fit(spectra: Mapping[str, MeasuredSpectra], *, start: NptsParameters,
               weights: Mapping[str, float] | None = None,
               band_hz: Sequence[float] | None = None, min_coherence: float = 0.5,
               bound_factor: float = 10.0, group: str | None = None,
-              flag: bool = True) -> JointFit:
+              flag: bool = True, search: Search = 'global') -> JointFit:
     """
     Fit ``free`` jointly to the bags of ``spectra`` (module docstring).
 
     :param spectra: bag name -> its measured spectra (:func:`bag_spectra`).
     :param weights: bag name -> weight > 0 (default 1 each).
     :param flag: flag and leave out the bags that do not fit (default True).
+    :param search: ``'global'`` (default: the single-bag fit's screened multi-start,
+        :mod:`npts_ros.fit.multistart`, in every round) or ``'single'``.
     :raises ParameterError: bad free names or bound factor.
     :raises InputError: no bag has usable spectra for the targets.
     """
@@ -173,24 +178,22 @@ def joint_fit(spectra: Mapping[str, MeasuredSpectra], *, start: NptsParameters,
     def params(theta: np.ndarray) -> NptsParameters:
         return start.replace(**dict(zip(free, (base * np.exp(theta)).tolist())))
 
-    def solve(names: list[str], x0: np.ndarray) -> scipy.optimize.OptimizeResult:
+    def solve(names: list[str]) -> GlobalSolution:
         scale = np.mean([w[n] for n in names])
         parts = [(math.sqrt(w[n] / scale), objectives[n].residuals_for(free)) for n in names]
 
         def residuals(theta: np.ndarray) -> np.ndarray:
             return np.concatenate([s * f(theta) for s, f in parts])
-        return scipy.optimize.least_squares(
-            residuals, x0, bounds=(-limit, limit), method='trf', x_scale=1.0,
-            xtol=1e-10, ftol=1e-10, gtol=1e-10, max_nfev=200 * (len(free) + 1))
+        return global_least_squares(residuals, len(free), limit, search=search)
 
     used = sorted(objectives)
-    theta = np.zeros(len(free))
     noise = {n: welch_noise_db(spectra[n]) for n in objectives}
     nfev, rounds = 0, 0
     while True:
         rounds += 1
-        solution = solve(used, theta)
-        theta, nfev = solution.x, nfev + int(solution.nfev)
+        found = solve(used)
+        solution = found.solution
+        theta, nfev = solution.x, nfev + found.nfev
         fitted = params(theta)
         rms = {n: objectives[n].rms_db(fitted) for n in objectives}
         if not flag:
@@ -209,30 +212,3 @@ def joint_fit(spectra: Mapping[str, MeasuredSpectra], *, start: NptsParameters,
     return JointFit(group=group, start=start, fitted=fitted, free=free, targets=targets,
                     bags=bags, excluded=excluded, rounds=rounds,
                     success=bool(solution.success), message=str(solution.message), nfev=nfev)
-
-
-def welch_noise_db(spectra: MeasuredSpectra) -> float:
-    """
-    The r.m.s. scatter of ``10 log10`` of a Welch PSD about its expectation, dB.
-
-    ``K`` segments of ``nperseg`` samples stepping by ``nperseg - noverlap``; the variance of
-    their average is ``v / K`` of one segment's, ``v = 1 + 2 sum_j (1 - j/K) rho_j^2`` with
-    ``rho_j`` the window's overlap correlation at lag ``j`` steps (Welch 1967); the log of a
-    chi-square with ``nu = 2K / v`` degrees of freedom then has a standard deviation of
-    ``sqrt(trigamma(nu / 2))`` nepers, ``10 / ln 10`` times that in dB.
-    """
-    from scipy.special import polygamma
-
-    window = np.asarray(spectra.window, dtype=float)
-    step = spectra.nperseg - spectra.noverlap
-    segments = max(1 + (spectra.samples - spectra.nperseg) // step, 1)
-    energy = float(np.sum(window ** 2))
-    v = 1.0
-    for j in range(1, segments):
-        lag = j * step
-        if lag >= len(window):
-            break
-        rho = float(np.sum(window[:-lag] * window[lag:])) / energy
-        v += 2.0 * (1.0 - j / segments) * rho ** 2
-    nu = 2.0 * segments / v
-    return float(10.0 / math.log(10.0) * math.sqrt(polygamma(1, nu / 2.0)))

@@ -5,6 +5,7 @@
 
     python -m npts_ros fit BAG -o PARAMS.yaml [--params START.yaml] [--free K1,K2,k,C1,C2,c]
         [--band 0.5 30] [--targets npts,neonate,pitch] [--imu-topic floor/imu] [--report DIR]
+        [--spectrum choose|frf|auto|coherent] [--search global|single]
 
 Argument parsing and printing only: :func:`npts_ros.fit.bagdata.read_fit_data` reads the
 floor IMU (``floor/imu``) and the measured IMUs (``npts/imu`` for the ``npts`` and ``pitch``
@@ -13,6 +14,10 @@ targets, ``neonate/imu`` for ``neonate``) onto one time grid, :mod:`npts_ros.fit
 ``replay``: a given ``ROLL,PITCH,YAW`` applies to every IMU, ``auto`` finds each IMU's roll
 and pitch from its own mean specific force (yaw 0); ``--time-source`` forces header stamps
 or bag receive times.
+
+The summary's second line is the fit's status (:func:`npts_ros.fit.identify.judge`): ``ok``,
+``no significant change`` (the start values are written), ``local minimum or model
+mismatch`` or ``not converged``.
 
 Writes ``PARAMS.yaml`` (a ROS 2 params file that ``--params-file``, ``replay --params`` and
 ``modes --params`` read unchanged, with a header saying how it was fitted) and, beside it or
@@ -67,9 +72,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='folder for the report and plots (default: beside the YAML)')
     parser.add_argument('--overwrite', action='store_true',
                         help='replace existing output files (default: refuse)')
-    parser.add_argument('--spectrum', choices=('auto', 'coherent'), default='auto',
-                        help='fit the auto PSDs (default, the paper\'s criterion) or their '
-                             'floor-coherent part (robust to output sensor noise)')
+    parser.add_argument('--spectrum', choices=('choose', 'frf', 'auto', 'coherent'),
+                        default='choose',
+                        help='frf: the complex frequency response from the floor (H1, '
+                             'magnitude and phase, coherence-weighted); auto: the auto PSDs '
+                             '(the paper\'s criterion); coherent: their floor-coherent part; '
+                             'choose (default): frf when every target\'s mean coherence with '
+                             'the floor over the band is >= 0.9, else auto')
     parser.add_argument('--min-coherence', type=float, default=0.5, metavar='G2',
                         help='leave out bins where a target\'s coherence with the floor is '
                              'below this (default 0.5; 0 uses every bin)')
@@ -83,6 +92,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='least-squares loss (default linear)')
     parser.add_argument('--bound-factor', type=float, default=10.0, metavar='F',
                         help='parameters stay within start/F .. start*F (default 10)')
+    parser.add_argument('--search', choices=('global', 'single'), default='global',
+                        help='global (default): screened multi-start (Sobol points, then '
+                             'least squares from the best); single: one least-squares fit '
+                             'from the start (can stop in a local minimum)')
     parser.add_argument('--keep-unidentifiable', action='store_true',
                         help='keep fitted values of parameters the targets do not determine '
                              '(default: hold them at their start values and refit the rest)')
@@ -119,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
         spectra, start=start, free=free, targets=targets, band_hz=args.band,
         spectrum=args.spectrum, min_coherence=args.min_coherence,
         bound_factor=args.bound_factor, loss=args.loss,
-        unidentifiable='keep' if args.keep_unidentifiable else 'hold',
+        unidentifiable='keep' if args.keep_unidentifiable else 'hold', search=args.search,
         surge_moment=surge_moment)  # type: ignore[arg-type]
     timing['spectra'] = time.perf_counter() - t_start - timing['read_bag'] - result.runtime_s
     timing['fit'] = result.runtime_s
