@@ -104,9 +104,15 @@ class FitResult:
         if self.status == 'no significant change':
             line += ('; the fitted values lie within the uncertainty of the start, so the '
                      'start values are kept')
+        elif self.status == 'local minimum or model mismatch' and self.search == 'global':
+            line += (f'; the global search found no better minimum among '
+                     f'{self.minima_found}, so the model does not describe these data to '
+                     f'their noise ({self.residual_rms_db:.3f} dB r.m.s.): the values are its '
+                     'best approximation, with standard errors widened by the ratio; look '
+                     'for what differs (a delay between the IMUs, another mount, filtering)')
         elif self.status == 'local minimum or model mismatch':
-            line += ('; the model does not reach the noise: the fit stopped in a local '
-                     'minimum or the model cannot describe these data; do not use the values')
+            line += ('; a single fit from the start (--search single) may have stopped in a '
+                     'local minimum: do not use the values, run the global search')
         return line
 
     @property
