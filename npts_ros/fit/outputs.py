@@ -103,7 +103,8 @@ def write_plots(result: FitResult, outputs: FitOutputs) -> list[Path]:
                      f'fitted model (RMSE {result.rmse_db_fitted[target]:.2f} dB)',
                      {'color': 'tab:red', 'lw': 1.2}),
         ]
-        note = (f'{result.spectrum} PSD; RMSE over {result.bins_used[target]} bins in '
+        shown = 'coherent PSD (FRF fit)' if result.spectrum == 'frf' else f'{result.spectrum} PSD'
+        note = (f'{shown}; RMSE over {result.bins_used[target]} bins in '
                 f'{band[0]:g}-{band[1]:g} Hz; Welch {result.spectra.nperseg} points, '
                 f'{result.spectra.noverlap} overlap, fs {result.spectra.fs:g} Hz')
         paths.append(_replace(outputs.plots[target], lambda path: plot_psd(
@@ -138,7 +139,7 @@ def params_header(result: FitResult, data: FitData, *, bag: str, start: str,
         f'Fitted by `python -m npts_ros fit` (npts_ros {__version__}) on {now}.',
         f'bag: {bag} ({data.span_s[1] - data.span_s[0]:.1f} s at {data.fs:.1f} Hz); '
         f'targets: {", ".join(result.targets)}; free: {", ".join(result.free)}',
-        f'log-PSD least squares ({result.spectrum} PSD) over {result.band_hz[0]:g}-'
+        f'least squares ({result.criterion}, {result.status}) over {result.band_hz[0]:g}-'
         f'{result.band_hz[1]:g} Hz ({how}), Welch {result.spectra.nperseg} points '
         f'{result.spectra.noverlap} overlap; start: {start}',
         f'RMSE dB (start -> fitted): {rmse}',

@@ -96,6 +96,13 @@ class FitResult:
         return tuple(sorted(pairs, key=lambda p: -abs(p[2])))
 
     @property
+    def criterion(self) -> str:
+        """What was compared, in words: ``'FRF (H1, magnitude and phase)'``, ``'auto PSD'``,
+        ``'coherent PSD'``."""
+        return ('FRF (H1, magnitude and phase)' if self.spectrum == 'frf'
+                else f'{self.spectrum} PSD')
+
+    @property
     def status_line(self) -> str:
         """The status with what it rests on: residual / noise, Wald distance."""
         line = (f'{self.status}: residual {self.noise_ratio:.2f} x its noise level '
@@ -215,7 +222,7 @@ class FitResult:
     def summary(self) -> str:
         """A printable summary: RMSE, parameters with confidence, flags, modes."""
         lines = [f'fit of {", ".join(self.free)} to {", ".join(self.targets)} '
-                 f'({self.spectrum} PSD, {self.band_hz[0]:g}-{self.band_hz[1]:g} Hz '
+                 f'({self.criterion}, {self.band_hz[0]:g}-{self.band_hz[1]:g} Hz '
                  f'{"from the data" if self.band_source == "default" else "as given"}, '
                  f'{self.bins_in_band} bins per target): '
                  f'{"converged" if self.success else "NOT converged"} after {self.nfev} '
