@@ -247,13 +247,18 @@ def test_coherent_spectrum_resists_output_noise():
     # default band would end where the noise takes over and hide most of the bias).
     u, measured, _ = simulate(TRUE, seed=7, output_noise=0.3)
     spectra = measured_spectra(u, measured, FS)
-    auto = fit_parameters(spectra, min_coherence=0.0, band_hz=(0.5, 30.0))
+    auto = fit_parameters(spectra, spectrum='auto', min_coherence=0.0, band_hz=(0.5, 30.0))
     coherent = fit_parameters(spectra, spectrum='coherent', min_coherence=0.0,
                               band_hz=(0.5, 30.0))
+    frf = fit_parameters(spectra, spectrum='frf', min_coherence=0.0, band_hz=(0.5, 30.0))
     auto_error = [abs(getattr(auto.fitted, n) / getattr(TRUE, n) - 1) for n in DAMPING]
     coherent_error = [abs(getattr(coherent.fitted, n) / getattr(TRUE, n) - 1) for n in DAMPING]
+    frf_error = [abs(getattr(frf.fitted, n) / getattr(TRUE, n) - 1) for n in STIFFNESS_DAMPING]
     assert max(auto_error) > 0.15          # the mattress damping c: +31 %
     assert max(coherent_error) < 0.03
+    assert max(frf_error) < 0.03           # the FRF: noise on the measured IMUs drops out
+    assert frf.status == 'ok' and frf.noise_ratio < 2.0
+    assert auto.status == 'local minimum or model mismatch'   # its bias is far above noise
     assert any('coherence' in w for w in auto.warnings)
 
 

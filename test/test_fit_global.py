@@ -10,7 +10,7 @@ noise. The surge moment is passed explicitly (the schema default, whichever it i
 
 Measured over 12 seeds of 60 s at 500 Hz (bench/fit_coverage.py runs more): errors within
 0.5 %, residual 1.3-1.6 x its noise level, 2-s.e. coverage 0.92; the single-start fit stopped
-in a local minimum for 3 of 12 truths drawn 0.5-1.7x, at 3.7-34 x the noise.
+in a local minimum for 3 of 12 truths drawn 0.5-1.7x, at 3.8-35 x the noise.
 """
 
 import numpy as np
@@ -60,7 +60,7 @@ def test_global_fit_from_the_paper_start_recovers_truths_half_to_one_and_a_half(
             assert abs(error) < (0.05 if name in STIFFNESS else 0.10), (name, error)
             assert abs(error) < 0.01, (name, error)      # measured: within 0.5 %
         # residual at the noise level: about 1.4 x (the floor IMU's own noise is not in the
-        # noise model), far below the local minima's 3.7-34 x
+        # noise model), far below the local minima's 3.8-35 x
         assert 0.7 < result.noise_ratio < 2.0, result.noise_ratio
         assert result.noise_ratio_start > 10.0          # the paper's values are far off
 

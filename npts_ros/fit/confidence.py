@@ -12,8 +12,9 @@ up (never down) by the ratio of the observed ``|W r|^2`` to its expectation at t
 ``tr(Sigma) - tr((J^T J)^-1 J^T Sigma J)``: a residual above the noise (model error) widens
 the errors instead of leaving them at the noise's. The square root of that ratio is the fit's
 ``residual / noise`` (about 1 when the model fits to the noise). Over seeds of simulated
-bags the true value lies within 2 such standard errors in at least 90 % of cases (test and
-``bench/fit_coverage.py``); the former ``s^2 (J^T J)^-1 x ENBW`` covered 80-90 %.
+bags the true value lies within 2 such standard errors in 94 % of 96 cases
+(``bench/fit_coverage.py``: 16 seeds, truths 0.5-1.5x the paper's; 99 % of 72 without the
+floor IMU's noise, whose errors-in-variables bias of H1 is not included).
 
 A parameter is flagged as not identifiable from the chosen targets when the targets barely
 see it (+10 % changes the dB residuals by less than 0.05 dB r.m.s.), when its standard error

@@ -4,9 +4,9 @@ refinement (:func:`global_least_squares`), for the single-bag and the joint fit.
 
 Why multi-start. The log-PSD criterion has local minima: two dampings (``C1`` and ``C2``
 of the two mounts) can trade places, and from the paper's start a trust-region fit
-(:func:`scipy.optimize.least_squares`) alone stopped in one for about a quarter of the
-simulated bags whose truth lies 0.5-1.7x the paper's values, with a residual several times
-the noise and dampings 12-300 % off. A global optimiser of :mod:`scipy.optimize`
+(:func:`scipy.optimize.least_squares`) alone stopped in one for 3 of 12
+simulated bags whose truth lies 0.5-1.7x the paper's values, with a residual 3.8-35 times
+the noise and the worst parameter 11-123 % off. A global optimiser of :mod:`scipy.optimize`
 (differential evolution, dual annealing) needs thousands of evaluations of a 6-parameter
 problem; a modal start from the measured peaks needs peaks, which the damped modes
 (damping ratios 0.16-0.21, modes 1.4-3 Hz apart) barely show. A quasi-random screen is

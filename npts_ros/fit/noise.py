@@ -21,9 +21,10 @@ the floor's own scatter cancels and only the output's unexplained part ``N = (1 
 remains):
 
 - ``'auto'`` (log-PSD, dB): ``S_yy^ - H S_uu^ H^H = 2 Re(H S_un^) + S_nn^`` has relative
-  variance ``(1 - g2^2) v / K`` (``2 S N + N^2`` over ``(S + N)^2``); and the prediction
-  misses the unexplained power itself, a bias of ``10 log10 g2`` dB, which the auto-PSD
-  criterion cannot fit: both count as noise (:func:`residual_noise_db`).
+  variance ``(1 - g2^2) v / K`` (``2 S N + N^2`` over ``(S + N)^2``) (:func:`residual_noise_db`).
+  The prediction also misses the unexplained power itself, a bias of ``10 log10 g2`` dB:
+  that is not noise but what the auto-PSD criterion cannot fit (sensor noise inflates the
+  fitted response), so a fit that absorbs it is judged a model mismatch.
 - ``'coherent'``: the random error of ``S_yu S_uu^-1 S_uy`` about ``H S_uu H^H``, relative
   variance ``2 (1 - g2) v / (g2 K)``; no bias.
 - ``'frf'``: the H1 estimate's error ``(H1^ - H) S_uu^(1/2) = S_nu^ S_uu^(-1/2)`` is white
@@ -145,8 +146,7 @@ def residual_noise_db(spectra: MeasuredSpectra, bins: NDArray[np.int64],
     unexplained = np.minimum(spectra.unexplained_psd()[bins][:, columns], auto)
     g2 = np.clip(1.0 - unexplained / auto, 1e-6, 1.0)
     if spectrum == 'auto':
-        variance = _DB_PER_NEPER_POWER ** 2 * scale * (1.0 - g2 ** 2) \
-            + (10.0 * np.log10(g2)) ** 2
+        variance = _DB_PER_NEPER_POWER ** 2 * scale * (1.0 - g2 ** 2)
         components = 1
     elif spectrum == 'coherent':
         variance = _DB_PER_NEPER_POWER ** 2 * scale * 2.0 * (1.0 - g2) / g2
