@@ -39,7 +39,13 @@ class FitResult:
     the largest to the smallest singular value. ``plot_f_hz`` with ``measured``,
     ``predicted_start`` and ``predicted_fitted`` (n_plot, n_targets) are the fitted quantity
     over twice the band, in each target's PSD unit (pitch as acceleration);
-    ``fitted_bins`` marks the bins each target was fitted on.
+    ``fitted_bins`` marks the bins each target was fitted on. ``status`` is
+    :func:`npts_ros.fit.identify.judge`'s (``noise_ratio``: the residual over its noise level,
+    ``start_distance``: the Wald distance of the solution from the start); with ``'no
+    significant change'`` ``fitted`` is the start while ``estimates`` keep the values the
+    optimiser reached, with their standard errors. ``minima_found`` counts the distinct
+    minima of the global search, ``start_fit_was_local`` whether the fit from the start
+    alone ended in a worse one.
     """
 
     start: NptsParameters
