@@ -159,7 +159,7 @@ def test_kernel_reproduces_white_noise_welch_level_at_every_bin():
 
 def test_recovers_known_parameters_from_the_paper_start():
     u, measured, _ = simulate(TRUE, seed=11)
-    result = fit_parameters(measured_spectra(u, measured, FS))
+    result = fit_parameters(measured_spectra(u, measured, FS), spectrum='auto')
     assert result.success and not result.held and not result.warnings
     for name in STIFFNESS_DAMPING:
         estimate = result.estimate(name)
@@ -202,12 +202,16 @@ def test_report_is_complete_and_json_ready(true_fit):
     summary = true_fit.summary()
     for name in STIFFNESS_DAMPING:
         assert f'\n{name} ' in summary
-    # Plot arrays: pitch shown as acceleration, (2 pi f)^2 times the rate PSD.
+    # Plot arrays: pitch shown as acceleration, (2 pi f)^2 times the rate PSD; an FRF fit
+    # (the default on these coherent data) shows the floor-coherent PSD S_yu S_uu^-1 S_uy.
+    assert true_fit.spectrum == 'frf'
     i = true_fit.targets.index('pitch')
     bins = np.searchsorted(true_fit.spectra.f_hz, true_fit.plot_f_hz)
-    rate = true_fit.spectra.s_yy[bins, true_fit.spectra.target_index('pitch')]
+    s_yu = true_fit.spectra.s_yu[bins, true_fit.spectra.target_index('pitch')]
+    rate = np.einsum('fa,fab,fb->f', s_yu, np.linalg.inv(true_fit.spectra.s_uu[bins]),
+                     np.conj(s_yu)).real
     np.testing.assert_allclose(true_fit.measured[:, i], (2 * np.pi * true_fit.plot_f_hz) ** 2
-                               * rate, rtol=1e-12)
+                               * rate, rtol=1e-9)
 
 
 def test_npts_alone_cannot_see_the_mattress(true_data):
@@ -243,13 +247,18 @@ def test_coherent_spectrum_resists_output_noise():
     # default band would end where the noise takes over and hide most of the bias).
     u, measured, _ = simulate(TRUE, seed=7, output_noise=0.3)
     spectra = measured_spectra(u, measured, FS)
-    auto = fit_parameters(spectra, min_coherence=0.0, band_hz=(0.5, 30.0))
+    auto = fit_parameters(spectra, spectrum='auto', min_coherence=0.0, band_hz=(0.5, 30.0))
     coherent = fit_parameters(spectra, spectrum='coherent', min_coherence=0.0,
                               band_hz=(0.5, 30.0))
+    frf = fit_parameters(spectra, spectrum='frf', min_coherence=0.0, band_hz=(0.5, 30.0))
     auto_error = [abs(getattr(auto.fitted, n) / getattr(TRUE, n) - 1) for n in DAMPING]
     coherent_error = [abs(getattr(coherent.fitted, n) / getattr(TRUE, n) - 1) for n in DAMPING]
+    frf_error = [abs(getattr(frf.fitted, n) / getattr(TRUE, n) - 1) for n in STIFFNESS_DAMPING]
     assert max(auto_error) > 0.15          # the mattress damping c: +31 %
     assert max(coherent_error) < 0.03
+    assert max(frf_error) < 0.03           # the FRF: noise on the measured IMUs drops out
+    assert frf.status == 'ok' and frf.noise_ratio < 2.0
+    assert auto.status == 'local minimum or model mismatch'   # its bias is far above noise
     assert any('coherence' in w for w in auto.warnings)
 
 
