@@ -12,6 +12,7 @@ folder (:func:`npts_ros.offline.outputs.check_bag_path`).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import shutil
 from contextlib import suppress
@@ -28,9 +29,13 @@ from npts_ros.errors import ParameterError
 from npts_ros.offline.outputs import check_bag_path, remove_earlier_bag
 from npts_ros.offline.stop import raise_on_stop
 from npts_ros.physics.model import DEFAULT_SURGE_MOMENT
+from npts_ros.physics.model3d import KINDS
 from npts_ros.physics.params import PAPER_PARAMETERS
+from npts_ros.sim.fullcar import AMBULANCE_VAN_3D
 from npts_ros.sim.road import ISO8608_GD_N0_M3, SpeedEvent
+from npts_ros.sim.road3d import TRACKS, Corner, RoadEvent
 from npts_ros.sim.synth import RoadRecording, synthesize_recording
+from npts_ros.sim.synth3d import RoadRecording3D, synthesize_recording_3d
 
 #: Topics and frame ids written.
 TOPICS = {'floor': ('floor/imu', 'floor_imu'), 'npts': ('npts/imu', 'npts_imu'),
@@ -79,6 +84,35 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='header stamp of the first sample, s since epoch (default 1.7e9)')
     parser.add_argument('--overwrite', action='store_true',
                         help='replace an earlier bag folder at BAG')
+    add_road_3d_arguments(parser)
+
+
+def add_road_3d_arguments(parser: argparse.ArgumentParser) -> None:
+    """Declare the 3-D road options (docs/synth3d.md); any of them implies ``--road 3d``."""
+    group = parser.add_argument_group(
+        '3-D road', 'two ISO 8608 wheel tracks, a full car that rolls, corners, bumps and '
+        'potholes, six-channel floor IMU (docs/synth3d.md); any option below but --road '
+        'implies --road 3d, without them the output is the 2-D road as before')
+    group.add_argument('--road', choices=('2d', '3d'), default=None,
+                       help='2d: one track, half-car (the default); 3d: two tracks, full car')
+    group.add_argument('--kind', choices=KINDS, default=None,
+                       help='model kind of the measured IMUs on the 3-D road (default 3d)')
+    group.add_argument('--track-width', type=float, default=None, metavar='M',
+                       help=f'distance between the wheel tracks, m (default '
+                            f'{AMBULANCE_VAN_3D.track_front_m:g})')
+    group.add_argument('--corner', type=float, nargs=3, action='append', default=None,
+                       metavar=('START_S', 'DURATION_S', 'RADIUS_M'),
+                       help='a turn (repeatable), radius > 0 left, < 0 right, with 2 s '
+                            'raised-cosine curvature transitions, e.g. --corner 5 12 25')
+    group.add_argument('--bump', nargs='+', action='append', default=None,
+                       metavar='H L AT_S [TRACK]',
+                       help='a bump H m high and L m long (haversine) that the front wheels '
+                            'reach at AT_S s, on TRACK left|right|both (default both); '
+                            'repeatable, e.g. --bump 0.05 0.5 12 left')
+    group.add_argument('--pothole', nargs='+', action='append', default=None,
+                       metavar='D L AT_S [TRACK]',
+                       help='a pothole D m deep and L m long, as --bump, e.g. '
+                            '--pothole 0.04 0.6 20 right')
 
 
 def run(args: argparse.Namespace) -> int:
@@ -90,14 +124,21 @@ def run(args: argparse.Namespace) -> int:
     params = settings.params if settings else PAPER_PARAMETERS
     events = tuple(SpeedEvent(start_s=s, duration_s=d, delta_speed_kmh=v)
                    for s, d, v in args.brake)
+    surge_moment = settings.estimator.surge_moment if settings else DEFAULT_SURGE_MOMENT
+    road_3d = road_3d_options(args)
     try:
-        recording = synthesize_recording(
-            duration_s=args.duration, fs=args.rate, road_class=args.road_class,
-            speed_kmh=args.speed_kmh, seed=args.seed, with_measured=args.with_measured,
-            params=params, events=events, stamp_jitter_s=args.stamp_jitter,
-            start_time_s=args.start_time,
-            surge_moment=(settings.estimator.surge_moment if settings
-                          else DEFAULT_SURGE_MOMENT))
+        if road_3d is not None:
+            recording: RoadRecording | RoadRecording3D = synthesize_recording_3d(
+                duration_s=args.duration, fs=args.rate, road_class=args.road_class,
+                speed_kmh=args.speed_kmh, seed=args.seed, with_measured=args.with_measured,
+                params=params, events=events, stamp_jitter_s=args.stamp_jitter,
+                start_time_s=args.start_time, surge_moment=surge_moment, **road_3d)
+        else:
+            recording = synthesize_recording(
+                duration_s=args.duration, fs=args.rate, road_class=args.road_class,
+                speed_kmh=args.speed_kmh, seed=args.seed, with_measured=args.with_measured,
+                params=params, events=events, stamp_jitter_s=args.stamp_jitter,
+                start_time_s=args.start_time, surge_moment=surge_moment)
         _check_stamps(recording, args.start_time)
         if args.overwrite:
             remove_earlier_bag(output)
@@ -114,7 +155,64 @@ def run(args: argparse.Namespace) -> int:
     print(f'  floor r.m.s.: vertical {np.std(motion.floor_z_acc):.3f} m/s^2, '
           f'pitch rate {np.std(motion.floor_pitch_rate):.4f} rad/s, '
           f'surge {np.std(motion.floor_x_acc):.3f} m/s^2')
+    if isinstance(recording, RoadRecording3D):
+        floor = recording.motion
+        print(f'  3-D road (kind {recording.kind}): floor lateral r.m.s. '
+              f'{np.std(floor.linear_acc[:, 1]):.3f} m/s^2, roll rate '
+              f'{np.std(floor.angular_velocity[:, 0]):.4f} rad/s, peak roll '
+              f'{np.degrees(np.abs(floor.roll_rad).max()):.2f} deg')
     return 0
+
+
+def road_3d_options(args: argparse.Namespace) -> dict | None:
+    """
+    The 3-D road's keyword arguments of :func:`synthesize_recording_3d`, or None for the
+    2-D road (no 3-D option given, or ``--road 2d``).
+
+    :raises ParameterError: a 3-D option with ``--road 2d``, or a bad value.
+    """
+    given = [name for name in ('kind', 'track_width', 'corner', 'bump', 'pothole')
+             if getattr(args, name, None) is not None]
+    road = getattr(args, 'road', None)
+    if road == '2d' and given:
+        raise ParameterError(f'--{given[0].replace("_", "-")} needs the 3-D road; drop '
+                             '--road 2d (any 3-D option implies --road 3d)')
+    if road != '3d' and not given:
+        return None
+    vehicle = AMBULANCE_VAN_3D
+    if args.track_width is not None:
+        if not (math.isfinite(args.track_width) and 0.5 <= args.track_width <= 3.0):
+            raise ParameterError(f'--track-width must be 0.5..3 m, got {args.track_width:g}')
+        vehicle = dataclasses.replace(vehicle, track_front_m=args.track_width,
+                                      track_rear_m=args.track_width)
+    corners = tuple(Corner(start_s=s, duration_s=d, radius_m=r)
+                    for s, d, r in (args.corner or ()))
+    road_events = tuple(_road_event('--bump', tokens, +1.0) for tokens in args.bump or ()) \
+        + tuple(_road_event('--pothole', tokens, -1.0) for tokens in args.pothole or ())
+    return dict(kind=args.kind or '3d', vehicle=vehicle, corners=corners,
+                road_events=road_events)
+
+
+def _road_event(option: str, tokens: list[str], sign: float) -> RoadEvent:
+    """``H L AT_S [TRACK]`` of --bump / --pothole as a RoadEvent (one line if wrong)."""
+    what = 'height' if sign > 0 else 'depth'
+    if len(tokens) not in (3, 4):
+        raise ParameterError(f'{option} takes {what.upper()[0]} L AT_S [TRACK], got '
+                             f'{" ".join(tokens)!r}')
+    try:
+        size, length, at = (float(v) for v in tokens[:3])
+    except ValueError:
+        raise ParameterError(f'{option} {" ".join(tokens)}: {what}, length and time must be '
+                             'numbers') from None
+    track = tokens[3] if len(tokens) == 4 else 'both'
+    if track not in TRACKS:
+        raise ParameterError(f'{option} {" ".join(tokens)}: TRACK must be one of '
+                             f'{", ".join(TRACKS)}, got {track!r}')
+    if not (math.isfinite(size) and 0 < size <= 0.3):
+        raise ParameterError(f'{option}: {what} must be > 0 and <= 0.3 m, got {size:g}')
+    if not (math.isfinite(length) and length > 0):
+        raise ParameterError(f'{option}: length must be > 0 m, got {length:g}')
+    return RoadEvent(time_s=at, height_m=sign * size, length_m=length, track=track)
 
 
 def check_arguments(args: argparse.Namespace) -> int:
