@@ -9,7 +9,7 @@ STAMP := $(VENV)/.installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export ROS_DOMAIN_ID ?= 57
 
-.PHONY: all venv test test-unit test-ros demo bench modes sample-bag clean
+.PHONY: all venv test test-unit test-ros demo bench modes sample-bag sample-bag-3d clean
 
 all: test
 
@@ -47,6 +47,12 @@ sample-bag: $(STAMP)
 	rm -rf bags/arterial_b70
 	$(PY) -m npts_ros synth -o bags/arterial_b70 --duration 60 --rate 400 \
 		--road-class B --speed-kmh 70 --seed 2026 --with-measured --brake 30 8 -15
+
+sample-bag-3d: $(STAMP)
+	rm -rf bags/corner_pothole_b30
+	$(PY) -m npts_ros synth -o bags/corner_pothole_b30 --duration 20 --rate 400 \
+		--road-class B --speed-kmh 30 --seed 2026 --with-measured --corner 3 10 25 \
+		--pothole 0.04 0.6 15 right
 
 clean:
 	rm -rf $(VENV) build install log *.egg-info .pytest_cache
