@@ -59,13 +59,19 @@ def test_measured_imus_are_lsim_of_the_kind_driven_by_the_floor_imu(kind):
     assert np.std(rec.floor.angular_velocity[:, 0]) > 1e-3       # the road rolls the car
 
 
-def test_the_3d_kind_sees_the_turn_and_the_pothole_laterally():
-    rec = synthesize_recording_3d(kind='3d', **ROAD)
+def test_in_the_turn_the_neonate_leans_on_the_npts_wheels():
+    rec = synthesize_recording_3d(**{**ROAD, 'road_class': None, 'road_events': (),
+                                     'surge_rms_mps2': 0.0})
     i = rec.output_names.index('neonate_y_acc')
-    turn = (rec.motion.t_s > 3.0) & (rec.motion.t_s < 3.9)       # steady, before the pothole
+    turn = (rec.motion.t_s > 3.5) & (rec.motion.t_s < 4.5)       # the steady part
     floor_y = rec.floor.linear_acceleration[turn, 1]
-    # steady lean of the NPTS on its wheels: neonate_y = 1.024 x the floor's (docs/model3d.md)
-    assert np.mean(rec.truth[turn, i]) == pytest.approx(1.0236 * np.mean(floor_y), rel=0.02)
+    # The NPTS rolls on its wheels by (M r + m h) f_y / (K1 b_foot^2 + K2 b_head^2), and the
+    # tilted IMU adds g times that (statics by hand, docs/model3d.md's 1.024 fact).
+    p = PAPER_PARAMETERS
+    lean = 1.0 + G * (p.M * p.r + p.m * p.h) / (p.K1 * p.b_foot**2 + p.K2 * p.b_head**2)
+    assert 1.01 < lean < 1.05
+    assert np.mean(floor_y) > 2.5                                 # v^2 / R = 4.1 m/s^2
+    assert np.mean(rec.truth[turn, i]) == pytest.approx(lean * np.mean(floor_y), rel=1e-3)
 
 
 def test_deterministic_and_noise_is_seeded():
@@ -104,6 +110,7 @@ def test_synth_cli_writes_a_six_channel_3d_bag(tmp_path):
     (('--bump', '0.1', '0.5', '9'), 'within the record'),
     (('--track-width', '9'), '--track-width must be'),
     (('--corner', '1', '2', '30'), 'transitions'),
+    (('--road', '3d', '--duration', '3600', '--rate', '1100'), "3-D road's limit"),
 ])
 def test_synth_refuses_bad_3d_options_in_one_line(tmp_path, extra, message):
     result = _synth(tmp_path, *extra)

@@ -34,6 +34,7 @@ from npts_ros.sim.road import (
     speed_profile,
 )
 from npts_ros.sim.road3d import Corner, RoadEvent, path_curvature, two_track_profiles
+from npts_ros.sim.sensor import gravity_in_vehicle_frame
 
 __all__ = ['AMBULANCE_VAN_3D', 'FULL_CAR_INPUTS', 'FloorMotion3D', 'FullCar',
            'simulate_full_car', 'synthesize_floor_motion_3d']
@@ -237,7 +238,6 @@ class FloorMotion3D:
     def specific_force_minus_rest(self) -> NDArray[np.float64]:
         """(n, 3) what a level-mounted floor IMU reads minus its rest reading [0, 0, g]:
         a - g_v(roll, pitch) - [0, 0, g] (m/s^2; :mod:`npts_ros.sim.sensor`'s gravity)."""
-        from npts_ros.sim.sensor import gravity_in_vehicle_frame
         return (self.linear_acc - gravity_in_vehicle_frame(self.roll_rad, self.pitch_rad)
                 - np.array([0.0, 0.0, STANDARD_GRAVITY_MPS2]))
 

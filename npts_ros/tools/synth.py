@@ -43,6 +43,9 @@ TOPICS = {'floor': ('floor/imu', 'floor_imu'), 'npts': ('npts/imu', 'npts_imu'),
 #: Peak memory of the synthesis per sample, bytes: measured 350-560 floor only and 650-700
 #: with the measured IMUs (1 kHz at 70 km/h, 400 Hz at 30 km/h, 100 Hz at 120 km/h), rounded up.
 BYTES_PER_SAMPLE = 800
+#: The same on the 3-D road (``--road 3d``): measured 960 with the measured IMUs (1 kHz,
+#: 600 s, 70 km/h), rounded up.
+BYTES_PER_SAMPLE_3D = 1100
 #: Memory synth may plan to use, bytes (4 GiB: 5.4 million samples, 89 min at 1 kHz).
 MAX_MEMORY_BYTES = 4 * 2**30
 #: Samples serialised per write (bounds the memory of the messages).
@@ -179,6 +182,14 @@ def road_3d_options(args: argparse.Namespace) -> dict | None:
                              '--road 2d (any 3-D option implies --road 3d)')
     if road != '3d' and not given:
         return None
+    samples = args.duration * args.rate
+    if samples * BYTES_PER_SAMPLE_3D > MAX_MEMORY_BYTES:
+        limit = MAX_MEMORY_BYTES // BYTES_PER_SAMPLE_3D
+        raise ParameterError(
+            f'--duration {args.duration:g} s at --rate {args.rate:g} Hz is {samples:.3g} '
+            f'samples, above the 3-D road\'s limit of {limit:,} samples '
+            f'({BYTES_PER_SAMPLE_3D} bytes a sample, {MAX_MEMORY_BYTES // _GIB} GiB); write '
+            'several shorter bags (different --seed)')
     vehicle = AMBULANCE_VAN_3D
     if args.track_width is not None:
         if not (math.isfinite(args.track_width) and 0.5 <= args.track_width <= 3.0):
