@@ -154,6 +154,21 @@ def test_a_left_bump_rolls_the_body_left_side_up_and_a_right_pothole_too():
             pytest.approx(max(event.height_m, 0.0), abs=1e-3)
 
 
+def test_an_event_placed_by_distance_is_the_event_at_the_time_the_wheels_get_there():
+    speed = 36.0 / 3.6
+    kwargs = dict(duration_s=4, fs=200, road_class='B', speed_kmh=36, seed=2)
+    by_time = synthesize_floor_motion_3d(
+        road_events=[RoadEvent(time_s=1.5, height_m=0.03, length_m=0.5, track='left')],
+        **kwargs)
+    by_distance = synthesize_floor_motion_3d(
+        road_events=[RoadEvent(distance_m=1.5 * speed, height_m=0.03, length_m=0.5,
+                               track='left')], **kwargs)
+    np.testing.assert_allclose(by_distance.road_m, by_time.road_m, atol=1e-12)
+    assert by_time.road_m[:, 0].max() > 0.03 and by_time.road_m[:, 1].max() < 0.03
+    with pytest.raises(ParameterError, match='exactly one'):
+        RoadEvent(height_m=0.1, length_m=1.0)
+
+
 def test_road_events_and_corners_refuse_bad_values_in_one_line():
     with pytest.raises(ParameterError, match='track'):
         RoadEvent(time_s=1, height_m=0.1, length_m=1, track='middle')

@@ -89,7 +89,7 @@ def _synth(tmp_path, *extra):
 
 def test_synth_cli_writes_a_six_channel_3d_bag(tmp_path):
     result = _synth(tmp_path, '--with-measured', '--kind', 'roll', '--corner', '0.5', '5', '-20',
-                    '--bump', '0.03', '0.5', '3', 'right', '--pothole', '0.02', '0.6', '4')
+                    '--bump', '0.03', '0.5', '50m', 'right', '--pothole', '0.02', '0.6', '4')
     assert result.returncode == 0, result.stderr
     assert '3-D road (kind roll)' in result.stdout
     with BagReader(tmp_path / 'bag') as bag:
@@ -108,6 +108,8 @@ def test_synth_cli_writes_a_six_channel_3d_bag(tmp_path):
     (('--bump', '0.1', '0.5'), '--bump takes'),
     (('--pothole', '0.1', '0.5', '2', 'middle'), 'TRACK must be one of'),
     (('--bump', '0.1', '0.5', '9'), 'within the record'),
+    (('--bump', '0.1', '0.5', '900m'), 'within the record'),
+    (('--bump', '0.1', '0.5', 'soon'), 'must be numbers'),
     (('--track-width', '9'), '--track-width must be'),
     (('--corner', '1', '2', '30'), 'transitions'),
     (('--road', '3d', '--duration', '3600', '--rate', '1100'), "3-D road's limit"),

@@ -318,8 +318,9 @@ def synthesize_floor_motion_3d(
         road += np.column_stack([left.at(front), right.at(front), left.at(rear),
                                  right.at(rear)])
     for event in road_events:
-        _check_event(event, duration, rate, speed)
-        start = float(np.interp(event.time_s, t, front))
+        _check_event(event, duration, rate, speed, float(front[-1] - front[n_run_in]))
+        start = (float(np.interp(event.time_s, t, front)) if event.distance_m is None
+                 else float(front[n_run_in]) + event.distance_m)
         for column, (position, side) in enumerate(
                 ((front, 'left'), (front, 'right'), (rear, 'left'), (rear, 'right'))):
             if event.on(side):
@@ -345,11 +346,14 @@ def synthesize_floor_motion_3d(
 
 
 def _check_event(event: RoadEvent, duration_s: float, fs: float,
-                 speed_mps: NDArray[np.float64]) -> None:
+                 speed_mps: NDArray[np.float64], travelled_m: float) -> None:
     """Refuse an event outside the record or too short to be sampled (4 samples)."""
-    if not 0.0 <= event.time_s <= duration_s:
+    if event.distance_m is None and not 0.0 <= event.time_s <= duration_s:
         raise ParameterError(f'road event at {event.time_s:g} s: expected a time within the '
                              f'record, 0..{duration_s:g} s')
+    if event.distance_m is not None and not 0.0 <= event.distance_m <= travelled_m:
+        raise ParameterError(f'road event at {event.distance_m:g} m: expected a distance '
+                             f'within the record, 0..{travelled_m:.4g} m')
     passing_s = event.length_m / float(speed_mps.max())
     if passing_s < 4.0 / fs:
         raise ParameterError(

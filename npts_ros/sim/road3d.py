@@ -121,21 +121,29 @@ def two_track_profiles(
 class RoadEvent:
     """A bump (``height_m`` > 0) or pothole (< 0): a haversine of length L on a track.
 
-    :ivar time_s: when the front wheels reach its start (s, output clock).
+    Placed by time or by distance (exactly one of ``time_s``, ``distance_m``).
+
     :ivar height_m: height H (m); negative for a pothole of depth -H.
     :ivar length_m: length L along the road (m), > 0.
     :ivar track: 'left', 'right' or 'both'.
+    :ivar time_s: when the front wheels reach its start (s, output clock).
+    :ivar distance_m: its start's distance ahead of the front wheels at t = 0 (m), >= 0.
     """
 
-    time_s: float
     height_m: float
     length_m: float
     track: str = 'both'
+    time_s: float | None = None
+    distance_m: float | None = None
 
     def __post_init__(self) -> None:
         """Validate the event."""
         positive_value('RoadEvent.length_m', self.length_m)
-        if not (np.isfinite(self.time_s) and np.isfinite(self.height_m)):
+        if (self.time_s is None) == (self.distance_m is None):
+            raise ParameterError(f'RoadEvent: expected exactly one of time_s and distance_m, '
+                                 f'got {self!r}')
+        place = self.time_s if self.distance_m is None else self.distance_m
+        if not (np.isfinite(place) and np.isfinite(self.height_m)):
             raise ParameterError(f'RoadEvent: expected finite values, got {self!r}')
         if self.track not in TRACKS:
             raise ParameterError(f'RoadEvent.track: expected one of {", ".join(TRACKS)}, '

@@ -108,12 +108,13 @@ def add_road_3d_arguments(parser: argparse.ArgumentParser) -> None:
                        help='a turn (repeatable), radius > 0 left, < 0 right, with 2 s '
                             'raised-cosine curvature transitions, e.g. --corner 5 12 25')
     group.add_argument('--bump', nargs='+', action='append', default=None,
-                       metavar='H L AT_S [TRACK]',
+                       metavar='H L AT [TRACK]',
                        help='a bump H m high and L m long (haversine) that the front wheels '
-                            'reach at AT_S s, on TRACK left|right|both (default both); '
+                            'reach at AT s, or AT m ahead of them at the start when AT ends '
+                            'in m (120m), on TRACK left|right|both (default both); '
                             'repeatable, e.g. --bump 0.05 0.5 12 left')
     group.add_argument('--pothole', nargs='+', action='append', default=None,
-                       metavar='D L AT_S [TRACK]',
+                       metavar='D L AT [TRACK]',
                        help='a pothole D m deep and L m long, as --bump, e.g. '
                             '--pothole 0.04 0.6 20 right')
 
@@ -205,16 +206,19 @@ def road_3d_options(args: argparse.Namespace) -> dict | None:
 
 
 def _road_event(option: str, tokens: list[str], sign: float) -> RoadEvent:
-    """``H L AT_S [TRACK]`` of --bump / --pothole as a RoadEvent (one line if wrong)."""
+    """``H L AT [TRACK]`` of --bump / --pothole as a RoadEvent (one line if wrong)."""
     what = 'height' if sign > 0 else 'depth'
     if len(tokens) not in (3, 4):
-        raise ParameterError(f'{option} takes {what.upper()[0]} L AT_S [TRACK], got '
+        raise ParameterError(f'{option} takes {what.upper()[0]} L AT [TRACK], got '
                              f'{" ".join(tokens)!r}')
+    at_token = tokens[2].strip()
+    by_distance = at_token.endswith('m')
     try:
-        size, length, at = (float(v) for v in tokens[:3])
+        size, length = (float(v) for v in tokens[:2])
+        at = float(at_token[:-1] if by_distance else at_token)
     except ValueError:
-        raise ParameterError(f'{option} {" ".join(tokens)}: {what}, length and time must be '
-                             'numbers') from None
+        raise ParameterError(f'{option} {" ".join(tokens)}: {what}, length and AT (seconds, '
+                             'or metres with an m: 120m) must be numbers') from None
     track = tokens[3] if len(tokens) == 4 else 'both'
     if track not in TRACKS:
         raise ParameterError(f'{option} {" ".join(tokens)}: TRACK must be one of '
@@ -223,7 +227,8 @@ def _road_event(option: str, tokens: list[str], sign: float) -> RoadEvent:
         raise ParameterError(f'{option}: {what} must be > 0 and <= 0.3 m, got {size:g}')
     if not (math.isfinite(length) and length > 0):
         raise ParameterError(f'{option}: length must be > 0 m, got {length:g}')
-    return RoadEvent(time_s=at, height_m=sign * size, length_m=length, track=track)
+    place = {'distance_m': at} if by_distance else {'time_s': at}
+    return RoadEvent(height_m=sign * size, length_m=length, track=track, **place)
 
 
 def check_arguments(args: argparse.Namespace) -> int:
