@@ -111,7 +111,8 @@ def test_synth_cli_writes_a_six_channel_3d_bag(tmp_path):
     (('--bump', '0.1', '0.5', '900m'), 'within the record'),
     (('--bump', '0.1', '0.5', 'soon'), 'must be numbers'),
     (('--track-width', '9'), '--track-width must be'),
-    (('--corner', '1', '2', '30'), 'transitions'),
+    (('--corner', '1', '2', '30'), '--corner 1 2 30: Corner.duration_s'),
+    (('--corner', '1', '4', '30', '--speed-kmh', '70'), "beyond the tyres' grip"),
     (('--road', '3d', '--duration', '3600', '--rate', '1100'), "3-D road's limit"),
 ])
 def test_synth_refuses_bad_3d_options_in_one_line(tmp_path, extra, message):

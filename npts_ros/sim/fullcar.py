@@ -42,6 +42,9 @@ __all__ = ['AMBULANCE_VAN_3D', 'FULL_CAR_INPUTS', 'FloorMotion3D', 'FullCar',
 #: Names of the full-car inputs u, in order (m for the four roads, m/s^2).
 FULL_CAR_INPUTS = ('road_front_left_m', 'road_front_right_m', 'road_rear_left_m',
                    'road_rear_right_m', 'longitudinal_acc', 'lateral_acc')
+#: Largest steady lateral acceleration accepted (m/s^2): about what a loaded van's tyres
+#: hold on dry asphalt (0.8 g); the linear model knows no grip limit.
+MAX_LATERAL_ACC_MPS2 = 8.0
 # Output rows of FullCar.state_space.
 _OUT = ('floor_z_acc', 'roll_acc', 'pitch_acc', 'roll_rate', 'pitch_rate', 'roll_rad',
         'pitch_rad', 'floor_z_m')
@@ -327,6 +330,13 @@ def synthesize_floor_motion_3d(
                 road[:, column] += event.elevation(position - start)
     kappa = path_curvature(t, corners)
     lateral = speed ** 2 * kappa
+    if np.abs(lateral).max() > MAX_LATERAL_ACC_MPS2:
+        k = int(np.argmax(np.abs(lateral)))
+        raise ParameterError(
+            f'corner: {abs(lateral[k]):.3g} m/s^2 lateral acceleration (v^2 / R at '
+            f'{3.6 * speed[k]:.3g} km/h, R = {1 / abs(kappa[k]):.3g} m) is beyond the tyres\' '
+            f'grip; expected <= {MAX_LATERAL_ACC_MPS2:g} m/s^2 (a larger radius or a lower '
+            'speed)')
     yaw_rate = speed * kappa
     yaw_acc = np.gradient(yaw_rate, t)
     inputs = np.column_stack([road, acceleration, lateral])

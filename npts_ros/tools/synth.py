@@ -197,11 +197,16 @@ def road_3d_options(args: argparse.Namespace) -> dict | None:
             raise ParameterError(f'--track-width must be 0.5..3 m, got {args.track_width:g}')
         vehicle = dataclasses.replace(vehicle, track_front_m=args.track_width,
                                       track_rear_m=args.track_width)
-    corners = tuple(Corner(start_s=s, duration_s=d, radius_m=r)
-                    for s, d, r in (args.corner or ()))
+    corners = []
+    for start, duration, radius in args.corner or ():
+        try:
+            corners.append(Corner(start_s=start, duration_s=duration, radius_m=radius))
+        except ParameterError as error:
+            raise ParameterError(f'--corner {start:g} {duration:g} {radius:g}: {error}') \
+                from None
     road_events = tuple(_road_event('--bump', tokens, +1.0) for tokens in args.bump or ()) \
         + tuple(_road_event('--pothole', tokens, -1.0) for tokens in args.pothole or ())
-    return dict(kind=args.kind or '3d', vehicle=vehicle, corners=corners,
+    return dict(kind=args.kind or '3d', vehicle=vehicle, corners=tuple(corners),
                 road_events=road_events)
 
 
