@@ -88,7 +88,8 @@ def _synth(tmp_path, *extra):
 
 
 def test_synth_cli_writes_a_six_channel_3d_bag(tmp_path):
-    result = _synth(tmp_path, '--with-measured', '--kind', 'roll', '--corner', '0.5', '5', '-20',
+    result = _synth(tmp_path, '--with-measured', '--kind', 'roll', '--speed-kmh', '30',
+                    '--corner', '0.5', '5', '-20',
                     '--bump', '0.03', '0.5', '50m', 'right', '--pothole', '0.02', '0.6', '4')
     assert result.returncode == 0, result.stderr
     assert '3-D road (kind roll)' in result.stdout
