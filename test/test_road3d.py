@@ -30,8 +30,8 @@ def test_each_track_has_the_iso_8608_psd(tracks):
         fs = 1.0 / profile.dx_m
         n, psd = signal.welch(profile.elevation_m, fs=fs, nperseg=2**15)
         ratio = _octave_means(n, psd / iso8608_psd(np.maximum(n, 1e-9), 'C'), edges)
-        # Welch scatter: >= 100 independent bins an octave times ~ 17 segments
-        np.testing.assert_allclose(ratio, 1.0, rtol=0.1)
+        # Welch scatter: >= 100 bins an octave times ~ 35 segments (measured within 1.3 %)
+        np.testing.assert_allclose(ratio, 1.0, rtol=0.05)
 
 
 def test_the_tracks_have_the_isotropic_road_coherence(tracks):
