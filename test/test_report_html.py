@@ -27,10 +27,13 @@ BROWSER = shutil.which('chromium') or shutil.which('chromium-browser')
 _PROBE = """<script>
 window.addEventListener('load', () => {
   for (const img of document.images) img.setAttribute('data-natural-width', img.naturalWidth);
-  const box = document.getElementById('verdict').getBoundingClientRect();
-  document.body.setAttribute('data-verdict-box', JSON.stringify(
-    {top: box.top + window.scrollY, bottom: box.bottom + window.scrollY, left: box.left,
-     right: box.right, viewport: [window.innerWidth, window.innerHeight]}));
+  const verdict = document.getElementById('verdict');    // report.html only
+  if (verdict) {
+    const box = verdict.getBoundingClientRect();
+    document.body.setAttribute('data-verdict-box', JSON.stringify(
+      {top: box.top + window.scrollY, bottom: box.bottom + window.scrollY, left: box.left,
+       right: box.right, viewport: [window.innerWidth, window.innerHeight]}));
+  }
   const details = [...document.querySelectorAll('details')].map(d => d.open);
   document.body.setAttribute('data-details-open', JSON.stringify(details));
   const names = performance.getEntriesByType('resource').map(e => e.name);

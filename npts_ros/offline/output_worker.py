@@ -24,6 +24,7 @@ has, as the in-process writer would have left them.
 from __future__ import annotations
 
 import atexit
+import contextlib
 import multiprocessing
 import os
 import queue
@@ -300,6 +301,10 @@ def _serve(conn: Connection, parent_end: Connection, writer: PredictedCsvWriter,
             else:
                 break
     except Exception as exc:  # noqa: BLE001 - reported to the parent, which raises it
+        # the rows written so far go under their name before the parent hears of the error
+        # (the writer renames its temporary file at close; the parent may read it at once)
+        with contextlib.suppress(Exception):
+            writer.close()
         try:
             conn.send(('error', f'{type(exc).__name__}: {exc}'))
         except OSError:
