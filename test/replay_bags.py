@@ -42,6 +42,19 @@ def road(n: int, fs: float = FS, seed: int = 0) -> dict[str, np.ndarray]:
             'q2_rate': states[:, STATE_NAMES.index('npts_pitch_rate')], 'rng': rng}
 
 
+def usb_burst_times(n: int, fs: float, packet: int = 10, seed: int = 1):
+    """``(header, bag)`` ns of an IMU read in USB packets of ``packet`` samples, stamped on
+    receipt: the header stamp of every sample of a packet is its arrival (the last sample's
+    instant + 0.3-0.8 ms), the bag time that plus the recorder's 20-200 us."""
+    rng = np.random.default_rng(seed)
+    index = np.arange(n) // packet
+    arrival = ((index * packet + packet - 1) / fs + 3e-4
+               + rng.uniform(0.0, 5e-4, index[-1] + 1)[index])
+    header = T0_NS + np.round(arrival * 1e9).astype(np.int64)
+    bag = np.maximum.accumulate(header + rng.integers(20_000, 200_000, n))
+    return header, bag
+
+
 def imu_messages(stamps, accel, gyro, frame='imu'):
     return imu_cdr(stamps, accel, gyro, frame_id=frame)
 

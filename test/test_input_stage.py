@@ -253,3 +253,30 @@ def test_few_row_gate_decides_as_the_block_gate(full_scale, block):
                                   whole.specific_force)
     assert rows.bad == block_gate.bad and rows.duplicate == block_gate.duplicate == 2
     assert sum(rows.bad.values()) == (8 if full_scale else 7)
+
+
+@pytest.mark.parametrize('block', [1, 7, 64, 10_000])
+def test_auto_time_source_is_decided_on_the_first_rows_whatever_the_blocks(block):
+    # issue 25 item 1: USB packets of 10 samples stamped on receipt. On their first 64 rows
+    # the header stamps show no steady rate (receive times); on a whole 10000-row chunk they
+    # would pass. The decision must be the first 64 rows' (as the bag summary's), for any
+    # block size, else the output bag and the CSV use two different clocks.
+    from npts_ros.imu.stage import DECIDE_SAMPLES, SampleGate
+    from npts_ros.imu.stamps import choose_time_source
+
+    n, fs = 10_000, 1000.0
+    rng = np.random.default_rng(1)
+    packet = np.arange(n) // 10
+    header = EPOCH_NS + np.round(((packet * 10 + 9) / fs + 3e-4 + rng.uniform(
+        0.0, 5e-4, packet[-1] + 1)[packet]) * 1e9).astype(np.int64)
+    receive = np.maximum.accumulate(header + rng.integers(20_000, 200_000, n))
+    force = np.column_stack([np.zeros(n), np.zeros(n), np.full(n, G)]) \
+        + 0.01 * rng.normal(size=(n, 3))
+    gyro = 0.001 * rng.normal(size=(n, 3))
+    first = choose_time_source(header[:DECIDE_SAMPLES], receive[:DECIDE_SAMPLES])[0]
+    assert first == 'receive' and choose_time_source(header, receive)[0] == 'header'
+    gate = SampleGate(time_source='auto')
+    passed = [gate.push(header[i:i + block], force[i:i + block], gyro[i:i + block],
+                        receive[i:i + block]) for i in range(0, n, block)]
+    assert gate.time_source == first
+    np.testing.assert_array_equal(np.concatenate([g.stamp_ns for g in passed]), receive)

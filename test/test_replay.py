@@ -24,6 +24,7 @@ from replay_bags import (
     csv_stamps_ns,
     estimator_on,
     road,
+    usb_burst_times,
     write_road_bag,
 )
 
@@ -254,6 +255,50 @@ def test_zero_header_stamps_fall_back_to_bag_times(tmp_path, road_data):
                                       data['stamps'])
     code = cli.main(['replay', str(bag), '-o', str(tmp_path / 'h'), '--time-source', 'header'])
     assert code == 2
+
+
+def test_usb_burst_stamps_are_replayed_on_one_time_source(tmp_path):
+    """A 1 kHz IMU read in packets of 10, stamped on receipt (issue 25, item 1): the input
+    stage decides its time source on the first rows whatever the chunk size, as the bag
+    summary does, so every prediction is in the output bag with the CSV's stamp, logged at
+    its input sample's bag time (an IndexError before: the estimator chose the header stamps
+    on a whole 10000-row chunk, the output bag the receive times on the first 64 rows)."""
+    fs, n = 1000.0, 12_000
+    data = road(n, fs=fs)
+    header, bag_ns = usb_burst_times(n, fs)
+    data['stamps'] = bag_ns
+    bag = write_road_bag(tmp_path / 'usb', data, header_stamps=header)
+    out = tmp_path / 'o'
+    result = replay_offline(bag, out, plots=False)           # chunks of 10000 rows
+    assert result.error is None
+    used = result.metrics.to_json()['time_source']['used']
+    with BagReader(bag) as source:
+        floor = source.read_imu('/floor/imu')
+    times = floor.time_ns(used)
+    stamps = csv_stamps_ns(out / 'predicted.csv')
+    assert len(stamps) == n
+    np.testing.assert_array_equal(stamps, times)
+    with BagReader(out / 'bag') as written:
+        for topic in ('/npts/accel', '/neonate/accel'):
+            raws = list(written.iter_raw([topic]))
+            assert len(raws) == n, topic
+            np.testing.assert_array_equal([m.bag_time_ns for m in raws], floor.receive_time_ns)
+            decoded = [written.deserialize(m) for m in raws[::97]]
+            np.testing.assert_array_equal(
+                [d.header.stamp.sec * 10**9 + d.header.stamp.nanosec for d in decoded],
+                stamps[::97])
+
+
+def test_output_bag_refuses_a_prediction_with_no_input_sample_in_one_line():
+    from npts_ros.errors import OutputError
+    from npts_ros.offline.outbag import _BagTimes
+
+    times = _BagTimes()
+    times.feed(np.array([10, 20, 20, 30]), np.array([11, 21, 22, 31]))
+    np.testing.assert_array_equal(times.match(np.array([20, 30])), [21, 31])
+    times.feed(np.array([40, 50]), np.array([41, 51]))
+    with pytest.raises(OutputError, match='no input sample at that time'):
+        times.match(np.array([45]))
 
 
 def test_mounting_given_and_found_from_gravity(tmp_path, road_data):

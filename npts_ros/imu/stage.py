@@ -9,7 +9,10 @@ the model, each with its sample time:
    reception time: the node clock live, the bag receive time offline) or ``'auto'``. Auto
    holds the first ``decide_samples`` rows, asks :func:`~npts_ros.imu.stamps.choose_time_source`
    which source is usable and better, states the choice in one line, and keeps it for the
-   whole record (mixing clocks sample by sample would put steps into the time line).
+   whole record (mixing clocks sample by sample would put steps into the time line). The
+   decision looks at exactly those first rows, whatever the blocks they came in (a live
+   node's few rows, a replay's chunk of 10000), so that it is the one the bag summary makes
+   (:class:`~npts_ros.bag.summary.TopicStamps`) and the output bag is stamped with.
 2. **Guards** (:func:`~npts_ros.imu.guards.sample_problems`): non-finite, unstamped,
    all-zero, clipped and implausible samples are refused, each counted under one reason.
 3. **Exact duplicates** (a repeated message: same time and same values as the previous
@@ -178,8 +181,9 @@ class SampleGate:
         self._held.clear()
         if receive is None:
             self._chosen, self._reason = 'header', 'header stamps (no reception times given)'
-        else:
-            self._chosen, self._reason = choose_time_source(stamps, receive)
+        else:       # the first rows only, however they came: chunking never changes it
+            first = self._decide_samples
+            self._chosen, self._reason = choose_time_source(stamps[:first], receive[:first])
         self._events.append(f'sample times: {self._reason}')
         return self._gate(stamps, receive, forces, rates)
 

@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from npts_ros.bag.bulk import BulkBagWriter
+from npts_ros.errors import OutputError
 from npts_ros.estimator import Predictions
 from npts_ros.imu.samples import ImuArrays
 from npts_ros.msgs.cdr import accel_stamped_records, imu_arrays_cdr, imu_arrays_records
@@ -117,7 +118,14 @@ class _BagTimes:
         self._bag = np.concatenate([self._bag, bag_ns])
 
     def match(self, stamps_ns: NDArray[np.int64]) -> NDArray[np.int64]:
-        """Bag times of predictions (an in-order subsequence of the fed samples)."""
+        """
+        Bag times of predictions (an in-order subsequence of the fed samples: the
+        prediction's stamp is its input sample's time in the source the input stage chose,
+        the one :class:`OutputBag` was given).
+
+        :raises OutputError: a prediction's stamp is not among the fed sample times (the
+            estimator used another time source); nothing of the predictions is written.
+        """
         n = len(stamps_ns)
         if n <= len(self._times) and np.array_equal(self._times[:n], stamps_ns):
             used = n
@@ -127,8 +135,13 @@ class _BagTimes:
             j = 0
             times = self._times.tolist()
             for stamp in stamps_ns.tolist():
-                while times[j] != stamp:
+                while j < len(times) and times[j] != stamp:
                     j += 1
+                if j == len(times):
+                    msg = (f'output bag: prediction at {stamp / 1e9:.9f} s has no input sample '
+                           'at that time (the estimator and the output bag use different '
+                           'sample times)')
+                    raise OutputError(msg)
                 positions.append(j)
                 j += 1
             bag = self._bag[positions]
