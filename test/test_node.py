@@ -522,8 +522,11 @@ def test_parameter_set_is_validated_and_re_discretises_without_restart(tmp_path)
     probe = Probe(domain)
     try:
         _wait(probe.connected, 'the estimator on the graph', log=node)
-        for bad, reason in ((Parameter('model.k', value=0.0), r'parameter k .*> 0'),
+        for bad, reason in ((Parameter('model.k', value=0.0), 'out of range'),
                             (Parameter('model.k', value=-5.0), 'out of range'),
+                            (Parameter('model.k', value=1e-300), 'out of range'),
+                            (Parameter('model.M', value=1e-9), 'out of range'),
+                            (Parameter('model.c', value=5000.0), '1 of the 3 modes over-damped'),
                             (Parameter('model.m', value='heavy'), 'expected a number'),
                             (Parameter('model.c', value=True), 'expected a number'),
                             (Parameter('mounting.roll_rad', value=0.1), 'read-only')):
@@ -532,6 +535,7 @@ def test_parameter_set_is_validated_and_re_discretises_without_restart(tmp_path)
             assert re.search(reason, result.reason), result.reason
         assert probe.get_parameter('model.k') == 8000.0
         assert probe.get_parameter('model.c') == 60.0
+        assert probe.get_parameter('model.M') == 227.5
 
         publisher.go(0)
         _wait(lambda: _received(probe, 1000), 'the first 1000 predictions', log=node)
@@ -635,7 +639,7 @@ def test_a_bad_params_file_value_exits_with_one_line(tmp_path):
         env=_env(_domain()), capture_output=True, text=True, timeout=TIMEOUT_S)
     assert result.returncode == 2
     assert 'Traceback' not in result.stderr
-    assert 'K1' in result.stderr and '> 0' in result.stderr
+    assert 'K1' in result.stderr and 'range' in result.stderr
 
 
 # --- what must never stop or poison the node ---------------------------------------------------

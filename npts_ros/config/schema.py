@@ -111,21 +111,23 @@ class Setting:
         if not math.isfinite(number) or (
                 self.range is not None and not self.range[0] <= number <= self.range[1]):
             bounds = f' in [{self.range[0]:g}, {self.range[1]:g}]' if self.range else ''
+            if self.name.startswith('model.') and self.range is not None:
+                bounds += ' (its plausible range for a stretcher, docs/model.md)'
             raise ParameterError(f'{source}: {self.name} must be a finite number{bounds}, '
                                  f'got {value!r}')
         return number
 
 
-# Plausibility ranges (SI) of the model parameters; NptsParameters checks the physics.
-
+# Plausibility ranges (SI) of the model parameters: a stretcher with its NPTS and a neonate
+# (or manikin), about the paper's Tables I and III (docs/model.md, "Plausible parameters");
+# physics/plausible.py checks the modes the whole set gives.
 _MODEL_RANGES: dict[str, tuple[float, float]] = {
-    'K1': (0.0, 1e9), 'K2': (0.0, 1e9), 'k': (0.0, 1e9),
-    'C1': (0.0, 1e7), 'C2': (0.0, 1e7), 'c': (0.0, 1e7),
-    'M': (0.0, 1e4), 'm': (0.0, 1e3), 'Iy': (0.0, 1e5),
-    'h': (0.0, 10.0), 'r': (0.0, 10.0), 'd1': (0.0, 10.0), 'd2': (0.0, 10.0),
-    'f': (-10.0, 10.0),
+    'K1': (1e3, 1e7), 'K2': (1e3, 1e7), 'k': (100.0, 1e6),
+    'C1': (0.0, 1e5), 'C2': (0.0, 1e5), 'c': (0.0, 1e4),
+    'M': (10.0, 2000.0), 'm': (0.2, 20.0), 'Iy': (0.5, 5000.0),
+    'h': (0.05, 3.0), 'r': (0.05, 3.0), 'd1': (0.05, 3.0), 'd2': (0.05, 3.0),
+    'f': (-3.0, 3.0),
 }
-
 
 
 @dataclasses.dataclass(frozen=True)
@@ -178,7 +180,8 @@ def _settings() -> tuple[Setting, ...]:
     model = tuple(
         Setting(f'model.{symbol}', float(getattr(PAPER_PARAMETERS, symbol)),
                 f'{meaning} [{unit}]; a change is validated with the whole set '
-                f'(NptsParameters) and re-discretises the model',
+                f'(NptsParameters; every mode 0.5-100 Hz and under-damped, docs/model.md) '
+                f'and re-discretises the model',
                 read_only=False, range=_MODEL_RANGES[symbol])
         for symbol, (unit, meaning) in PARAMETER_INFO.items())
     pi = math.pi

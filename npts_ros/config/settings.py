@@ -32,6 +32,7 @@ from npts_ros.physics.params import (
     NptsParameters,
     parameters_from_mapping,
 )
+from npts_ros.physics.plausible import mode_problem
 
 
 @dataclasses.dataclass(frozen=True)
@@ -92,6 +93,9 @@ class Settings:
                       else s.default) for s in SETTINGS}
         model = {f'model.{k}': v[f'model.{k}'] for k in PARAMETER_INFO}
         params = parameters_from_mapping(model, source=source)
+        problem = mode_problem(params)
+        if problem is not None:
+            raise ParameterError(f'{source}: {problem}')
         nperseg, noverlap = int(v['psd.nperseg']), int(v['psd.noverlap'])
         if noverlap >= nperseg:
             raise ParameterError(f'{source}: psd.noverlap must be < psd.nperseg ({nperseg}), '

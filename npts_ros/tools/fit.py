@@ -34,8 +34,8 @@ from npts_ros.fit import TARGET_INFO, TARGETS, check_free, fit_parameters, measu
 from npts_ros.fit.bagdata import read_fit_data
 from npts_ros.fit.outputs import (params_header, plan_outputs, report_document,
                                   write_params, write_plots, write_report)
-from npts_ros.config import load_settings
-from npts_ros.physics.params import PAPER_PARAMETERS, STIFFNESS_DAMPING
+from npts_ros.config import Settings, load_settings
+from npts_ros.physics.params import PAPER_PARAMETERS, STIFFNESS_DAMPING, NptsParameters
 from npts_ros.tools.replay import TILT_WARNING_DEG, parse_mounting
 
 
@@ -137,9 +137,24 @@ def run(args: argparse.Namespace) -> int:
     print(result.summary())
     for warning in data.warnings:
         print(f'warning: {warning}')
+    problem = _implausible(result.fitted, surge_moment)
+    if problem is not None:
+        print(f'warning: the fitted parameters are not a plausible stretcher ({problem}): '
+              f'the node and replay refuse {outputs.params}')
     print(f'\nwrote {outputs.params}, {outputs.report} and {len(plots)} plot(s) in '
           f'{outputs.report.parent} ({time.perf_counter() - t_start:.2f} s in all)')
     return 0
+
+
+def _implausible(params: NptsParameters, surge_moment: str) -> str | None:
+    """Why the settings would refuse ``params`` (plausible ranges, modes), or None."""
+    values = {f'model.{k}': v for k, v in params.as_dict().items()}
+    values['model.surge_moment'] = surge_moment
+    try:
+        Settings.from_values(values, source='fit')
+    except ParameterError as err:
+        return str(err).removeprefix('fit: ')
+    return None
 
 
 def _names(text: str, allowed: Sequence[str], what: str) -> tuple[str, ...]:
