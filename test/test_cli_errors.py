@@ -83,6 +83,25 @@ ROWS = (
         ('already holds a replay', '--overwrite'), _earlier_replay, no_output=False),
     Row('replay-damaged-bag', ('replay', '{truncated}', '-o', '{out}', '--no-plots'),
         ('damaged', 'cut.mcap', 'unreadable record')),
+    # issue 25, item 9: these were tracebacks or hangs
+    Row('replay-output-in-proc', ('replay', '{bag}', '-o', '/proc/npts_ros_out'),
+        ('cannot create output folder /proc/npts_ros_out', 'nothing written')),
+    Row('replay-live-bad-remap', ('replay', '{bag}', '--live', '--no-wait', '--remap',
+                                  '/floor/imu:=bad//name'),
+        ('--remap /floor/imu:=bad//name', "must not contain repeated '/'")),
+    Row('replay-params-bad-topic', ('replay', '{bag}', '-o', '{out}', '--params',
+                                    '{bad_topic}'),
+        ('validation.neonate_topic', 'bad//topic', 'not a ROS topic name')),
+    Row('replay-params-npts-is-floor', ('replay', '{bag}', '-o', '{out}', '--params',
+                                        '{npts_is_floor}'),
+        ('estimation.npts_topic', "the floor IMU's topic")),
+    Row('batch-scheduler-garbage', ('batch', '{bag}', '-o', '{out}', '--scheduler', 'garbage'),
+        ("--scheduler 'garbage'", 'HOST:PORT')),
+    Row('batch-fit-band-reversed', ('batch', '{bag}', '-o', '{out}', '--fit', '--fit-band',
+                                    '10', '5'), ('--fit', '0 < f_lo < f_hi')),
+    Row('batch-fit-nperseg', ('batch', '{bag}', '-o', '{out}', '--fit', '--fit-nperseg', '1'),
+        ('--fit', 'nperseg must be an integer >= 2')),
+    Row('watch-timeout-nan', ('watch', '--once', '--timeout', 'nan'), ('--timeout', 'nan')),
     # --- synth
     Row('synth-no-output', ('synth',), ('required: -o/--output',)),
     Row('synth-duration-text', ('synth', '-o', '{out}', '--duration', 'abc'),
@@ -128,6 +147,10 @@ ROWS = (
         ('unrecognized', '--bogus')),
     Row('fit-band-arity', ('fit', '{bag}', '-o', '{work}/fit.yaml', '--band', '1'),
         ('--band', 'expected 2 arguments')),
+    Row('fit-band-reversed', ('fit', '{bag}', '-o', '{work}/fit.yaml', '--band', '10', '5'),
+        ('0 < f_lo < f_hi',)),
+    Row('fit-min-coherence', ('fit', '{bag}', '-o', '{work}/fit.yaml', '--min-coherence',
+                              '2'), ('min_coherence',)),
 )
 
 
@@ -138,11 +161,16 @@ def files(root: Path) -> dict[str, Path]:
              'binary': root / 'blob.yaml', 'bad_yaml': root / 'bad.yaml',
              'bad_value': root / 'negative.yaml', 'folder': root,
              'garbage_mcap': root / 'garbage.mcap', 'strings': root / 'strings',
-             'truncated': root / 'cut' / 'cut.mcap'}
+             'truncated': root / 'cut' / 'cut.mcap', 'bad_topic': root / 'topic.yaml',
+             'npts_is_floor': root / 'npts_floor.yaml'}
     names['text'].write_text('hello')
     names['binary'].write_bytes(bytes(range(256)) * 4)
     names['bad_yaml'].write_text('estimator: [unclosed\n')
     names['bad_value'].write_text('estimator:\n  ros__parameters:\n    model:\n      M: -3\n')
+    names['bad_topic'].write_text('estimator:\n  ros__parameters:\n    validation:\n'
+                                  '      neonate_topic: bad//topic\n')
+    names['npts_is_floor'].write_text('estimator:\n  ros__parameters:\n    estimation:\n'
+                                      '      mode: kalman\n      npts_topic: floor/imu\n')
     names['garbage_mcap'].write_bytes(np.random.default_rng(0).bytes(5000))
     with BagWriter(names['strings']) as bag:
         bag.add_topic('chatter', 'std_msgs/msg/String', qos=RELIABLE_QOS)

@@ -642,6 +642,29 @@ def test_a_bad_params_file_value_exits_with_one_line(tmp_path):
     assert 'K1' in result.stderr and 'range' in result.stderr
 
 
+@pytest.mark.ros
+@pytest.mark.parametrize('args, fragments', [
+    (('-p', 'validation.neonate_topic:=bad//topic'),
+     ('validation.neonate_topic', "repeated '/'")),
+    (('-p', 'estimation.mode:=kalman', '-p', 'estimation.npts_topic:=floor/imu'),
+     ('estimation.npts_topic', "the floor IMU's topic")),
+    (('-r', 'floor/imu:=/imu/data', '-p', 'estimation.npts_topic:=/imu/data'),
+     ('estimation.npts_topic', 'resolves to /imu/data')),
+])
+def test_a_measured_topic_that_cannot_be_is_one_line_at_start(args, fragments):
+    # issue 25 item 9: an invalid name was an InvalidTopicNameException traceback; the floor
+    # topic as the NPTS topic ran "kalman" with no NPTS stream and no word
+    result = subprocess.run(
+        [sys.executable, '-m', 'npts_ros', 'estimator', '--ros-args', *args],
+        env=_env(_domain()), capture_output=True, text=True, timeout=TIMEOUT_S)
+    assert result.returncode == 2, result.stderr
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and 'Traceback' not in result.stderr, result.stderr
+    assert lines[0].startswith('npts_ros estimator: error: ')
+    for fragment in fragments:
+        assert fragment in lines[0], lines[0]
+
+
 # --- what must never stop or poison the node ---------------------------------------------------
 
 @pytest.mark.ros

@@ -32,6 +32,7 @@ from npts_ros.physics.params import (
     NptsParameters,
     parameters_from_mapping,
 )
+from npts_ros.msgs.topics import FLOOR_IMU_TOPIC, absolute_name, topic_name_problem
 from npts_ros.physics.plausible import mode_problem
 
 
@@ -116,6 +117,7 @@ class Settings:
             parse_bands(str(v['validation.bands_hz']))
         except ParameterError as err:
             raise ParameterError(f'{source}: {err}') from None
+        _check_measured_topics(v, source)
         if v['input.hold'] == 'compensated' and v['estimation.mode'] == 'kalman':
             raise ParameterError(f'{source}: input.hold compensated is not available with '
                                  'estimation.mode kalman (the filter steps the plain '
@@ -173,3 +175,29 @@ class Settings:
         values: dict[str, Any] = dict(self.values())
         values.update(overrides)
         return Settings.from_values(values, source=source or self.source)
+
+
+def _check_measured_topics(values: Mapping[str, Any], source: str) -> None:
+    """
+    The measured IMUs' topics: valid ROS names ('' for none), none of them the floor IMU's
+    (the estimator's input, ``floor/imu``) and not both the same.
+
+    :raises ParameterError: one line naming the setting, its value and the rule.
+    """
+    seen = {absolute_name(FLOOR_IMU_TOPIC): 'the floor IMU\'s topic (the estimator\'s input)'}
+    for name in ('estimation.npts_topic', 'validation.neonate_topic'):
+        topic = str(values[name])
+        if not topic:
+            continue
+        problem = topic_name_problem(topic)
+        if problem is not None:
+            raise ParameterError(f'{source}: {name} {topic!r} is not a ROS topic name: '
+                                 f'{problem}')
+        other = seen.get(absolute_name(topic))
+        if other is not None:
+            raise ParameterError(f'{source}: {name} {topic!r} is {other}: a measured IMU '
+                                 'needs its own topic')
+        seen[absolute_name(topic)] = f"also {name}'s topic"
+    if values['estimation.mode'] == 'kalman' and not values['estimation.npts_topic']:
+        raise ParameterError(f'{source}: estimation.mode kalman needs the NPTS IMU\'s topic, '
+                             'but estimation.npts_topic is ""')

@@ -21,7 +21,7 @@ The public names are re-exported here: ``from npts_ros.fit import fit_parameters
 
 from npts_ros.fit.band import check_band
 from npts_ros.fit.confidence import ParameterEstimate
-from npts_ros.fit.identify import Loss, check_free, fit_parameters
+from npts_ros.fit.identify import Loss, check_fit_options, check_free, fit_parameters
 from npts_ros.fit.predictor import SpectrumPredictor, welch_kernels
 from npts_ros.fit.result import FitResult
 from npts_ros.fit.spectra import (GOOD_COHERENCE, TARGET_INFO, TARGETS, MeasuredSpectra,
@@ -39,6 +39,7 @@ __all__ = [
     'SpectrumPredictor',
     'TargetInfo',
     'check_band',
+    'check_fit_options',
     'check_free',
     'coherent_output_psd',
     'fit_parameters',

@@ -254,6 +254,28 @@ def _check_targets(spectra: MeasuredSpectra, targets: Sequence[str] | None) -> t
     return tuple(t for t in TARGETS if t in targets)
 
 
+def check_fit_options(*, spectrum: str = 'auto', loss: str = 'linear',
+                      unidentifiable: str = 'hold', bound_factor: float = 10.0,
+                      min_coherence: float = 0.5, band_hz: Sequence[float] | None = None,
+                      nperseg: int = 1000, noverlap: int | None = None) -> None:
+    """
+    The fit's options that need no data, checked before any bag is read or replayed (the
+    band against the data's Nyquist frequency and resolution only once they are known).
+
+    :raises ParameterError: one line naming the option and its value.
+    """
+    _check_options(spectrum, loss, unidentifiable, bound_factor, min_coherence)
+    if band_hz is not None:
+        f_lo, f_hi = (float(v) for v in band_hz)
+        if not (math.isfinite(f_lo) and math.isfinite(f_hi) and 0.0 < f_lo < f_hi):
+            raise ParameterError(f'band must satisfy 0 < f_lo < f_hi, got {f_lo:g} .. '
+                                 f'{f_hi:g} Hz')
+    if isinstance(nperseg, bool) or int(nperseg) != nperseg or nperseg < 2:
+        raise ParameterError(f'nperseg must be an integer >= 2, got {nperseg!r}')
+    if noverlap is not None and not 0 <= noverlap < nperseg:
+        raise ParameterError(f'noverlap must be in [0, nperseg={nperseg}), got {noverlap!r}')
+
+
 def _check_options(spectrum: str, loss: str, unidentifiable: str, bound_factor: float,
                    min_coherence: float) -> None:
     if spectrum not in ('auto', 'coherent'):

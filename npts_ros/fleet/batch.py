@@ -27,6 +27,7 @@ from typing import Any, TextIO
 
 from npts_ros.config import Settings
 from npts_ros.errors import InputError, Interrupted, NptsError, ParameterError
+from npts_ros.fit import check_fit_options
 from npts_ros.fleet.digests import file_digest, model_digest, settings_digest
 from npts_ros.fleet.discovery import find_bags
 from npts_ros.fleet.engine import dask_client, run_all, worker_count
@@ -92,7 +93,14 @@ def run_batch(archives: Sequence[str | os.PathLike[str]], out: str | os.PathLike
         for column, option in ((fit.by, '--fit-by'), (fit.weight, '--fit-weight')):
             if column:
                 metadata.check_column(column, option)
+    if fit is not None:             # before any bag is replayed, not after all of them
+        try:
+            check_fit_options(band_hz=fit.band_hz, nperseg=fit.nperseg)
+        except ParameterError as err:
+            raise ParameterError(f'--fit: {err}') from None
     found = find_bags(archives, exclude=out)
+    if fit is not None and metadata is not None and fit.weight:
+        metadata.weights(fit.weight, [bag.name for bag in found])
     out.mkdir(parents=True, exist_ok=True)
     options = {'imu_topic': imu_topic, 'plots': plots}
     sdigest, mdigest = settings_digest(settings, options), model_digest(settings.params)

@@ -46,6 +46,35 @@ def default_workers() -> int:
         return max(os.cpu_count() or 1, 1)
 
 
+#: Address schemes of a Dask scheduler reached over the network (``scheme://host:port``).
+SCHEDULER_SCHEMES = ('tcp', 'tls', 'ws', 'wss', 'ucx')
+
+
+def check_scheduler_address(address: str) -> None:
+    """
+    Refuse, at once and in one line, a scheduler address Dask cannot parse (a malformed
+    one once left a half-built ``Client`` that hung 40 s on exit, with a traceback).
+
+    :raises ParameterError: not ``[scheme://]host:port`` with a port in 1-65535.
+    """
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    what = f'--scheduler {address!r}: expected [tcp://]HOST:PORT, e.g. tcp://10.0.0.5:8786'
+    try:
+        scheme, location = parse_address(address, strict=False)
+    except (ValueError, TypeError) as err:
+        raise ParameterError(f'{what} ({" ".join(str(err).split())})') from None
+    if scheme not in SCHEDULER_SCHEMES:
+        raise ParameterError(f'{what} (scheme {scheme!r} is not one of '
+                             f'{", ".join(SCHEDULER_SCHEMES)})')
+    try:
+        host, port = parse_host_port(location)
+    except (ValueError, TypeError) as err:
+        raise ParameterError(f'{what} ({" ".join(str(err).split())})') from None
+    if not host or not isinstance(port, int) or not 1 <= port <= 65535:
+        raise ParameterError(f'{what} (port {port!r} is not in 1-65535)')
+
+
 @contextmanager
 def dask_client(*, workers: int | None = None, scheduler: str | None = None) -> Iterator[Any]:
     """
@@ -62,6 +91,7 @@ def dask_client(*, workers: int | None = None, scheduler: str | None = None) -> 
     with dask.config.set({'distributed.nanny.pre-spawn-environ': single,
                           'distributed.scheduler.work-stealing': True}):
         if scheduler:
+            check_scheduler_address(scheduler)
             try:
                 client = Client(scheduler, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
             except (OSError, TimeoutError, ValueError) as err:

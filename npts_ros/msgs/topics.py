@@ -31,6 +31,7 @@ __all__ = [
     'OUTPUT_FRAME_ID',
     'PSD_TOPIC',
     'absolute_name',
+    'topic_name_problem',
 ]
 
 # --- message types ---------------------------------------------------------------------------
@@ -66,6 +67,73 @@ CLOCK_TOPIC = '/clock'
 def absolute_name(topic: str) -> str:
     """The topic name with one leading slash, as bags store it."""
     return '/' + topic.lstrip('/')
+
+
+# --- topic name rules (ROS 2, without rclpy) --------------------------------------------------
+
+#: Longest fully qualified topic name rmw accepts (``RMW_TOPIC_MAX_NAME_LENGTH``).
+MAX_TOPIC_NAME_LENGTH = 255 - 8
+_DIGITS = '0123456789'
+
+
+def topic_name_problem(name: str) -> str | None:
+    """
+    Why ROS 2 would refuse ``name`` as a topic name, or None (checked without rclpy).
+
+    The rules of rcl's ``rcl_validate_topic_name`` (a name as given: relative or absolute,
+    ``~`` first and followed by ``/``, ``{substitutions}`` of alphanumerics and ``_``; only
+    alphanumerics, ``_`` and ``/``; not ending in ``/``; no token starting with a digit)
+    and those of rmw's ``rmw_validate_full_topic_name`` that no namespace can change (no
+    repeated ``/``; at most :data:`MAX_TOPIC_NAME_LENGTH` characters).
+
+    :returns: one line with the rule broken and where, e.g. ``"must not contain repeated
+        '/' (at character 5 of 'bad//name')"``.
+    """
+    def at(index: int, rule: str) -> str:
+        return f'{rule} (at character {index + 1} of {name!r})'
+
+    if not name:
+        return 'must not be empty'
+    if name[0] in _DIGITS:
+        return at(0, 'a name token must not start with a number')
+    if name.endswith('/'):
+        return at(len(name) - 1, "must not end with '/'")
+    brace: int | None = None
+    for i, char in enumerate(name):
+        if char.isascii() and char.isalnum():
+            if char in _DIGITS and brace is not None and i == brace + 1:
+                return at(i, 'a substitution must not start with a number')
+        elif char == '_':
+            pass
+        elif char == '/':
+            if brace is not None:
+                return at(i, "a substitution may hold alphanumerics and '_' only")
+        elif char == '~':
+            if i != 0:
+                return at(i, "'~' may only be the first character")
+        elif char == '{':
+            if brace is not None:
+                return at(i, "a substitution may hold alphanumerics and '_' only")
+            brace = i
+        elif char == '}':
+            if brace is None:
+                return at(i, "must not have unmatched curly braces '{}'")
+            brace = None
+        else:
+            return at(i, "must not contain characters other than alphanumerics, '_', '/', "
+                         "'~', '{' or '}'")
+    if brace is not None:
+        return at(brace, "must not have unmatched curly braces '{}'")
+    for i in range(len(name) - 1):
+        if name[i] == '/' and name[i + 1] == '/':
+            return at(i + 1, "must not contain repeated '/'")
+        if name[i] == '/' and name[i + 1] in _DIGITS:
+            return at(i + 1, 'a name token must not start with a number')
+    if name[0] == '~' and len(name) > 2 and name[1] != '/':     # rcl lets '~x' through
+        return at(1, "'~' must be followed by '/'")
+    if len(absolute_name(name)) > MAX_TOPIC_NAME_LENGTH:
+        return f'is {len(name)} characters, longer than ROS allows ({MAX_TOPIC_NAME_LENGTH})'
+    return None
 
 
 # --- topics as bags store them (absolute) ----------------------------------------------------

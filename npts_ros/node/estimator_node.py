@@ -156,10 +156,17 @@ class EstimatorNode(Node):
             qos_overriding_options=overrides) if self._measured.kalman is not None else None)
         self._measured_subs: dict[str, Any] = {}
         used = settings.values()
-        for source, topic in (('npts', str(used['estimation.npts_topic'])),
-                              ('neonate', str(used['validation.neonate_topic']))):
-            if topic and topic not in [IMU_TOPIC, *[s.topic_name.lstrip('/') for s in
-                                                    self._measured_subs.values()]]:
+        resolved = {self._imu_sub.topic_name: f'the floor IMU\'s {IMU_TOPIC}'}
+        for source, name in (('npts', 'estimation.npts_topic'),
+                             ('neonate', 'validation.neonate_topic')):
+            topic = str(used[name])
+            if topic:
+                final = self.resolve_topic_name(topic)      # with the remaps (-r)
+                if final in resolved:
+                    raise ParameterError(f'{self.get_name()}: {name} {topic!r} resolves to '
+                                         f'{final}, as {resolved[final]} does: a measured '
+                                         'IMU needs its own topic')
+                resolved[final] = name
                 self._measured_subs[source] = self.create_subscription(
                     Imu, topic, _never_called, copy.copy(IMU_QOS),
                     qos_overriding_options=overrides, raw=True, callback_group=PolledGroup())

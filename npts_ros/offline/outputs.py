@@ -57,7 +57,7 @@ def check_output(out: Path, *, overwrite: bool) -> None:
     Make ``out`` ready for a replay: refuse links and an earlier replay unless overwriting.
 
     :raises OutputError: OUT is a file or a dangling link, an output name in it is a link,
-        or it holds a replay's files and ``overwrite`` is False.
+        it holds a replay's files and ``overwrite`` is False, or it cannot be created.
     """
     if out.is_symlink() and not out.exists():
         msg = (f'output folder {out} is a symbolic link to {os.readlink(out)}, which does not '
@@ -79,6 +79,11 @@ def check_output(out: Path, *, overwrite: bool) -> None:
             shutil.rmtree(path)
         else:
             path.unlink()
+    try:                        # e.g. -o /proc/npts: one line now, not a traceback later
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        msg = f'cannot create output folder {out}: {err.strerror or err}; nothing written'
+        raise OutputError(msg) from None
 
 
 def check_bag_path(path: Path, *, overwrite: bool) -> None:

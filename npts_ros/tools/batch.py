@@ -20,6 +20,7 @@ import sys
 from npts_ros.config import load_settings
 from npts_ros.fit import TARGETS, check_free
 from npts_ros.fleet.batch import FitOptions, run_batch
+from npts_ros.fleet.engine import check_scheduler_address
 from npts_ros.fleet.metadata import read_metadata
 from npts_ros.physics.params import STIFFNESS_DAMPING
 from npts_ros.tools.replay import overrides_from
@@ -80,6 +81,8 @@ def run(args: argparse.Namespace) -> int:
     """Run the batch and print its summary."""
     from npts_ros.errors import ParameterError
 
+    if args.scheduler:
+        check_scheduler_address(args.scheduler)
     settings = load_settings(args.params, overrides=overrides_from(args))
     for key in settings.unknown:
         print(f'npts_ros batch: warning: {settings.source}: {key} is not a setting (ignored, '

@@ -30,7 +30,14 @@ from collections.abc import Sequence
 
 from npts_ros.msgs.topics import FLOOR_IMU_TOPIC
 from npts_ros.errors import ParameterError
-from npts_ros.fit import TARGET_INFO, TARGETS, check_free, fit_parameters, measured_spectra
+from npts_ros.fit import (
+    TARGET_INFO,
+    TARGETS,
+    check_fit_options,
+    check_free,
+    fit_parameters,
+    measured_spectra,
+)
 from npts_ros.fit.bagdata import read_fit_data
 from npts_ros.fit.outputs import (params_header, plan_outputs, report_document,
                                   write_params, write_plots, write_report)
@@ -103,6 +110,9 @@ def run(args: argparse.Namespace) -> int:
     surge_moment = start_settings.estimator.surge_moment if start_settings else 'paper'
     targets = _names(args.targets, TARGETS, 'target')
     free = check_free(args.free, start)
+    check_fit_options(spectrum=args.spectrum, loss=args.loss, bound_factor=args.bound_factor,
+                      min_coherence=args.min_coherence, band_hz=args.band,
+                      nperseg=args.nperseg, noverlap=args.noverlap)    # before the bag is read
     outputs = plan_outputs(args.output, targets=targets, report_dir=args.report,
                            overwrite=args.overwrite)
 

@@ -63,7 +63,13 @@ from npts_ros.bag.writer import INFINITE_DURATION
 from npts_ros.errors import BagError, ParameterError
 from npts_ros.imu.samples import NS_PER_S
 from npts_ros.msgs.cdr import clock_cdr
-from npts_ros.msgs.topics import CLOCK_TOPIC, CLOCK_TYPE, IMU_TYPE, absolute_name
+from npts_ros.msgs.topics import (
+    CLOCK_TOPIC,
+    CLOCK_TYPE,
+    IMU_TYPE,
+    absolute_name,
+    topic_name_problem,
+)
 
 #: Name of the publishing node.
 NODE_NAME = 'npts_replay'
@@ -160,6 +166,10 @@ def parse_remaps(items: Sequence[str]) -> dict[str, str]:
         source, sep, target = item.partition(':=')
         if not sep or not source.strip() or not target.strip():
             raise ParameterError(f'--remap expects FROM:=TO, got {item!r}')
+        problem = topic_name_problem(target.strip())
+        if problem is not None:
+            raise ParameterError(f'--remap {item}: {target.strip()!r} is not a ROS topic '
+                                 f'name: {problem}')
         remaps[absolute_name(source.strip())] = target.strip()
     return remaps
 

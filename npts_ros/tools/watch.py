@@ -24,6 +24,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from npts_ros.errors import InputError, NptsError
+from npts_ros.msgs.topics import topic_name_problem
 
 _LEVELS = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
 _CLEAR = '\x1b[H\x1b[2J'
@@ -116,6 +117,14 @@ def run(args: argparse.Namespace) -> int:
     count = 1 if args.once else args.count
     if count < 0 or not (args.period > 0.0 and math.isfinite(args.period)):
         raise InputError('--count must be >= 0 and --period > 0 s')
+    if not (math.isfinite(args.timeout) and args.timeout >= 0.0):   # nan: never gave up
+        raise InputError(f'--timeout must be a finite number of seconds >= 0, got '
+                         f'{args.timeout:g}')
+    for option, topic in (('--diagnostics-topic', args.diagnostics_topic),
+                          ('--psd-topic', args.psd_topic)):
+        problem = topic_name_problem(topic)
+        if problem is not None:
+            raise InputError(f'{option} {topic!r} is not a ROS topic name: {problem}')
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import ExternalShutdownException
