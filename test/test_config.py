@@ -115,6 +115,26 @@ def test_bad_files_are_one_line_errors(tmp_path):
 
 
 def test_unknown_keys_are_listed_and_ros_keys_are_not(tmp_path):
-    path = _write(tmp_path, {'use_sim_time': True, 'psd': {'npersegg': 10},
+    path = _write(tmp_path, {'use_sim_time': True, 'camera_exposure': 10,
                              'qos_overrides': {'/floor/imu': {'subscription': {'depth': 5}}}})
-    assert load_settings(path).unknown == ('psd.npersegg',)
+    assert load_settings(path).unknown == ('camera_exposure',)
+
+
+@pytest.mark.parametrize('key, nearest', [('psd.npersegg', 'psd.nperseg'),
+                                          ('mdoel.K1', 'model.K1'),
+                                          ('estimation.npts_topik', 'estimation.npts_topic'),
+                                          ('validation.neonate_topics',
+                                           'validation.neonate_topic')])
+def test_a_typo_of_a_setting_is_refused_with_the_nearest_name(tmp_path, key, nearest):
+    # issue 25 item 12: a name in a section of the settings, or a near miss of one (difflib
+    # ratio >= 0.8), is a mistake: refused in one line with the nearest known name
+    import difflib
+
+    assert difflib.SequenceMatcher(None, key, nearest).ratio() >= 0.8
+    section, _, leaf = key.partition('.')
+    path = _write(tmp_path, {section: {leaf: 10}})
+    with pytest.raises(ParameterError, match=f'did you mean {nearest}') as info:
+        load_settings(path)
+    assert key in str(info.value) and str(path) in str(info.value)
+    with pytest.raises(ParameterError, match=f'{key} is not a setting'):
+        Settings.from_values({key: 10})

@@ -650,8 +650,11 @@ def test_a_bad_params_file_value_exits_with_one_line(tmp_path):
      ('estimation.npts_topic', "the floor IMU's topic")),
     (('-r', 'floor/imu:=/imu/data', '-p', 'estimation.npts_topic:=/imu/data'),
      ('estimation.npts_topic', 'resolves to /imu/data')),
+    # item 12: rclpy keeps undeclared overrides aside; a typo of a setting is refused
+    (('-p', 'mdoel.K1:=5e5'), ('mdoel.K1 is not a setting', 'did you mean model.K1?')),
+    (('-p', 'psd.npersegg:=10'), ('psd.npersegg', 'did you mean psd.nperseg?')),
 ])
-def test_a_measured_topic_that_cannot_be_is_one_line_at_start(args, fragments):
+def test_a_measured_topic_or_a_setting_that_cannot_be_is_one_line_at_start(args, fragments):
     # issue 25 item 9: an invalid name was an InvalidTopicNameException traceback; the floor
     # topic as the NPTS topic ran "kalman" with no NPTS stream and no word
     result = subprocess.run(
@@ -663,6 +666,30 @@ def test_a_measured_topic_that_cannot_be_is_one_line_at_start(args, fragments):
     assert lines[0].startswith('npts_ros estimator: error: ')
     for fragment in fragments:
         assert fragment in lines[0], lines[0]
+
+
+@pytest.mark.ros
+def test_an_override_that_is_no_setting_of_ours_is_named_with_a_warning():
+    from npts_ros.errors import ParameterError
+    from npts_ros.node.parameters import declare_settings, unknown_overrides
+
+    context = rclpy.Context()
+    rclpy.init(args=['--ros-args', '-p', 'camera_exposure:=3', '-p', 'use_sim_time:=false',
+                     '-p', 'model.k:=9000.0'], context=context)
+    try:
+        node = rclpy.create_node('estimator', context=context)
+        declare_settings(node)
+        notes = unknown_overrides(node)
+        assert len(notes) == 1 and notes[0].startswith('camera_exposure is not a setting')
+        node.destroy_node()
+        typo = rclpy.create_node('estimator', context=context,
+                                 parameter_overrides=[Parameter('metrics.tau', value=1.0)])
+        declare_settings(typo)
+        with pytest.raises(ParameterError, match='did you mean metrics.tau_s'):
+            unknown_overrides(typo)
+        typo.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
 
 
 # --- what must never stop or poison the node ---------------------------------------------------

@@ -90,6 +90,8 @@ class Settings:
                 raise ParameterError(
                     f'{source}: unknown model parameter {key!r} (value {given[key]!r}); '
                     f'known: {", ".join(PARAMETER_INFO)}')
+            if unknown_setting_refused(key):    # psd.npersegg, mdoel.K1: never ignored
+                raise ParameterError(f'{source}: {unknown_setting_note(key)}')
         v = {s.name: (s.check(given[s.name], source=source) if s.name in given
                       else s.default) for s in SETTINGS}
         model = {f'model.{k}': v[f'model.{k}'] for k in PARAMETER_INFO}
@@ -201,3 +203,34 @@ def _check_measured_topics(values: Mapping[str, Any], source: str) -> None:
     if values['estimation.mode'] == 'kalman' and not values['estimation.npts_topic']:
         raise ParameterError(f'{source}: estimation.mode kalman needs the NPTS IMU\'s topic, '
                              'but estimation.npts_topic is ""')
+
+
+#: The sections of the settings (``model``, ``input``, ...): a name in one of them that is no
+#: setting is a mistake (a typo, a setting of another version), never ignored.
+SETTING_SECTIONS = tuple(sorted({s.name.split('.', 1)[0] + '.' for s in SETTINGS}))
+
+
+#: difflib similarity from which an unknown name is a typo of a setting (``mdoel.K1``).
+TYPO_SIMILARITY = 0.8
+
+
+def unknown_setting_refused(name: str) -> bool:
+    """
+    Whether an unknown ``name`` is refused rather than ignored: it is in a section of the
+    settings (``psd.npersegg``) or a near miss of one (``mdoel.K1``, difflib ratio >= 0.8).
+    Other names (another node's, in a shared ``/**`` section) are ignored with a warning.
+    """
+    import difflib
+
+    return name.startswith(SETTING_SECTIONS) or bool(difflib.get_close_matches(
+        name, list(SETTINGS_BY_NAME), n=1, cutoff=TYPO_SIMILARITY))
+
+
+def unknown_setting_note(name: str) -> str:
+    """One line: ``name`` is not a setting, and the nearest known one (difflib)."""
+    import difflib
+
+    near = difflib.get_close_matches(name, list(SETTINGS_BY_NAME), n=1, cutoff=0.6)
+    hint = f'did you mean {near[0]}?' if near else \
+        'see the settings table (--help or the README)'
+    return f'{name} is not a setting of this version ({hint})'

@@ -84,7 +84,12 @@ from npts_ros.msgs.topics import (DIAGNOSTICS_TOPIC, FLOOR_IMU_TOPIC as IMU_TOPI
                                   NPTS_ACCEL_TOPIC as NPTS_TOPIC, PSD_TOPIC)
 from npts_ros.node import diagnostics, messages
 from npts_ros.node.intake import Intake, PolledGroup
-from npts_ros.node.parameters import SETTING_NAMES, declare_settings, settings_of
+from npts_ros.node.parameters import (
+    SETTING_NAMES,
+    declare_settings,
+    settings_of,
+    unknown_overrides,
+)
 
 #: Sensor-data QoS (rclpy.qos.qos_profile_sensor_data) with a deep history for backlogs.
 IMU_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
@@ -115,6 +120,8 @@ class EstimatorNode(Node):
         """Declare the parameters, build the estimator, wire topics and timers."""
         super().__init__(node_name, **kwargs)
         declare_settings(self)
+        for note in unknown_overrides(self):
+            self.get_logger().warning(note)
         self._settings = settings_of(self)
         self._estimator = Estimator(self._settings.params, self._settings.estimator)
         self._staged: Settings | None = None

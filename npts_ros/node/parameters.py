@@ -16,7 +16,9 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from npts_ros.config import SETTINGS, Setting, Settings
+from npts_ros.config import ROS_KEYS, SETTINGS, Setting, Settings
+from npts_ros.config.settings import unknown_setting_note, unknown_setting_refused
+from npts_ros.errors import ParameterError
 
 #: Names of the node's own parameters (QoS overrides and use_sim_time are rclpy's).
 SETTING_NAMES = frozenset(s.name for s in SETTINGS)
@@ -43,6 +45,24 @@ def declare_settings(node: Node) -> None:
     """Declare every setting as a parameter of ``node`` (values from --params-file, -p)."""
     for setting in SETTINGS:
         node.declare_parameter(setting.name, setting.default, descriptor(setting))
+
+
+def unknown_overrides(node: Node) -> list[str]:
+    """
+    The node's parameter overrides (``-p``, ``--params-file``) that are no setting and not
+    rclpy's own, one warning line each; rclpy keeps such overrides aside without a word.
+
+    :raises ParameterError: one of them is in a section of the settings or a near miss of a
+        setting (``-p mdoel.K1:=5e5``): one line naming it and the nearest known name.
+    """
+    notes = []
+    for name in sorted(node._parameter_overrides):     # rclpy's overrides of this node
+        if name in SETTING_NAMES or name.startswith(ROS_KEYS):
+            continue
+        if unknown_setting_refused(name):
+            raise ParameterError(f'{node.get_name()}: {unknown_setting_note(name)}')
+        notes.append(f'{unknown_setting_note(name)}: ignored')
+    return notes
 
 
 def parameter_values(node: Node, changes: Sequence[Parameter] = ()) -> dict[str, Any]:

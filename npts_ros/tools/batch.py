@@ -18,6 +18,7 @@ import argparse
 import sys
 
 from npts_ros.config import load_settings
+from npts_ros.config.settings import unknown_setting_note
 from npts_ros.fit import TARGETS, check_free
 from npts_ros.fleet.batch import FitOptions, run_batch
 from npts_ros.fleet.engine import check_scheduler_address
@@ -85,8 +86,8 @@ def run(args: argparse.Namespace) -> int:
         check_scheduler_address(args.scheduler)
     settings = load_settings(args.params, overrides=overrides_from(args))
     for key in settings.unknown:
-        print(f'npts_ros batch: warning: {settings.source}: {key} is not a setting (ignored, '
-              'as the node does)', file=sys.stderr)
+        print(f'npts_ros batch: warning: {settings.source}: {unknown_setting_note(key)}: '
+              'ignored, as the node does', file=sys.stderr)
     if args.chunk_size < 1:
         raise ParameterError(f'--chunk-size must be at least 1 sample, got {args.chunk_size}')
     metadata = read_metadata(args.metadata) if args.metadata else None

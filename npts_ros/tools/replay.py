@@ -40,6 +40,7 @@ import sys
 from typing import Any
 
 from npts_ros.config import load_settings
+from npts_ros.config.settings import unknown_setting_note
 from npts_ros.errors import Interrupted, ParameterError
 from npts_ros.offline import ReplayResult, replay_offline
 from npts_ros.report.spectra import COMPARISON_BAND_HZ
@@ -115,8 +116,8 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError('offline replay needs -o OUT (or --live to publish the bag)')
     settings = load_settings(args.params, overrides=overrides_from(args))
     for key in settings.unknown:
-        print(f'npts_ros replay: warning: {settings.source}: {key} is not a setting (ignored, '
-              'as the node does)', file=sys.stderr)
+        print(f'npts_ros replay: warning: {settings.source}: {unknown_setting_note(key)}: '
+              'ignored, as the node does', file=sys.stderr)
     result = replay_offline(
         args.bag, args.output, imu_topic=args.imu_topic, settings=settings,
         plots=not args.no_plots, overwrite=args.overwrite, chunk_size=args.chunk_size,
