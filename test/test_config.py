@@ -138,3 +138,39 @@ def test_a_typo_of_a_setting_is_refused_with_the_nearest_name(tmp_path, key, nea
     assert key in str(info.value) and str(path) in str(info.value)
     with pytest.raises(ParameterError, match=f'{key} is not a setting'):
         Settings.from_values({key: 10})
+
+
+def test_command_line_overrides_are_read_as_ros_reads_them_and_never_ignored():
+    # the offline tools' -p NAME:=VALUE (issue 25 items 5, 12): values as rcl reads them
+    from npts_ros.config.files import parse_overrides
+
+    got = parse_overrides(['model.k:=6000', 'model.c:=75.5', 'input.stamp_source:=header',
+                           'model.M:=1e2', 'use_sim_time:=true', 'output.frame_id:='])
+    assert got == {'model.k': 6000, 'model.c': 75.5, 'input.stamp_source': 'header',
+                   'model.M': 100.0, 'use_sim_time': True, 'output.frame_id': ''}
+    assert isinstance(got['model.k'], int) and isinstance(got['model.M'], float)
+    for items, match in ((['mdoel.K1:=5e5'], r'mdoel.K1 is not a setting .*did you mean '
+                                             r'model.K1\?'),
+                         (['camera_exposure:=3'], 'camera_exposure is not a setting'),
+                         (['model.k'], 'NAME:=VALUE'),
+                         (['model.k:=[1, 2'], 'not valid YAML')):
+        with pytest.raises(ParameterError, match=match):
+            parse_overrides(items)
+
+
+@pytest.mark.parametrize('tool', ['replay', 'batch', 'synth', 'fit'])
+def test_every_offline_tool_refuses_a_mistyped_p_in_one_line(tmp_path, capsys, tool):
+    from npts_ros import cli
+
+    argv = {'replay': ['replay', str(tmp_path / 'bag'), '-o', str(tmp_path / 'o')],
+            'batch': ['batch', str(tmp_path / 'bag'), '-o', str(tmp_path / 'o')],
+            'synth': ['synth', '-o', str(tmp_path / 'o')],
+            'fit': ['fit', str(tmp_path / 'bag'), '-o', str(tmp_path / 'o.yaml')]}[tool]
+    for extra, fragment in ((['-p', 'mdoel.K1:=5e5'], 'did you mean model.K1?'),
+                            (['-p', 'model.k:=1e-300'], 'model.k must be a finite number')):
+        code = cli.main([*argv, *extra])
+        err = capsys.readouterr().err
+        lines = [line for line in err.splitlines() if line.strip()]
+        assert code == 2 and len(lines) == 1 and 'Traceback' not in err, err
+        assert lines[0].startswith(f'npts_ros {tool}: error: ') and fragment in lines[0]
+        assert not (tmp_path / 'o').exists() and not (tmp_path / 'o.yaml').exists()

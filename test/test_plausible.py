@@ -119,3 +119,12 @@ def test_replay_refuses_an_implausible_params_file_in_one_line(tmp_path, capsys)
         lines = [line for line in err.splitlines() if line.strip()]
         assert len(lines) == 1 and name in lines[0] and str(params) in lines[0], err
         assert not (tmp_path / 'o').exists()
+
+
+def test_fit_names_a_fitted_set_the_settings_would_refuse():
+    from npts_ros.tools.fit import _implausible
+
+    assert _implausible(P, 'paper') is None
+    assert 'model.k must be' in _implausible(P.replace(k=50.0), 'paper')
+    assert 'over-damped' in _implausible(P.replace(c=3.0 * 2.0 * math.sqrt(P.k * P.m)),
+                                         'dalembert')

@@ -5,7 +5,7 @@ write fitted parameters back.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -83,6 +83,50 @@ def load_settings(path: str | Path | None = None, *, overrides: Mapping[str, Any
     values = {} if path is None else read_ros_parameters(path, node_name=node_name)
     values.update(overrides or {})
     return Settings.from_values(values, source=NODE_NAME if path is None else str(path))
+
+
+#: Help of the offline tools' ``-p`` (as the node's ``--ros-args -p``).
+OVERRIDE_HELP = ('set one setting, as the node\'s --ros-args -p does (repeatable; wins over '
+                 '--params; e.g. -p model.k:=6000.0)')
+
+
+def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
+    """
+    ``NAME:=VALUE`` items of a command line (``-p``) -> ``{name: value}``, each value read as
+    YAML, as ROS reads ``-p`` values (``6000`` an integer, ``6000.0`` and ``1e-300`` floats,
+    ``true``).
+
+    :raises ParameterError: not ``NAME:=VALUE``, or NAME is no setting (one line, with the
+        nearest known name): on the command line a name is never ignored.
+    """
+    from npts_ros.config.schema import ROS_KEYS, SETTINGS_BY_NAME
+    from npts_ros.config.settings import unknown_setting_note
+
+    overrides: dict[str, Any] = {}
+    for item in items:
+        name, sep, text = item.partition(':=')
+        name = name.strip()
+        if not sep or not name:
+            raise ParameterError(f'-p expects NAME:=VALUE, got {item!r}')
+        if name not in SETTINGS_BY_NAME and not name.startswith(ROS_KEYS):
+            raise ParameterError(f'-p {item}: {unknown_setting_note(name)}')
+        try:
+            value = yaml.safe_load(text) if text.strip() else ''
+        except yaml.YAMLError as err:
+            raise ParameterError(f'-p {item}: value is not valid YAML: '
+                                 f'{str(err).splitlines()[0]}') from None
+        overrides[name] = _number(value) if isinstance(value, str) else value
+    return overrides
+
+
+def _number(text: str) -> Any:
+    """``'1e-300'`` -> 1e-300 (YAML 1.1 wants a dot, rcl's parser does not), else text."""
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
 
 
 def load_parameters(path: str | Path, *, node_name: str = NODE_NAME) -> NptsParameters:

@@ -18,6 +18,7 @@ import argparse
 import sys
 
 from npts_ros.config import load_settings
+from npts_ros.config.files import OVERRIDE_HELP
 from npts_ros.config.settings import unknown_setting_note
 from npts_ros.fit import TARGETS, check_free
 from npts_ros.fleet.batch import FitOptions, run_batch
@@ -37,6 +38,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--params', metavar='FILE',
                         help="the node's ROS 2 params file, as for replay (default: the "
                              "paper's model and the node's defaults)")
+    parser.add_argument('-p', dest='param', action='append', default=[],
+                        metavar='NAME:=VALUE', help=OVERRIDE_HELP)
     parser.add_argument('--metadata', metavar='CSV',
                         help='table keyed by bag name (column "bag"): vehicle, route, ... '
                              'for grouping in fleet.html and --fit-by')

@@ -41,6 +41,7 @@ from npts_ros.fit import (
 from npts_ros.fit.bagdata import read_fit_data
 from npts_ros.fit.outputs import (params_header, plan_outputs, report_document,
                                   write_params, write_plots, write_report)
+from npts_ros.config.files import OVERRIDE_HELP, parse_overrides
 from npts_ros.config import Settings, load_settings
 from npts_ros.physics.params import PAPER_PARAMETERS, STIFFNESS_DAMPING, NptsParameters
 from npts_ros.tools.replay import TILT_WARNING_DEG, parse_mounting
@@ -53,6 +54,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='params file to write (ROS 2 params file, node "estimator")')
     parser.add_argument('--params', metavar='START.yaml',
                         help="starting parameters (default: the paper's Tables I and III)")
+    parser.add_argument('-p', dest='param', action='append', default=[],
+                        metavar='NAME:=VALUE', help=OVERRIDE_HELP)
     parser.add_argument('--free', default=','.join(STIFFNESS_DAMPING), metavar='LIST',
                         help='comma-separated parameters to fit (default: all of '
                              f'{",".join(STIFFNESS_DAMPING)})')
@@ -105,7 +108,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Read the bag, fit, write the params file and the report, print the summary."""
     t_start = time.perf_counter()
-    start_settings = load_settings(args.params) if args.params else None
+    start_settings = (load_settings(args.params, overrides=parse_overrides(args.param))
+                      if args.params or args.param else None)
     start = start_settings.params if start_settings else PAPER_PARAMETERS
     surge_moment = start_settings.estimator.surge_moment if start_settings else 'paper'
     targets = _names(args.targets, TARGETS, 'target')

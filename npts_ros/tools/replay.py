@@ -40,6 +40,7 @@ import sys
 from typing import Any
 
 from npts_ros.config import load_settings
+from npts_ros.config.files import OVERRIDE_HELP, parse_overrides
 from npts_ros.config.settings import unknown_setting_note
 from npts_ros.errors import Interrupted, ParameterError
 from npts_ros.offline import ReplayResult, replay_offline
@@ -63,6 +64,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--params', metavar='FILE',
                         help="the node's ROS 2 params file: every section is used (default: "
                              "the paper's model and the node's defaults)")
+    parser.add_argument('-p', dest='param', action='append', default=[],
+                        metavar='NAME:=VALUE', help=OVERRIDE_HELP)
     parser.add_argument('--mounting', metavar='auto|ROLL,PITCH,YAW',
                         help='sensor orientation in the vehicle frame, radians (or NNdeg), '
                              'URDF rpy convention; auto = from gravity (default: the params '
@@ -131,8 +134,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 def overrides_from(args: argparse.Namespace) -> dict[str, Any]:
-    """The settings the command line gives (``--mounting``, ``--time-source``, ``--exposure``)."""
-    overrides: dict[str, Any] = {}
+    """The settings the command line gives (``-p``, then ``--mounting``, ``--time-source``,
+    ``--exposure``)."""
+    overrides: dict[str, Any] = parse_overrides(getattr(args, 'param', None) or [])
     if getattr(args, 'mounting', None):
         mounting = parse_mounting(args.mounting)
         if mounting == 'auto':

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from npts_ros.bag.writer import BagWriter
+from npts_ros.config.files import OVERRIDE_HELP, parse_overrides
 from npts_ros.config import load_settings
 from npts_ros.imu.samples import NS_PER_S, ImuArrays
 from npts_ros.msgs.cdr import imu_cdr
@@ -67,6 +68,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--params', metavar='FILE',
                         help='params file for the measured IMUs: model.* and model.surge_moment '
                         '(default the paper\'s)')
+    parser.add_argument('-p', dest='param', action='append', default=[],
+                        metavar='NAME:=VALUE', help=OVERRIDE_HELP)
     parser.add_argument('--brake', type=float, nargs=3, action='append', default=[],
                         metavar=('START_S', 'DURATION_S', 'DELTA_KMH'),
                         help='a speed change (repeatable), e.g. --brake 20 6 -20')
@@ -85,7 +88,8 @@ def run(args: argparse.Namespace) -> int:
     output = Path(args.output)
     samples = check_arguments(args)
     check_bag_path(output, overwrite=args.overwrite)
-    settings = load_settings(args.params) if args.params else None
+    settings = (load_settings(args.params, overrides=parse_overrides(args.param))
+                if args.params or args.param else None)
     params = settings.params if settings else PAPER_PARAMETERS
     events = tuple(SpeedEvent(start_s=s, duration_s=d, delta_speed_kmh=v)
                    for s, d, v in args.brake)
