@@ -77,7 +77,8 @@ def test_every_section_of_the_file_reaches_the_estimator(tmp_path):
 
 @pytest.mark.parametrize('values, match', [
     ({'input.stamp_source': 'gps'}, 'input.stamp_source must be one of'),
-    ({'model.k': 0.0}, r'parameter k .*> 0'),
+    ({'model.k': 0.0}, r'model.k must be a finite number in \[100, 1e\+06\] \(its plausible'),
+    ({'model.c': 5000.0}, 'over-damped'),
     ({'diagnostics.a_w_warn': 2.0, 'diagnostics.a_w_error': 1.0}, 'diagnostics.a_w_warn'),
     ({'psd.window': 'notawindow'}, "psd.window 'notawindow' is not a scipy.signal window"),
     ({'psd.window': 'hanning'}, "psd.window 'hanning'"),
@@ -114,9 +115,9 @@ def test_bad_files_are_one_line_errors(tmp_path):
 
 
 def test_unknown_keys_are_listed_and_ros_keys_are_not(tmp_path):
-    path = _write(tmp_path, {'use_sim_time': True, 'psd': {'npersegg': 10},
+    path = _write(tmp_path, {'use_sim_time': True, 'camera_exposure': 10,
                              'qos_overrides': {'/floor/imu': {'subscription': {'depth': 5}}}})
-    assert load_settings(path).unknown == ('psd.npersegg',)
+    assert load_settings(path).unknown == ('camera_exposure',)
 
 
 def test_parameters_source_says_paper_fitted_or_assumed(tmp_path):
@@ -136,3 +137,59 @@ def test_parameters_source_says_paper_fitted_or_assumed(tmp_path):
     assert parameters_source(changed, fitted) == 'fitted'
     assert parameters_source(changed, tmp_path / 'missing.yaml') == 'assumed'
     assert parameters_source(PAPER_PARAMETERS, fitted) == 'paper'
+
+
+@pytest.mark.parametrize('key, nearest', [('psd.npersegg', 'psd.nperseg'),
+                                          ('mdoel.K1', 'model.K1'),
+                                          ('estimation.npts_topik', 'estimation.npts_topic'),
+                                          ('validation.neonate_topics',
+                                           'validation.neonate_topic')])
+def test_a_typo_of_a_setting_is_refused_with_the_nearest_name(tmp_path, key, nearest):
+    # issue 25 item 12: a name in a section of the settings, or a near miss of one (difflib
+    # ratio >= 0.8), is a mistake: refused in one line with the nearest known name
+    import difflib
+
+    assert difflib.SequenceMatcher(None, key, nearest).ratio() >= 0.8
+    section, _, leaf = key.partition('.')
+    path = _write(tmp_path, {section: {leaf: 10}})
+    with pytest.raises(ParameterError, match=f'did you mean {nearest}') as info:
+        load_settings(path)
+    assert key in str(info.value) and str(path) in str(info.value)
+    with pytest.raises(ParameterError, match=f'{key} is not a setting'):
+        Settings.from_values({key: 10})
+
+
+def test_command_line_overrides_are_read_as_ros_reads_them_and_never_ignored():
+    # the offline tools' -p NAME:=VALUE (issue 25 items 5, 12): values as rcl reads them
+    from npts_ros.config.files import parse_overrides
+
+    got = parse_overrides(['model.k:=6000', 'model.c:=75.5', 'input.stamp_source:=header',
+                           'model.M:=1e2', 'use_sim_time:=true', 'output.frame_id:='])
+    assert got == {'model.k': 6000, 'model.c': 75.5, 'input.stamp_source': 'header',
+                   'model.M': 100.0, 'use_sim_time': True, 'output.frame_id': ''}
+    assert isinstance(got['model.k'], int) and isinstance(got['model.M'], float)
+    for items, match in ((['mdoel.K1:=5e5'], r'mdoel.K1 is not a setting .*did you mean '
+                                             r'model.K1\?'),
+                         (['camera_exposure:=3'], 'camera_exposure is not a setting'),
+                         (['model.k'], 'NAME:=VALUE'),
+                         (['model.k:=[1, 2'], 'not valid YAML')):
+        with pytest.raises(ParameterError, match=match):
+            parse_overrides(items)
+
+
+@pytest.mark.parametrize('tool', ['replay', 'batch', 'synth', 'fit'])
+def test_every_offline_tool_refuses_a_mistyped_p_in_one_line(tmp_path, capsys, tool):
+    from npts_ros import cli
+
+    argv = {'replay': ['replay', str(tmp_path / 'bag'), '-o', str(tmp_path / 'o')],
+            'batch': ['batch', str(tmp_path / 'bag'), '-o', str(tmp_path / 'o')],
+            'synth': ['synth', '-o', str(tmp_path / 'o')],
+            'fit': ['fit', str(tmp_path / 'bag'), '-o', str(tmp_path / 'o.yaml')]}[tool]
+    for extra, fragment in ((['-p', 'mdoel.K1:=5e5'], 'did you mean model.K1?'),
+                            (['-p', 'model.k:=1e-300'], 'model.k must be a finite number')):
+        code = cli.main([*argv, *extra])
+        err = capsys.readouterr().err
+        lines = [line for line in err.splitlines() if line.strip()]
+        assert code == 2 and len(lines) == 1 and 'Traceback' not in err, err
+        assert lines[0].startswith(f'npts_ros {tool}: error: ') and fragment in lines[0]
+        assert not (tmp_path / 'o').exists() and not (tmp_path / 'o.yaml').exists()

@@ -524,8 +524,11 @@ def test_parameter_set_is_validated_and_re_discretises_without_restart(tmp_path)
     probe = Probe(domain)
     try:
         _wait(probe.connected, 'the estimator on the graph', log=node)
-        for bad, reason in ((Parameter('model.k', value=0.0), r'parameter k .*> 0'),
+        for bad, reason in ((Parameter('model.k', value=0.0), 'out of range'),
                             (Parameter('model.k', value=-5.0), 'out of range'),
+                            (Parameter('model.k', value=1e-300), 'out of range'),
+                            (Parameter('model.M', value=1e-9), 'out of range'),
+                            (Parameter('model.c', value=5000.0), '1 of the 3 modes over-damped'),
                             (Parameter('model.m', value='heavy'), 'expected a number'),
                             (Parameter('model.c', value=True), 'expected a number'),
                             (Parameter('mounting.roll_rad', value=0.1), 'read-only')):
@@ -534,6 +537,7 @@ def test_parameter_set_is_validated_and_re_discretises_without_restart(tmp_path)
             assert re.search(reason, result.reason), result.reason
         assert probe.get_parameter('model.k') == 8000.0
         assert probe.get_parameter('model.c') == 60.0
+        assert probe.get_parameter('model.M') == 227.5
 
         publisher.go(0)
         _wait(lambda: _received(probe, 1000), 'the first 1000 predictions', log=node)
@@ -637,7 +641,57 @@ def test_a_bad_params_file_value_exits_with_one_line(tmp_path):
         env=_env(_domain()), capture_output=True, text=True, timeout=TIMEOUT_S)
     assert result.returncode == 2
     assert 'Traceback' not in result.stderr
-    assert 'K1' in result.stderr and '> 0' in result.stderr
+    assert 'K1' in result.stderr and 'range' in result.stderr
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('args, fragments', [
+    (('-p', 'validation.neonate_topic:=bad//topic'),
+     ('validation.neonate_topic', "repeated '/'")),
+    (('-p', 'estimation.mode:=kalman', '-p', 'estimation.npts_topic:=floor/imu'),
+     ('estimation.npts_topic', "the floor IMU's topic")),
+    (('-r', 'floor/imu:=/imu/data', '-p', 'estimation.npts_topic:=/imu/data'),
+     ('estimation.npts_topic', 'resolves to /imu/data')),
+    # item 12: rclpy keeps undeclared overrides aside; a typo of a setting is refused
+    (('-p', 'mdoel.K1:=5e5'), ('mdoel.K1 is not a setting', 'did you mean model.K1?')),
+    (('-p', 'psd.npersegg:=10'), ('psd.npersegg', 'did you mean psd.nperseg?')),
+])
+def test_a_measured_topic_or_a_setting_that_cannot_be_is_one_line_at_start(args, fragments):
+    # issue 25 item 9: an invalid name was an InvalidTopicNameException traceback; the floor
+    # topic as the NPTS topic ran "kalman" with no NPTS stream and no word
+    result = subprocess.run(
+        [sys.executable, '-m', 'npts_ros', 'estimator', '--ros-args', *args],
+        env=_env(_domain()), capture_output=True, text=True, timeout=TIMEOUT_S)
+    assert result.returncode == 2, result.stderr
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and 'Traceback' not in result.stderr, result.stderr
+    assert lines[0].startswith('npts_ros estimator: error: ')
+    for fragment in fragments:
+        assert fragment in lines[0], lines[0]
+
+
+@pytest.mark.ros
+def test_an_override_that_is_no_setting_of_ours_is_named_with_a_warning():
+    from npts_ros.errors import ParameterError
+    from npts_ros.node.parameters import declare_settings, unknown_overrides
+
+    context = rclpy.Context()
+    rclpy.init(args=['--ros-args', '-p', 'camera_exposure:=3', '-p', 'use_sim_time:=false',
+                     '-p', 'model.k:=9000.0'], context=context)
+    try:
+        node = rclpy.create_node('estimator', context=context)
+        declare_settings(node)
+        notes = unknown_overrides(node)
+        assert len(notes) == 1 and notes[0].startswith('camera_exposure is not a setting')
+        node.destroy_node()
+        typo = rclpy.create_node('estimator', context=context,
+                                 parameter_overrides=[Parameter('metrics.tau', value=1.0)])
+        declare_settings(typo)
+        with pytest.raises(ParameterError, match='did you mean metrics.tau_s'):
+            unknown_overrides(typo)
+        typo.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
 
 
 # --- what must never stop or poison the node ---------------------------------------------------

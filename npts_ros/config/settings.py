@@ -33,6 +33,8 @@ from npts_ros.physics.params import (
     NptsParameters,
     parameters_from_mapping,
 )
+from npts_ros.msgs.topics import FLOOR_IMU_TOPIC, absolute_name, topic_name_problem
+from npts_ros.physics.plausible import mode_problem
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,10 +91,15 @@ class Settings:
                 raise ParameterError(
                     f'{source}: unknown model parameter {key!r} (value {given[key]!r}); '
                     f'known: {", ".join(PARAMETER_INFO)}')
+            if unknown_setting_refused(key):    # psd.npersegg, mdoel.K1: never ignored
+                raise ParameterError(f'{source}: {unknown_setting_note(key)}')
         v = {s.name: (s.check(given[s.name], source=source) if s.name in given
                       else s.default) for s in SETTINGS}
         model = {f'model.{k}': v[f'model.{k}'] for k in PARAMETER_INFO}
         params = parameters_from_mapping(model, source=source)
+        problem = mode_problem(params)
+        if problem is not None:
+            raise ParameterError(f'{source}: {problem}')
         nperseg, noverlap = int(v['psd.nperseg']), int(v['psd.noverlap'])
         if noverlap >= nperseg:
             raise ParameterError(f'{source}: psd.noverlap must be < psd.nperseg ({nperseg}), '
@@ -115,6 +122,7 @@ class Settings:
                 parse_offset(v[name], name)
         except ParameterError as err:
             raise ParameterError(f'{source}: {err}') from None
+        _check_measured_topics(v, source)
         if v['input.hold'] == 'compensated' and v['estimation.mode'] == 'kalman':
             raise ParameterError(f'{source}: input.hold compensated is not available with '
                                  'estimation.mode kalman (the filter steps the plain '
@@ -172,3 +180,60 @@ class Settings:
         values: dict[str, Any] = dict(self.values())
         values.update(overrides)
         return Settings.from_values(values, source=source or self.source)
+
+
+def _check_measured_topics(values: Mapping[str, Any], source: str) -> None:
+    """
+    The measured IMUs' topics: valid ROS names ('' for none), none of them the floor IMU's
+    (the estimator's input, ``floor/imu``) and not both the same.
+
+    :raises ParameterError: one line naming the setting, its value and the rule.
+    """
+    seen = {absolute_name(FLOOR_IMU_TOPIC): 'the floor IMU\'s topic (the estimator\'s input)'}
+    for name in ('estimation.npts_topic', 'validation.neonate_topic'):
+        topic = str(values[name])
+        if not topic:
+            continue
+        problem = topic_name_problem(topic)
+        if problem is not None:
+            raise ParameterError(f'{source}: {name} {topic!r} is not a ROS topic name: '
+                                 f'{problem}')
+        other = seen.get(absolute_name(topic))
+        if other is not None:
+            raise ParameterError(f'{source}: {name} {topic!r} is {other}: a measured IMU '
+                                 'needs its own topic')
+        seen[absolute_name(topic)] = f"also {name}'s topic"
+    if values['estimation.mode'] == 'kalman' and not values['estimation.npts_topic']:
+        raise ParameterError(f'{source}: estimation.mode kalman needs the NPTS IMU\'s topic, '
+                             'but estimation.npts_topic is ""')
+
+
+#: The sections of the settings (``model``, ``input``, ...): a name in one of them that is no
+#: setting is a mistake (a typo, a setting of another version), never ignored.
+SETTING_SECTIONS = tuple(sorted({s.name.split('.', 1)[0] + '.' for s in SETTINGS}))
+
+
+#: difflib similarity from which an unknown name is a typo of a setting (``mdoel.K1``).
+TYPO_SIMILARITY = 0.8
+
+
+def unknown_setting_refused(name: str) -> bool:
+    """
+    Whether an unknown ``name`` is refused rather than ignored: it is in a section of the
+    settings (``psd.npersegg``) or a near miss of one (``mdoel.K1``, difflib ratio >= 0.8).
+    Other names (another node's, in a shared ``/**`` section) are ignored with a warning.
+    """
+    import difflib
+
+    return name.startswith(SETTING_SECTIONS) or bool(difflib.get_close_matches(
+        name, list(SETTINGS_BY_NAME), n=1, cutoff=TYPO_SIMILARITY))
+
+
+def unknown_setting_note(name: str) -> str:
+    """One line: ``name`` is not a setting, and the nearest known one (difflib)."""
+    import difflib
+
+    near = difflib.get_close_matches(name, list(SETTINGS_BY_NAME), n=1, cutoff=0.6)
+    hint = f'did you mean {near[0]}?' if near else \
+        'see the settings table (--help or the README)'
+    return f'{name} is not a setting of this version ({hint})'

@@ -86,7 +86,12 @@ from npts_ros.msgs.topics import (DIAGNOSTICS_TOPIC, FLOOR_IMU_TOPIC as IMU_TOPI
                                   NPTS_ACCEL_TOPIC as NPTS_TOPIC, PSD_TOPIC)
 from npts_ros.node import diagnostics, messages
 from npts_ros.node.intake import Intake, PolledGroup
-from npts_ros.node.parameters import SETTING_NAMES, declare_settings, settings_of
+from npts_ros.node.parameters import (
+    SETTING_NAMES,
+    declare_settings,
+    settings_of,
+    unknown_overrides,
+)
 
 #: Sensor-data QoS (rclpy.qos.qos_profile_sensor_data) with a deep history for backlogs.
 IMU_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
@@ -117,6 +122,8 @@ class EstimatorNode(Node):
         """Declare the parameters, build the estimator, wire topics and timers."""
         super().__init__(node_name, **kwargs)
         declare_settings(self)
+        for note in unknown_overrides(self):
+            self.get_logger().warning(note)
         self._settings = settings_of(self)
         self._estimator = Estimator(self._settings.params, self._settings.estimator)
         self._staged: Settings | None = None
@@ -159,10 +166,17 @@ class EstimatorNode(Node):
             qos_overriding_options=overrides) if self._measured.kalman is not None else None)
         self._measured_subs: dict[str, Any] = {}
         used = settings.values()
-        for source, topic in (('npts', str(used['estimation.npts_topic'])),
-                              ('neonate', str(used['validation.neonate_topic']))):
-            if topic and topic not in [IMU_TOPIC, *[s.topic_name.lstrip('/') for s in
-                                                    self._measured_subs.values()]]:
+        resolved = {self._imu_sub.topic_name: f'the floor IMU\'s {IMU_TOPIC}'}
+        for source, name in (('npts', 'estimation.npts_topic'),
+                             ('neonate', 'validation.neonate_topic')):
+            topic = str(used[name])
+            if topic:
+                final = self.resolve_topic_name(topic)      # with the remaps (-r)
+                if final in resolved:
+                    raise ParameterError(f'{self.get_name()}: {name} {topic!r} resolves to '
+                                         f'{final}, as {resolved[final]} does: a measured '
+                                         'IMU needs its own topic')
+                resolved[final] = name
                 self._measured_subs[source] = self.create_subscription(
                     Imu, topic, _never_called, copy.copy(IMU_QOS),
                     qos_overriding_options=overrides, raw=True, callback_group=PolledGroup())

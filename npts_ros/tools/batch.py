@@ -18,8 +18,11 @@ import argparse
 import sys
 
 from npts_ros.config import load_settings
+from npts_ros.config.files import OVERRIDE_HELP
+from npts_ros.config.settings import unknown_setting_note
 from npts_ros.fit import TARGETS, check_free
 from npts_ros.fleet.batch import FitOptions, run_batch
+from npts_ros.fleet.engine import check_scheduler_address
 from npts_ros.fleet.metadata import read_metadata
 from npts_ros.physics.params import STIFFNESS_DAMPING
 from npts_ros.tools.replay import overrides_from
@@ -35,6 +38,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--params', metavar='FILE',
                         help="the node's ROS 2 params file, as for replay (default: the "
                              "paper's model and the node's defaults)")
+    parser.add_argument('-p', dest='param', action='append', default=[],
+                        metavar='NAME:=VALUE', help=OVERRIDE_HELP)
     parser.add_argument('--metadata', metavar='CSV',
                         help='table keyed by bag name (column "bag"): vehicle, route, ... '
                              'for grouping in fleet.html and --fit-by')
@@ -80,10 +85,12 @@ def run(args: argparse.Namespace) -> int:
     """Run the batch and print its summary."""
     from npts_ros.errors import ParameterError
 
+    if args.scheduler:
+        check_scheduler_address(args.scheduler)
     settings = load_settings(args.params, overrides=overrides_from(args))
     for key in settings.unknown:
-        print(f'npts_ros batch: warning: {settings.source}: {key} is not a setting (ignored, '
-              'as the node does)', file=sys.stderr)
+        print(f'npts_ros batch: warning: {settings.source}: {unknown_setting_note(key)}: '
+              'ignored, as the node does', file=sys.stderr)
     if args.chunk_size < 1:
         raise ParameterError(f'--chunk-size must be at least 1 sample, got {args.chunk_size}')
     metadata = read_metadata(args.metadata) if args.metadata else None

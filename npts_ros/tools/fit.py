@@ -35,13 +35,21 @@ from collections.abc import Sequence
 
 from npts_ros.msgs.topics import FLOOR_IMU_TOPIC
 from npts_ros.errors import ParameterError
-from npts_ros.fit import TARGET_INFO, TARGETS, check_free, fit_parameters, measured_spectra
+from npts_ros.fit import (
+    TARGET_INFO,
+    TARGETS,
+    check_fit_options,
+    check_free,
+    fit_parameters,
+    measured_spectra,
+)
 from npts_ros.fit.bagdata import read_fit_data
 from npts_ros.fit.outputs import (params_header, plan_outputs, report_document,
                                   write_params, write_plots, write_report)
-from npts_ros.config import load_settings
+from npts_ros.config.files import OVERRIDE_HELP, parse_overrides
+from npts_ros.config import Settings, load_settings
 from npts_ros.physics.model import DEFAULT_SURGE_MOMENT
-from npts_ros.physics.params import PAPER_PARAMETERS, STIFFNESS_DAMPING
+from npts_ros.physics.params import PAPER_PARAMETERS, STIFFNESS_DAMPING, NptsParameters
 from npts_ros.tools.replay import TILT_WARNING_DEG, parse_mounting
 
 
@@ -52,6 +60,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='params file to write (ROS 2 params file, node "estimator")')
     parser.add_argument('--params', metavar='START.yaml',
                         help="starting parameters (default: the paper's Tables I and III)")
+    parser.add_argument('-p', dest='param', action='append', default=[],
+                        metavar='NAME:=VALUE', help=OVERRIDE_HELP)
     parser.add_argument('--free', default=','.join(STIFFNESS_DAMPING), metavar='LIST',
                         help='comma-separated parameters to fit (default: all of '
                              f'{",".join(STIFFNESS_DAMPING)})')
@@ -112,12 +122,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Read the bag, fit, write the params file and the report, print the summary."""
     t_start = time.perf_counter()
-    start_settings = load_settings(args.params) if args.params else None
+    start_settings = (load_settings(args.params, overrides=parse_overrides(args.param))
+                      if args.params or args.param else None)
     start = start_settings.params if start_settings else PAPER_PARAMETERS
     surge_moment = (start_settings.estimator.surge_moment if start_settings
                     else DEFAULT_SURGE_MOMENT)
     targets = _names(args.targets, TARGETS, 'target')
     free = check_free(args.free, start)
+    check_fit_options(spectrum=args.spectrum, loss=args.loss, bound_factor=args.bound_factor,
+                      min_coherence=args.min_coherence, band_hz=args.band,
+                      nperseg=args.nperseg, noverlap=args.noverlap)    # before the bag is read
     outputs = plan_outputs(args.output, targets=targets, report_dir=args.report,
                            overwrite=args.overwrite)
 
@@ -152,9 +166,24 @@ def run(args: argparse.Namespace) -> int:
     print(result.summary())
     for warning in data.warnings:
         print(f'warning: {warning}')
+    problem = _implausible(result.fitted, surge_moment)
+    if problem is not None:
+        print(f'warning: the fitted parameters are not a plausible stretcher ({problem}): '
+              f'the node and replay refuse {outputs.params}')
     print(f'\nwrote {outputs.params}, {outputs.report} and {len(plots)} plot(s) in '
           f'{outputs.report.parent} ({time.perf_counter() - t_start:.2f} s in all)')
     return 0
+
+
+def _implausible(params: NptsParameters, surge_moment: str) -> str | None:
+    """Why the settings would refuse ``params`` (plausible ranges, modes), or None."""
+    values = {f'model.{k}': v for k, v in params.as_dict().items()}
+    values['model.surge_moment'] = surge_moment
+    try:
+        Settings.from_values(values, source='fit')
+    except ParameterError as err:
+        return str(err).removeprefix('fit: ')
+    return None
 
 
 def _names(text: str, allowed: Sequence[str], what: str) -> tuple[str, ...]:

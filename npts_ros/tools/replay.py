@@ -40,6 +40,8 @@ import sys
 from typing import Any
 
 from npts_ros.config import load_settings
+from npts_ros.config.files import OVERRIDE_HELP, parse_overrides
+from npts_ros.config.settings import unknown_setting_note
 from npts_ros.errors import Interrupted, ParameterError
 from npts_ros.offline import ReplayResult, replay_offline
 from npts_ros.report.spectra import COMPARISON_BAND_HZ
@@ -63,6 +65,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--params', metavar='FILE',
                         help="the node's ROS 2 params file: every section is used (default: "
                              "the paper's model and the node's defaults)")
+    parser.add_argument('-p', dest='param', action='append', default=[],
+                        metavar='NAME:=VALUE', help=OVERRIDE_HELP)
     parser.add_argument('--mounting', metavar='auto|ROLL,PITCH,YAW',
                         help='sensor orientation in the vehicle frame, radians (or NNdeg), '
                              'URDF rpy convention; auto = from gravity (default: the params '
@@ -118,8 +122,8 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError('offline replay needs -o OUT (or --live to publish the bag)')
     settings = load_settings(args.params, overrides=overrides_from(args))
     for key in settings.unknown:
-        print(f'npts_ros replay: warning: {settings.source}: {key} is not a setting (ignored, '
-              'as the node does)', file=sys.stderr)
+        print(f'npts_ros replay: warning: {settings.source}: {unknown_setting_note(key)}: '
+              'ignored, as the node does', file=sys.stderr)
     result = replay_offline(
         args.bag, args.output, imu_topic=args.imu_topic, settings=settings,
         plots=not args.no_plots, overwrite=args.overwrite, chunk_size=args.chunk_size,
@@ -133,8 +137,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 def overrides_from(args: argparse.Namespace) -> dict[str, Any]:
-    """The settings the command line gives (``--mounting``, ``--time-source``, ``--exposure``)."""
-    overrides: dict[str, Any] = {}
+    """The settings the command line gives (``-p``, then ``--mounting``, ``--time-source``,
+    ``--exposure``)."""
+    overrides: dict[str, Any] = parse_overrides(getattr(args, 'param', None) or [])
     if getattr(args, 'mounting', None):
         mounting = parse_mounting(args.mounting)
         if mounting == 'auto':
