@@ -33,7 +33,8 @@ def test_the_paper_set_is_plausible_and_every_default_within_its_range():
     for symbol in PARAMETER_INFO:
         lo, hi = SETTINGS_BY_NAME[f'model.{symbol}'].range
         assert lo <= getattr(P, symbol) <= hi, symbol
-        assert lo > 0 or symbol in ('C1', 'C2', 'c', 'f'), symbol   # no zero mass or stiffness
+        assert lo > 0 or symbol in ('C1', 'C2', 'c', 'f', 'y_patient', 'foot_left_share',
+                                    'head_left_share', 'cx_wheel', 'cy_wheel'), symbol  # no zero mass or stiffness
 
 
 @pytest.mark.parametrize('name, value', [('model.k', 1e-300), ('model.M', 1e-9),

@@ -263,7 +263,7 @@ def _run_cli(argv: list[str], cwd: Path) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.parametrize('argv, fragments', [
-    (['--vary', 'model.k=4000,0'], ["variant 'k=0'", 'k', 'must be > 0']),
+    (['--vary', 'model.k=4000,0'], ["variant 'k=0'", 'k', 'model.k must be a finite number in [100, 1e+06]']),
     (['--vary', 'model.m=-1'], ["variant 'm=-1'", 'model.m']),
     (['--vary', 'model.kk=1,2'], ["'model.kk' is not a setting"]),
     (['--vary', 'model.k'], ['expected NAME=V1,V2']),
