@@ -1,7 +1,12 @@
 rosbag2_bagfile_information:
   compression_format: ''
   compression_mode: ''
-  custom_data: null
+  custom_data:
+    npts_ros.synthetic: 'true'
+    npts_ros.synthetic_measured_topics: /npts/imu,/neonate/imu
+    npts_ros.synthetic_note: 'python -m npts_ros synth: /floor/imu a simulated ISO
+      8608 class B road at 70 km/h (seed 2026); /npts/imu and /neonate/imu the model
+      (paper parameters) plus sensor noise'
   duration:
     nanoseconds: 59997558016
   files:

@@ -11,7 +11,10 @@ The search (:func:`minimise`): a coarse grid over the bounds (log-spaced where t
 bound is positive), then Nelder-Mead (:func:`scipy.optimize.minimize`, bounded) from its best
 point, in coordinates normalised to the bounds. The static-deflection limit ``m g / k <=
 max_deflection_mm`` raises the lower bound of ``k`` when ``k`` is searched and ``m`` is not
-(``k >= m g / limit``), otherwise rejects the points beyond it. Around the optimum the
+(``k >= m g / limit``), otherwise rejects the points beyond it. A point whose whole
+parameter set the schema refuses (e.g. a mattress so damped that a mode is over-damped:
+docs/model.md, "Plausible parameters") is rejected the same way, so the bounds need only be
+within each parameter's own range. Around the optimum the
 objective's flatness is given per parameter (:data:`FLAT_FRACTION`): the range of that
 parameter, the others held at the optimum, over which the objective stays within 1 % of its
 optimum (found on a scan and refined by bisection): a wide range means the choice hardly
@@ -27,7 +30,7 @@ from collections.abc import Callable, Mapping, Sequence
 import numpy as np
 import scipy.optimize
 
-from npts_ros.config import Settings
+from npts_ros.config import SETTINGS_BY_NAME, Settings
 from npts_ros.errors import InputError, ParameterError
 from npts_ros.imu import STANDARD_GRAVITY_MPS2
 from npts_ros.vibration.wbv import combine_metrics
@@ -121,9 +124,13 @@ def parse_spec(objective: str, over: str, bounds: str, max_deflection_mm: float,
     if missing:
         raise ParameterError(f'--bounds: no bounds for {", ".join(missing)} (e.g. '
                              f'{missing[0]}=LOW:HIGH)')
-    for name, (low, high) in given.items():       # both ends valid for the schema
+    for name, (low, high) in given.items():       # both ends within the setting's range
+        lo, hi = SETTINGS_BY_NAME[name].range or (-math.inf, math.inf)
         for value in (low, high):
-            validated(baseline, {name: value}, f'bound {name}={value:g}')
+            if not lo <= value <= hi:
+                raise ParameterError(f'--bounds {name}={low:g}:{high:g}: {value:g} is outside '
+                                     f'{name}\'s plausible range [{lo:g}, {hi:g}] '
+                                     '(docs/model.md)')
     if not max_deflection_mm > 0 or not math.isfinite(max_deflection_mm):
         raise ParameterError(f'--max-deflection-mm must be > 0, got {max_deflection_mm}')
     return OptimiseSpec(objective, names, given, float(max_deflection_mm))
@@ -137,6 +144,7 @@ class _Objective:
         self.spec, self.baseline, self.floors = spec, baseline, floors
         self.field = OBJECTIVES[spec.objective][0]
         self.cache: dict[tuple[float, ...], float] = {}
+        self.refused = 0        # points whose parameter set the schema refuses
 
     def variant(self, values: Mapping[str, float], name: str = OPTIMUM) -> Variant:
         changes = dict(values)
@@ -145,7 +153,12 @@ class _Objective:
     def __call__(self, values: Mapping[str, float]) -> float:
         key = tuple(float(values[n]) for n in self.spec.over)
         if key not in self.cache:
-            variant = self.variant(values)
+            try:
+                variant = self.variant(values)
+            except ParameterError:          # not a plausible set (e.g. a mode over-damped)
+                self.cache[key] = math.inf
+                self.refused += 1
+                return math.inf
             if static_deflection_mm(variant.params) > self.spec.max_deflection_mm * (1 + 1e-12):
                 self.cache[key] = math.inf
             else:
@@ -204,7 +217,9 @@ def minimise(spec: OptimiseSpec, baseline: Settings, floors: Sequence[PreparedFl
     values = np.array([scaled(x) for x in grid.T])
     if not np.isfinite(values).any():
         raise ParameterError(f'no point within --bounds keeps the static deflection below '
-                             f'{spec.max_deflection_mm:g} mm')
+                             f'{spec.max_deflection_mm:g} mm with a plausible model '
+                             f'({objective.refused} of {len(values)} grid points refused by '
+                             'the schema, docs/model.md)')
     start = grid[:, int(np.argmin(values))]
     step = 1.0 / (n - 1)
     simplex = [start] + [np.clip(start + step * np.eye(len(names))[i] *
