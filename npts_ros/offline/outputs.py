@@ -22,6 +22,7 @@ import os
 import shutil
 from pathlib import Path
 
+from npts_ros.atomic import disk_error, is_disk_error
 from npts_ros.errors import OutputError
 from npts_ros.offline.figures import PLOTS
 from npts_ros.report.html import REPORT_HTML
@@ -82,6 +83,8 @@ def check_output(out: Path, *, overwrite: bool) -> None:
     try:                        # e.g. -o /proc/npts: one line now, not a traceback later
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
+        if is_disk_error(err):      # a full or read-only disk: named as every write names it
+            raise disk_error(err, path=out, kept='nothing written') from None
         msg = f'cannot create output folder {out}: {err.strerror or err}; nothing written'
         raise OutputError(msg) from None
 
