@@ -1,5 +1,7 @@
 """The Kalman correction: simulated road bags with known true parameters are the truth."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import scipy.linalg
@@ -87,9 +89,12 @@ def test_what_the_npts_imu_sees_of_interface_and_mattress_errors():
     assert interface > 2.0 and mattress < 0.25 * interface and neonate > 5.0
 
 
-def test_gain_is_the_limit_of_the_riccati_recursion():
+@pytest.mark.parametrize('params', [P, dataclasses.replace(P, m=1.0, k=2000.0, c=200.0)],
+                         ids=['paper', 'overdamped-mattress'])
+def test_gain_is_the_limit_of_the_riccati_recursion(params):
     # Independent of solve_discrete_are: iterate the filter's covariance to convergence.
-    g = design_gain(state_space(P), 0.01, NoiseLevels(), mass=mass_matrix(P))
+    # The over-damped mattress (zeta 2.2, two real eigenvalues of A) designs as well.
+    g = design_gain(state_space(params), 0.01, NoiseLevels(), mass=mass_matrix(params))
     phi, h, q, r = g.model.phi, g.H, g.Q, g.R
     p = q.copy()
     for _ in range(20000):

@@ -1,6 +1,8 @@
 """The linear model: eigenvalues vs the paper, frequency response vs a second formulation,
 and the axis signs checked with physical cases."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import scipy.linalg
@@ -13,6 +15,7 @@ from npts_ros.physics.model import (
     state_space,
     stiffness_matrix,
 )
+from npts_ros.physics.params import NptsParameters
 
 PAPER_NATURAL_HZ = [7.93, 9.26, 12.41]      # paper Sec. V
 PAPER_DAMPED_HZ = [7.82, 9.05, 12.20]       # paper Sec. V
@@ -195,3 +198,56 @@ def test_dalembert_surge_moment_is_the_virtual_work_of_the_inertial_forces():
                                                         [0.0, p.Iy / p.r, 0.0]), rtol=1e-12,
                                atol=1e-15)
     assert work == np.float64(work) and abs(work - (p.M * p.r + p.m * p.h)) < 1e-6
+
+
+def _overdamped_baby(**changes):
+    # A 1 kg neonate on a very damped foam: zeta = c / (2 sqrt(k m)) = 200 / (2 sqrt(2000)) = 2.24.
+    return dataclasses.replace(NptsParameters(), m=1.0, k=2000.0, c=200.0, **changes)
+
+
+@pytest.mark.parametrize('changes', [{}, {'C1': 40000.0, 'C2': 40000.0}],
+                         ids=['mattress', 'mattress-heave-pitch'])
+def test_overdamped_modes_keep_the_invariants_of_the_state_matrix(changes):
+    """
+    A mode from two real roots l1, l2 of s^2 + 2 zeta w s + w^2: w^2 = l1 l2, 2 zeta w =
+    -(l1 + l2). Whatever the pairing, the product of the w^2 is det(A) = det(M^-1 K) and
+    the sum of the 2 zeta w is -trace(A) = trace(M^-1 C).
+    """
+    p = _overdamped_baby(**changes)
+    modes = modal_analysis(p)
+    w = 2 * np.pi * modes.natural_frequencies_hz
+    mass, damping, stiffness = mass_matrix(p), damping_matrix(p), stiffness_matrix(p)
+    assert np.prod(w ** 2) == pytest.approx(np.linalg.det(stiffness) / np.linalg.det(mass),
+                                            rel=1e-9)
+    assert np.sum(2 * modes.damping_ratios * w) == pytest.approx(
+        np.trace(np.linalg.solve(mass, damping)), rel=1e-9)
+    assert np.all(np.diff(modes.natural_frequencies_hz) >= 0)
+    overdamped = modes.damping_ratios >= 1.0
+    assert np.all(modes.damped_natural_frequencies_hz[overdamped] == 0.0)
+    assert np.all(modes.damped_natural_frequencies_hz[~overdamped] > 0.0)
+    assert overdamped.sum() == (1 if not changes else 3)
+    # each mode's roots solve the quadratic eigenproblem det(l^2 M + l C + K) = 0
+    zeta, dominant = modes.damping_ratios, modes.dominant_coordinates
+    for wi, zi in zip(w, zeta):
+        root = -wi * (zi - np.emath.sqrt(zi ** 2 - 1))
+        sigma = np.linalg.svd(root ** 2 * mass + root * damping + stiffness, compute_uv=False)
+        assert sigma[-1] < 1e-9 * sigma[0]
+    assert 'neonate on mattress (q3)' in dominant
+
+
+def test_an_overdamped_mattress_is_the_neonate_alone_on_its_foam():
+    # m << M: the mattress mode is close to the single-dof sqrt(k/m), c / (2 sqrt(k m)).
+    p = _overdamped_baby()
+    modes = modal_analysis(p)
+    mattress = modes.dominant_coordinates.index('neonate on mattress (q3)')
+    assert modes.damping_ratios[mattress] == pytest.approx(p.c / (2 * np.sqrt(p.k * p.m)),
+                                                           rel=0.02)
+    assert modes.natural_frequencies_hz[mattress] == pytest.approx(
+        np.sqrt(p.k / p.m) / (2 * np.pi), rel=0.02)
+    assert modes.damped_natural_frequencies_hz[mattress] == 0.0
+    # the NPTS modes stay under-damped, near the paper's heave and pitch
+    others = [i for i in range(3) if i != mattress]
+    assert np.all(modes.damping_ratios[others] < 0.3)
+    document = modes.as_json_dict()
+    assert document['damped_natural_frequencies_hz'][0] == 0.0
+    assert max(document['damping_ratios']) == pytest.approx(modes.damping_ratios[mattress])

@@ -57,6 +57,28 @@ def test_roll_mode_follows_the_roll_stiffness_over_the_roll_inertia():
             expected, rel=1e-9)
 
 
+@pytest.mark.parametrize('changes', [{}, {'C1': 40000.0, 'C2': 40000.0}],
+                         ids=['mattress', 'every-mode'])
+def test_overdamped_modes_of_the_3d_kind(changes):
+    # A 1 kg neonate on a very damped foam (mattress zeta 2.2); with C1 = C2 = 40000 N s/m
+    # every mode is over-damped (eight real eigenvalues, paired through the undamped shapes).
+    p = P.replace(m=1.0, k=2000.0, c=200.0, **changes)
+    modes = modal_analysis_of(p, '3d')
+    pitch = modal_analysis_of(p, 'pitch')
+    np.testing.assert_allclose(modes.natural_frequencies_hz[1:], pitch.natural_frequencies_hz,
+                               rtol=1e-9)
+    np.testing.assert_allclose(modes.damping_ratios[1:], pitch.damping_ratios, rtol=1e-9)
+    # roll is a single-DOF block: w^2 = k / I and 2 zeta w = c / I, however damped
+    inertia = p.Ix + p.M * p.r**2 + p.m * p.h**2
+    k_roll = p.K1 * p.b_foot**2 + p.K2 * p.b_head**2
+    c_roll = p.C1 * p.b_foot**2 + p.C2 * p.b_head**2
+    w_roll = np.sqrt(k_roll / inertia)
+    assert modes.natural_frequencies_hz[0] == pytest.approx(w_roll / (2 * np.pi), rel=1e-9)
+    assert modes.damping_ratios[0] == pytest.approx(c_roll / (2 * w_roll * inertia), rel=1e-9)
+    assert (modes.damping_ratios >= 1.0).sum() == (1 if not changes else 4)
+    assert np.all(modes.damped_natural_frequencies_hz[modes.damping_ratios >= 1.0] == 0.0)
+
+
 @pytest.mark.parametrize('surge_moment', ['paper', 'dalembert'])
 @pytest.mark.parametrize('imu_x_m', [0.0, 0.6])
 def test_3d_pitch_plane_equals_the_pitch_model_whatever_the_roll_plane_does(surge_moment,

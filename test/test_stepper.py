@@ -1,5 +1,7 @@
 """The discretised model against scipy's continuous-time solvers and the frequency response."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import scipy.integrate
@@ -7,6 +9,7 @@ import scipy.signal
 
 from npts_ros.errors import InputError
 from npts_ros.physics.model import frequency_response, state_space
+from npts_ros.physics.params import NptsParameters
 from npts_ros.physics.stepper import (
     ModelStepper,
     discretise,
@@ -203,3 +206,31 @@ def test_bad_period_and_shape_are_rejected(paper_params):
         stepper.run(np.zeros((3, 3)), 0.0)
     with pytest.raises(InputError, match=r'shape \(n, 3\), got \(4, 2\)'):
         stepper.run(np.zeros((4, 2)), 1e-3)
+
+
+def test_an_overdamped_set_discretises_as_scipy_does():
+    # A 1 kg neonate on a very damped foam (mattress zeta 2.2): A has two real eigenvalues,
+    # which the modal form keeps with weight 1; both forms and the stepper match scipy.
+    p = dataclasses.replace(NptsParameters(), m=1.0, k=2000.0, c=200.0)
+    system = state_space(p)
+    eigenvalues = np.linalg.eigvals(system.A)
+    assert np.count_nonzero(eigenvalues.imag == 0.0) == 2
+    modes = system_modes(system)
+    assert modes is not None and sorted(modes.weight.tolist()) == [1.0, 1.0, 2.0, 2.0]
+    abcd = (system.A, system.B, system.C, system.D)
+    dt = 1 / 400
+    for hold in ('foh', 'zoh'):
+        ad, bd, _, dd, _ = scipy.signal.cont2discrete(abcd, dt, method=hold)
+        for model in (discretise(system, dt, hold=hold), discretise_modal(modes, dt, hold=hold)):
+            np.testing.assert_allclose(model.phi, ad, rtol=0, atol=1e-12 * abs(ad).max())
+            np.testing.assert_allclose(model.gamma_prev + model.phi @ model.gamma_next, bd,
+                                       rtol=0, atol=1e-12 * abs(bd).max())
+            np.testing.assert_allclose(system.D + system.C @ model.gamma_next, dd, rtol=0,
+                                       atol=1e-12 * abs(dd).max())
+    fs = 400.0
+    t = np.arange(4000) / fs
+    u = _band_limited_noise(len(t), fs, seed=4, cutoff_hz=40.0)
+    _, y_lsim, _ = scipy.signal.lsim(abcd, u, t)
+    for discretisation in ('expm', 'modal'):
+        y = ModelStepper(system, initial='rest', discretisation=discretisation).run(u, 1 / fs)
+        np.testing.assert_allclose(y, y_lsim, rtol=0, atol=1e-9 * np.abs(y_lsim).max())

@@ -53,7 +53,6 @@ import dataclasses
 from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
 from npts_ros.errors import ParameterError
@@ -62,6 +61,7 @@ from npts_ros.physics.model import (
     LinearSystem,
     ModalAnalysis,
     modal_analysis as pitch_modal_analysis,
+    modes_of_state_matrix,
     state_space,
 )
 from npts_ros.physics.model3d import (
@@ -280,29 +280,7 @@ def modal_analysis_of(p: NptsParameters, kind: str = 'pitch') -> ModalAnalysis:
         return pitch_modal_analysis(p)
     asm = assemble(p, kind)
     mech = asm.mech
-    n = len(mech.coordinates)
-    eigenvalues, eigenvectors = np.linalg.eig(asm.A)
-    upper = eigenvalues.imag > 0.0
-    if np.count_nonzero(upper) != n:
-        raise ParameterError(
-            f'the parameters give {int(np.count_nonzero(upper))} under-damped modes for '
-            f'kind {kind}, the modal analysis needs {n} '
-            f'(eigenvalues {np.round(eigenvalues, 3).tolist()})')
-    eigenvalues, eigenvectors = eigenvalues[upper], eigenvectors[:n, upper]
-    order = np.argsort(np.abs(eigenvalues))
-    eigenvalues, eigenvectors = eigenvalues[order], eigenvectors[:, order]
-    energy = np.abs(eigenvectors) ** 2 * np.diag(mech.M)[:, None]
-    dominant = np.argmax(energy, axis=0)
-    shapes = eigenvectors / eigenvectors[dominant, np.arange(n)]
-    undamped_sq = scipy.linalg.eigh(mech.K, mech.M, eigvals_only=True)
-    return ModalAnalysis(
-        natural_frequencies_hz=np.abs(eigenvalues) / (2 * np.pi),
-        damped_natural_frequencies_hz=eigenvalues.imag / (2 * np.pi),
-        undamped_natural_frequencies_hz=np.sort(np.sqrt(undamped_sq)) / (2 * np.pi),
-        damping_ratios=-eigenvalues.real / np.abs(eigenvalues),
-        mode_shapes=shapes,
-        dominant_coordinates=tuple(mech.labels[i] for i in dominant),
-    )
+    return modes_of_state_matrix(asm.A, mech.M, mech.K, mech.labels, what=f' for kind {kind}')
 
 
 def coordinate_labels(kind: str) -> tuple[str, ...]:

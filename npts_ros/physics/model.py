@@ -234,7 +234,9 @@ class ModalAnalysis:
 
     ``natural_frequencies_hz`` are ``|lambda| / 2 pi`` of the damped system's eigenvalues,
     ``damped_natural_frequencies_hz`` are ``Im(lambda) / 2 pi``, ``damping_ratios`` are
-    ``-Re(lambda) / |lambda|``; ``undamped_natural_frequencies_hz`` come from the generalised
+    ``-Re(lambda) / |lambda|`` (an over-damped mode, two real ``l1, l2 < 0``: ``sqrt(l1 l2)
+    / 2 pi``, 0 and ``-(l1 + l2) / (2 sqrt(l1 l2)) >= 1``; :func:`modes_of_state_matrix`);
+    ``undamped_natural_frequencies_hz`` come from the generalised
     eigenproblem ``K v = w^2 M v`` (sorted on their own). ``mode_shapes[:, i]`` is the
     complex displacement shape ``[q1, q2, q3]`` of mode ``i`` (m, rad, m; relative to the
     floor) scaled so its largest-energy coordinate is 1; ``dominant_coordinates[i]`` names
@@ -275,27 +277,95 @@ class ModalAnalysis:
 def modal_analysis(p: NptsParameters) -> ModalAnalysis:
     """Eigen-analysis of the state matrix of :func:`state_space` and of ``(K, M)``."""
     system = state_space(p, axes='sae')
-    eigenvalues, eigenvectors = np.linalg.eig(system.A)
+    return modes_of_state_matrix(system.A, mass_matrix(p), stiffness_matrix(p),
+                                 COORDINATE_LABELS)
+
+
+def modes_of_state_matrix(a_matrix: NDArray[np.float64], mass: NDArray[np.float64],
+                          stiffness: NDArray[np.float64], labels: tuple[str, ...], *,
+                          what: str = '') -> ModalAnalysis:
+    """
+    :class:`ModalAnalysis` of ``x' = A x`` whose first ``n`` states are the coordinates of
+    ``M q'' + C q' + K q = f`` (``n = len(M)``).
+
+    An under-damped mode is one complex pair ``lambda, conj(lambda)``: natural frequency
+    ``|lambda| / 2 pi``, damped ``Im(lambda) / 2 pi``, damping ratio ``-Re(lambda) /
+    |lambda|``. An over-damped mode is a pair of real eigenvalues ``l1, l2 < 0`` (the roots
+    of ``s^2 + 2 zeta w s + w^2``): natural frequency ``sqrt(l1 l2) / 2 pi``, damped 0,
+    damping ratio ``-(l1 + l2) / (2 sqrt(l1 l2)) >= 1``; its shape is the eigenvector of the
+    slower root (the one that dominates the response). Two real eigenvalues make one mode; with
+    more, each real eigenvalue's shape ``v`` goes to the undamped mode ``phi_j`` of
+    ``K phi = w^2 M phi`` it projects on most (``|phi_j^T M v|``) not taken by an
+    under-damped mode, and each such mode must receive exactly two. Every array is sorted by
+    natural frequency.
+
+    :raises ParameterError: an unstable or unpaired eigenvalue (not a set of damped modes).
+    """
+    n = len(mass)
+    eigenvalues, vectors = np.linalg.eig(a_matrix)
     upper = eigenvalues.imag > 0.0
-    if np.count_nonzero(upper) != 3:
+    real = eigenvalues.imag == 0.0
+    n_real = int(np.count_nonzero(real))
+    if (int(np.count_nonzero(upper)) * 2 + n_real != 2 * n or n_real % 2
+            or np.any(eigenvalues[real].real >= 0.0)):
         raise ParameterError(
-            f'the parameters give {int(np.count_nonzero(upper))} under-damped modes, the '
-            f'modal analysis needs three (eigenvalues {np.round(eigenvalues, 3).tolist()})')
-    eigenvalues, eigenvectors = eigenvalues[upper], eigenvectors[:3, upper]
-    order = np.argsort(np.abs(eigenvalues))
-    eigenvalues, eigenvectors = eigenvalues[order], eigenvectors[:, order]
+            f'the parameters give no {n} damped modes{what} (eigenvalues '
+            f'{np.round(eigenvalues, 3).tolist()}): a mode needs a complex pair or two '
+            'negative real eigenvalues')
+    pairs = _real_pairs(eigenvalues[real].real, vectors[:n, real].real, vectors[:n, upper],
+                        mass, stiffness, what)
+    lam = eigenvalues[upper]
+    natural = np.abs(lam)
+    damped = lam.imag
+    ratio = -lam.real / np.abs(lam)
+    shapes = vectors[:n, upper]
+    if pairs:
+        real_values, real_vectors = eigenvalues[real].real, vectors[:n, real].real
+        l1 = np.array([real_values[i] for i, _ in pairs])
+        l2 = np.array([real_values[j] for _, j in pairs])
+        slow = [i if abs(real_values[i]) <= abs(real_values[j]) else j for i, j in pairs]
+        natural = np.concatenate([natural, np.sqrt(l1 * l2)])
+        damped = np.concatenate([damped, np.zeros(len(pairs))])
+        ratio = np.concatenate([ratio, -(l1 + l2) / (2.0 * np.sqrt(l1 * l2))])
+        shapes = np.hstack([shapes, real_vectors[:, slow].astype(complex)])
+    order = np.argsort(natural)
+    natural, damped, ratio, shapes = natural[order], damped[order], ratio[order], shapes[:, order]
 
-    mass = mass_matrix(p)
-    energy = np.abs(eigenvectors) ** 2 * np.diag(mass)[:, None]
+    energy = np.abs(shapes) ** 2 * np.diag(mass)[:, None]
     dominant = np.argmax(energy, axis=0)
-    shapes = eigenvectors / eigenvectors[dominant, np.arange(3)]
+    shapes = shapes / shapes[dominant, np.arange(n)]
 
-    undamped_sq = scipy.linalg.eigh(stiffness_matrix(p), mass, eigvals_only=True)
+    undamped_sq = scipy.linalg.eigh(stiffness, mass, eigvals_only=True)
     return ModalAnalysis(
-        natural_frequencies_hz=np.abs(eigenvalues) / (2 * np.pi),
-        damped_natural_frequencies_hz=eigenvalues.imag / (2 * np.pi),
+        natural_frequencies_hz=natural / (2 * np.pi),
+        damped_natural_frequencies_hz=damped / (2 * np.pi),
         undamped_natural_frequencies_hz=np.sort(np.sqrt(undamped_sq)) / (2 * np.pi),
-        damping_ratios=-eigenvalues.real / np.abs(eigenvalues),
+        damping_ratios=ratio,
         mode_shapes=shapes,
-        dominant_coordinates=tuple(COORDINATE_LABELS[i] for i in dominant),
+        dominant_coordinates=tuple(labels[i] for i in dominant),
     )
+
+
+def _real_pairs(values: NDArray[np.float64], vectors: NDArray[np.float64],
+                complex_vectors: NDArray[np.complex128], mass: NDArray[np.float64],
+                stiffness: NDArray[np.float64], what: str) -> list[tuple[int, int]]:
+    """Indices ``(i, j)`` of the real eigenvalues making each over-damped mode
+    (:func:`modes_of_state_matrix`)."""
+    if len(values) == 0:
+        return []
+    if len(values) == 2:
+        return [(0, 1)]
+    _, phi = scipy.linalg.eigh(stiffness, mass)       # M-orthonormal undamped shapes
+    taken = set(np.argmax(np.abs(phi.T @ mass @ complex_vectors), axis=0).tolist())
+    projection = np.abs(phi.T @ mass @ vectors)
+    projection[sorted(taken), :] = -1.0
+    owner = np.argmax(projection, axis=0)
+    pairs = []
+    for mode in sorted(set(owner.tolist())):
+        members = np.flatnonzero(owner == mode).tolist()
+        if len(members) != 2:
+            raise ParameterError(
+                f'the over-damped modes{what} cannot be told apart: undamped mode {mode} '
+                f'takes {len(members)} real eigenvalues {np.round(values[members], 3).tolist()}')
+        pairs.append((members[0], members[1]))
+    return pairs
