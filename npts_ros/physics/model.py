@@ -39,6 +39,7 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 import scipy.linalg
+import scipy.optimize
 from numpy.typing import ArrayLike, NDArray
 
 from npts_ros.errors import ParameterError
@@ -294,12 +295,13 @@ def modes_of_state_matrix(a_matrix: NDArray[np.float64], mass: NDArray[np.float6
     of ``s^2 + 2 zeta w s + w^2``): natural frequency ``sqrt(l1 l2) / 2 pi``, damped 0,
     damping ratio ``-(l1 + l2) / (2 sqrt(l1 l2)) >= 1``; its shape is the eigenvector of the
     slower root (the one that dominates the response). Two real eigenvalues make one mode; with
-    more, each real eigenvalue's shape ``v`` goes to the undamped mode ``phi_j`` of
-    ``K phi = w^2 M phi`` it projects on most (``|phi_j^T M v|``) not taken by an
-    under-damped mode, and each such mode must receive exactly two. Every array is sorted by
+    more, each real eigenvalue's shape ``v`` goes to an undamped mode ``phi_j`` of
+    ``K phi = w^2 M phi`` not held by an under-damped mode, two to each, by the assignment of
+    largest likeness ``|phi_j^T M v|`` (:func:`_real_pairs`). Every array is sorted by
     natural frequency.
 
-    :raises ParameterError: an unstable or unpaired eigenvalue (not a set of damped modes).
+    :raises ParameterError: an unstable eigenvalue or an odd count of real ones (not a set of
+        damped modes).
     """
     n = len(mass)
     eigenvalues, vectors = np.linalg.eig(a_matrix)
@@ -349,23 +351,34 @@ def modes_of_state_matrix(a_matrix: NDArray[np.float64], mass: NDArray[np.float6
 def _real_pairs(values: NDArray[np.float64], vectors: NDArray[np.float64],
                 complex_vectors: NDArray[np.complex128], mass: NDArray[np.float64],
                 stiffness: NDArray[np.float64], what: str) -> list[tuple[int, int]]:
-    """Indices ``(i, j)`` of the real eigenvalues making each over-damped mode
-    (:func:`modes_of_state_matrix`)."""
+    """
+    Indices ``(i, j)`` of the real eigenvalues making each over-damped mode
+    (:func:`modes_of_state_matrix`).
+
+    Each shape ``v`` is compared with the M-orthonormal undamped shapes ``phi`` by
+    ``|phi^T M v| / sqrt(v^H M v)`` (1 for ``v`` along ``phi``): the under-damped modes take
+    one undamped mode each, then the real eigenvalues two of each remaining one, both by the
+    assignment of largest total likeness (``scipy.optimize.linear_sum_assignment``), so every
+    set of damped modes pairs.
+    """
     if len(values) == 0:
         return []
     if len(values) == 2:
         return [(0, 1)]
+
+    def likeness(shapes: NDArray) -> NDArray[np.float64]:
+        norm = np.sqrt(np.einsum('ij,ik,kj->j', shapes.conj(), mass, shapes).real)
+        return np.abs(phi.T @ mass @ shapes) / norm
+
     _, phi = scipy.linalg.eigh(stiffness, mass)       # M-orthonormal undamped shapes
-    taken = set(np.argmax(np.abs(phi.T @ mass @ complex_vectors), axis=0).tolist())
-    projection = np.abs(phi.T @ mass @ vectors)
-    projection[sorted(taken), :] = -1.0
-    owner = np.argmax(projection, axis=0)
-    pairs = []
-    for mode in sorted(set(owner.tolist())):
-        members = np.flatnonzero(owner == mode).tolist()
-        if len(members) != 2:
-            raise ParameterError(
-                f'the over-damped modes{what} cannot be told apart: undamped mode {mode} '
-                f'takes {len(members)} real eigenvalues {np.round(values[members], 3).tolist()}')
-        pairs.append((members[0], members[1]))
-    return pairs
+    free = np.arange(phi.shape[1])
+    if complex_vectors.shape[1]:
+        _, taken = scipy.optimize.linear_sum_assignment(-likeness(complex_vectors).T)
+        free = np.setdiff1d(free, taken)
+    slots = np.repeat(free, 2)                        # two real roots per over-damped mode
+    if len(slots) != len(values):
+        raise ParameterError(f'the over-damped modes{what} cannot be paired: '
+                             f'{len(values)} real eigenvalues for {len(free)} modes')
+    rows, cols = scipy.optimize.linear_sum_assignment(-likeness(vectors)[slots, :].T)
+    owner = slots[cols[np.argsort(rows)]]
+    return [tuple(np.flatnonzero(owner == mode).tolist()) for mode in free]
