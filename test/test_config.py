@@ -78,7 +78,7 @@ def test_every_section_of_the_file_reaches_the_estimator(tmp_path):
 @pytest.mark.parametrize('values, match', [
     ({'input.stamp_source': 'gps'}, 'input.stamp_source must be one of'),
     ({'model.k': 0.0}, r'model.k must be a finite number in \[100, 1e\+06\] \(its plausible'),
-    ({'model.c': 5000.0}, 'over-damped'),
+    ({'model.k': 1e6}, 'outside the plausible 0.5-100 Hz'),
     ({'diagnostics.a_w_warn': 2.0, 'diagnostics.a_w_error': 1.0}, 'diagnostics.a_w_warn'),
     ({'psd.window': 'notawindow'}, "psd.window 'notawindow' is not a scipy.signal window"),
     ({'psd.window': 'hanning'}, "psd.window 'hanning'"),

@@ -528,7 +528,7 @@ def test_parameter_set_is_validated_and_re_discretises_without_restart(tmp_path)
                             (Parameter('model.k', value=-5.0), 'out of range'),
                             (Parameter('model.k', value=1e-300), 'out of range'),
                             (Parameter('model.M', value=1e-9), 'out of range'),
-                            (Parameter('model.c', value=5000.0), '1 of the 3 modes over-damped'),
+                            (Parameter('model.k', value=1e6), 'outside the plausible'),
                             (Parameter('model.m', value='heavy'), 'expected a number'),
                             (Parameter('model.c', value=True), 'expected a number'),
                             (Parameter('mounting.roll_rad', value=0.1), 'read-only')):

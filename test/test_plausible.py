@@ -20,7 +20,7 @@ from npts_ros import cli
 from npts_ros.config import SETTINGS_BY_NAME, Settings
 from npts_ros.errors import ParameterError
 from npts_ros.estimation.kalman import KalmanFilter, NoiseLevels, design_gain
-from npts_ros.physics.model import mass_matrix, state_space
+from npts_ros.physics.model import mass_matrix, modal_analysis, state_space
 from npts_ros.physics.params import PAPER_PARAMETERS, PARAMETER_INFO
 from npts_ros.physics.plausible import MODE_BAND_HZ, mode_problem
 
@@ -46,13 +46,19 @@ def test_valid_numbers_that_are_not_a_stretcher_are_refused_by_name(name, value)
     assert '\n' not in str(info.value) and repr(value) in str(info.value)
 
 
-def test_a_mattress_mode_over_critical_damping_is_refused():
+def test_an_overdamped_mattress_is_a_stretcher():
     # the mattress mode is nearly decoupled (m = 2.5 kg on 230 kg): its damping ratio is
-    # c / (2 sqrt(k m)); well below 1 the set passes, well above it is refused
+    # c / (2 sqrt(k m)); over critical (a very damped foam) the set passes too, its mode
+    # over-damped, and the Kalman filter designs
     critical = 2.0 * math.sqrt(P.k * P.m)
-    Settings.from_values({'model.c': 0.5 * critical})
-    with pytest.raises(ParameterError, match='1 of the 3 modes over-damped'):
-        Settings.from_values({'model.c': 3.0 * critical})
+    for ratio in (0.5, 3.0):
+        params = Settings.from_values({'model.c': ratio * critical}).params
+        modes = modal_analysis(params)
+        assert max(modes.damping_ratios) == pytest.approx(ratio, rel=0.02)
+        gain = design_gain(state_space(params), 1.0 / 400.0, NoiseLevels(),
+                           mass=mass_matrix(params))
+        assert np.all(np.isfinite(gain.K))
+    assert min(modes.damped_natural_frequencies_hz) == 0.0
 
 
 def test_modes_outside_the_band_are_refused_with_the_frequencies():
@@ -82,7 +88,7 @@ def test_every_plausible_set_gives_a_kalman_filter_no_linalg_error():
     # one the settings accept has a non-singular, stable model and a solvable Riccati
     # equation at 100, 400 and 1000 Hz; the others are refused in one line
     rng = np.random.default_rng(25)
-    accepted = refused = 0
+    accepted = refused = overdamped = 0
     noise = NoiseLevels()                        # a typical MEMS IMU's densities
     for _ in range(60):
         values = {f'model.{s}': float(getattr(P, s) * 4.0 ** rng.uniform(-1, 1))
@@ -95,6 +101,7 @@ def test_every_plausible_set_gives_a_kalman_filter_no_linalg_error():
             refused += 1
             continue
         accepted += 1
+        overdamped += max(modal_analysis(params).damping_ratios) >= 1.0
         system = state_space(params)
         assert np.all(np.linalg.eigvals(system.A).real < 0)
         kalman = KalmanFilter(system, noise, mass=mass_matrix(params))
@@ -103,14 +110,14 @@ def test_every_plausible_set_gives_a_kalman_filter_no_linalg_error():
             assert np.all(np.isfinite(gain.K)) and np.all(np.isfinite(gain.P))
             outputs, _ = kalman.step(np.array([0.1, 0.0, 0.0]), 1.0 / fs, np.zeros(2))
             assert np.all(np.isfinite(outputs))
-    assert accepted >= 20 and refused >= 1
+    assert accepted >= 20 and refused >= 1 and overdamped >= 1
 
 
 def test_replay_refuses_an_implausible_params_file_in_one_line(tmp_path, capsys):
     data = road(800)
     bag = write_road_bag(tmp_path / 'road', data, measured=False)
     for text, name in (('k: 1.0e-300', 'model.k'), ('M: 1.0e-9', 'model.M'),
-                       ('c: 5000.0', 'over-damped')):
+                       ('k: 1.0e+6', 'outside the plausible')):
         params = tmp_path / 'p.yaml'
         params.write_text(f'estimator:\n  ros__parameters:\n    model:\n      {text}\n')
         code = cli.main(['replay', str(bag), '-o', str(tmp_path / 'o'), '--params',
@@ -127,5 +134,6 @@ def test_fit_names_a_fitted_set_the_settings_would_refuse():
 
     assert _implausible(P, 'paper') is None
     assert 'model.k must be' in _implausible(P.replace(k=50.0), 'paper')
-    assert 'over-damped' in _implausible(P.replace(c=3.0 * 2.0 * math.sqrt(P.k * P.m)),
-                                         'dalembert')
+    # k = 1e6 N/m under 2.5 kg: the mattress mode near sqrt(k / m) / 2 pi = 101 Hz
+    assert 'outside the plausible' in _implausible(P.replace(k=1e6), 'dalembert')
+    assert _implausible(P.replace(c=3.0 * 2.0 * math.sqrt(P.k * P.m)), 'dalembert') is None

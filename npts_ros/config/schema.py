@@ -206,7 +206,8 @@ def _settings() -> tuple[Setting, ...]:
     model = tuple(
         Setting(f'model.{symbol}', float(getattr(PAPER_PARAMETERS, symbol)),
                 f'{meaning} [{unit}]; a change is validated with the whole set '
-                f'(NptsParameters; every mode 0.5-100 Hz and under-damped, docs/model.md) '
+                f'(NptsParameters; every undamped mode 0.5-100 Hz, over-damped modes '
+                f'allowed; docs/model.md) '
                 f'and re-discretises the model'
                 + ('; used by the 3-D model kinds (`modes --kind`, docs/model3d.md), '
                    'not yet by the live pitch model' if symbol in ASSUMED_SYMBOLS else ''),

@@ -10,15 +10,20 @@ neonate). :func:`mode_problem` checks what the set implies, from the matrices of
   :data:`MODE_BAND_HZ` (0.5-100 Hz: the paper's modes are 7.9, 9.3 and 12.5 Hz; an
   ambulance floor carries little below 0.5 Hz and a floor IMU at 400-1000 Hz resolves no
   mode above 100 Hz);
-- every mode is under-damped: the state matrix ``[[0, I], [-M^-1 K, -M^-1 C]]`` has one
-  complex-conjugate pair per coordinate (damping ratios < 1; the paper's are 0.16-0.21).
+- the modal analysis can tell the modes apart
+  (:func:`~npts_ros.physics.model.modes_of_state_matrix`).
 
-Such a set has a stable, non-singular state matrix whose eigenvalues are at least
-``2 pi 0.5`` rad/s from zero, so the steady-state response, the exact discretisation and the
-Kalman filter's Riccati equation (a stable ``Phi``, ``R > 0``) are always solvable: no
-``LinAlgError`` can come from model parameters that pass. The settings
-(:meth:`~npts_ros.config.Settings.from_values`: params files, the command line, a live
-parameter change of the node) refuse any other set with this one line.
+An over-damped mode (damping ratio >= 1, two real eigenvalues) is a stretcher's: a light
+neonate on a very damped foam (``m = 1`` kg, ``k = 2000`` N/m, ``c = 200`` N s/m: the
+mattress ``zeta = c / (2 sqrt(k m)) = 2.2``) creeps back without ringing, and the what-if
+tool explores that region. Such a set, as any with ``K`` and ``M`` positive definite and
+``C`` positive semi-definite, has a stable state matrix, non-singular (``det A = det K /
+det M > 0``), so the steady-state response, the exact discretisation and the Kalman filter's
+Riccati equation (a stable ``Phi``, ``R > 0``) are solvable: no ``LinAlgError`` can come from
+model parameters that pass. (The slow root of a heavily over-damped mode, about
+``-w / (2 zeta)``, may lie closer to zero than ``2 pi 0.5`` rad/s: the mode is slow, not
+unstable.) The settings (:meth:`~npts_ros.config.Settings.from_values`: params files, the
+command line, a live parameter change of the node) refuse any other set with this one line.
 """
 
 from __future__ import annotations
@@ -27,6 +32,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.linalg
+
+from npts_ros.errors import ParameterError
 
 if TYPE_CHECKING:
     from npts_ros.physics.params import NptsParameters
@@ -42,25 +49,16 @@ def undamped_frequencies_hz(mass: np.ndarray, stiffness: np.ndarray) -> np.ndarr
         return np.sort(np.sqrt(squared)) / (2.0 * np.pi)
 
 
-def underdamped_modes(mass: np.ndarray, damping: np.ndarray, stiffness: np.ndarray) -> int:
-    """Number of complex-conjugate eigenvalue pairs of ``M q'' + C q' + K q = 0``."""
-    n = len(mass)
-    inverse = np.linalg.solve(mass, np.hstack([stiffness, damping]))
-    a = np.block([[np.zeros((n, n)), np.eye(n)], [-inverse[:, :n], -inverse[:, n:]]])
-    eigenvalues = np.linalg.eigvals(a)
-    scale = max(float(np.abs(eigenvalues).max()), 1.0)
-    return int(np.count_nonzero(eigenvalues.imag > 1e-9 * scale))
-
-
 def mode_problem(p: NptsParameters) -> str | None:
     """
     Why the modes of ``p`` are not those of a stretcher (module docstring), or None.
 
-    :returns: one line naming the offending frequencies or the over-damped modes, or None.
+    :returns: one line naming the offending frequencies or the modes that cannot be told
+        apart, or None.
     """
-    from npts_ros.physics.model import damping_matrix, mass_matrix, stiffness_matrix
+    from npts_ros.physics.model import mass_matrix, modal_analysis, stiffness_matrix
 
-    mass, damping, stiffness = mass_matrix(p), damping_matrix(p), stiffness_matrix(p)
+    mass, stiffness = mass_matrix(p), stiffness_matrix(p)
     lo, hi = MODE_BAND_HZ
     try:
         frequencies = undamped_frequencies_hz(mass, stiffness)
@@ -71,9 +69,8 @@ def mode_problem(p: NptsParameters) -> str | None:
         return (f'model parameters give undamped natural frequencies {shown} Hz, outside the '
                 f'plausible {lo:g}-{hi:g} Hz of every mode (check the stiffnesses K1, K2, k '
                 'against the masses M, m and the inertia Iy)')
-    under = underdamped_modes(mass, damping, stiffness)
-    if under < len(mass):
-        return (f'model parameters make {len(mass) - under} of the {len(mass)} modes '
-                f'over-damped (damping ratio >= 1; natural frequencies {shown} Hz): check the '
-                'dampings C1, C2, c')
+    try:
+        modal_analysis(p)
+    except ParameterError as err:
+        return f'model parameters give no modal analysis ({err}): check the dampings C1, C2, c'
     return None
