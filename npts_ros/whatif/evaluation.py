@@ -18,18 +18,15 @@ import dataclasses
 import math
 
 import numpy as np
-import scipy.linalg
 from numpy.typing import NDArray
 
-from npts_ros.errors import InputError, ParameterError
+from npts_ros.errors import InputError
 from npts_ros.estimator import Estimator, Predictions, rate_problem
 from npts_ros.offline.predicted import predicted_spectra
 from npts_ros.physics.model import (
     INPUT_NAMES,
     OUTPUT_NAMES,
-    mass_matrix,
     modal_analysis,
-    stiffness_matrix,
 )
 from npts_ros.physics.params import NptsParameters
 from npts_ros.report.spectra import psd_peak_hz
@@ -77,27 +74,15 @@ def variant_stepper(variant: Variant):  # noqa: ANN201 - ModelStepper
 
 
 def top_mode_hz(params: NptsParameters) -> float:
-    """
-    The model's highest natural frequency, Hz (:func:`~npts_ros.physics.model.modal_analysis`;
-    where a mode is over-damped, which it refuses, the undamped ``(K, M)`` frequencies).
-    """
-    try:
-        return float(np.max(modal_analysis(params).natural_frequencies_hz))
-    except ParameterError:
-        undamped_sq = scipy.linalg.eigh(stiffness_matrix(params), mass_matrix(params),
-                                        eigvals_only=True)
-        return float(np.sqrt(np.max(undamped_sq)) / (2.0 * np.pi))
+    """The model's highest natural frequency, Hz (:func:`~npts_ros.physics.model.modal_analysis`;
+    an over-damped mode's is ``sqrt(l1 l2) / 2 pi`` of its two real eigenvalues)."""
+    return float(np.max(modal_analysis(params).natural_frequencies_hz))
 
 
 def check_variant_rate(prepared: PreparedFloor, variant: Variant) -> None:
     """:raises InputError: the bag's rate cannot drive the variant's model (as replay)."""
     for fs in prepared.meter_rates_hz:
-        try:
-            problem = rate_problem(fs, variant.params)
-        except ParameterError:      # an over-damped mode: the Nyquist check on (K, M)
-            top = top_mode_hz(variant.params)
-            problem = (None if fs / 2.0 > top else f'sample rate {fs:.2f} Hz is too low: its '
-                       f'Nyquist frequency lies below the model\'s {top:.2f} Hz mode')
+        problem = rate_problem(fs, variant.params)
         if problem is not None:
             raise InputError(f'variant {variant.name!r} on bag {prepared.bag}: {problem}')
 

@@ -12,8 +12,8 @@ bound is positive), then Nelder-Mead (:func:`scipy.optimize.minimize`, bounded) 
 point, in coordinates normalised to the bounds. The static-deflection limit ``m g / k <=
 max_deflection_mm`` raises the lower bound of ``k`` when ``k`` is searched and ``m`` is not
 (``k >= m g / limit``), otherwise rejects the points beyond it. A point whose whole
-parameter set the schema refuses (e.g. a mattress so damped that a mode is over-damped:
-docs/model.md, "Plausible parameters") is rejected the same way, so the bounds need only be
+parameter set the schema refuses (e.g. a mode outside 0.5-100 Hz: docs/model.md,
+"Plausible parameters") is rejected the same way, so the bounds need only be
 within each parameter's own range. Around the optimum the
 objective's flatness is given per parameter (:data:`FLAT_FRACTION`): the range of that
 parameter, the others held at the optimum, over which the objective stays within 1 % of its
@@ -155,7 +155,7 @@ class _Objective:
         if key not in self.cache:
             try:
                 variant = self.variant(values)
-            except ParameterError:          # not a plausible set (e.g. a mode over-damped)
+            except ParameterError:          # not a plausible set (e.g. a mode above 100 Hz)
                 self.cache[key] = math.inf
                 self.refused += 1
                 return math.inf
