@@ -202,12 +202,15 @@ def test_dalembert_surge_moment_is_the_virtual_work_of_the_inertial_forces():
 
 def _overdamped_baby(**changes):
     # A 1 kg neonate on a very damped foam: zeta = c / (2 sqrt(k m)) = 200 / (2 sqrt(2000)) = 2.24.
-    return dataclasses.replace(NptsParameters(), m=1.0, k=2000.0, c=200.0, **changes)
+    return dataclasses.replace(NptsParameters(), **{'m': 1.0, 'k': 2000.0, 'c': 200.0, **changes})
 
 
-@pytest.mark.parametrize('changes', [{}, {'C1': 40000.0, 'C2': 40000.0}],
-                         ids=['mattress', 'mattress-heave-pitch'])
-def test_overdamped_modes_keep_the_invariants_of_the_state_matrix(changes):
+@pytest.mark.parametrize('changes, n_overdamped', [
+    ({}, 1), ({'C1': 40000.0, 'C2': 40000.0}, 3),
+    # heavy, non-proportional damping: three real roots look most like one undamped mode
+    ({'C1': 15980.0, 'C2': 13600.0, 'c': 5349.0, 'm': 0.3387, 'k': 82430.0}, None),
+], ids=['mattress', 'mattress-heave-pitch', 'unequal-heavy'])
+def test_overdamped_modes_keep_the_invariants_of_the_state_matrix(changes, n_overdamped):
     """
     A mode from two real roots l1, l2 of s^2 + 2 zeta w s + w^2: w^2 = l1 l2, 2 zeta w =
     -(l1 + l2). Whatever the pairing, the product of the w^2 is det(A) = det(M^-1 K) and
@@ -225,7 +228,9 @@ def test_overdamped_modes_keep_the_invariants_of_the_state_matrix(changes):
     overdamped = modes.damping_ratios >= 1.0
     assert np.all(modes.damped_natural_frequencies_hz[overdamped] == 0.0)
     assert np.all(modes.damped_natural_frequencies_hz[~overdamped] > 0.0)
-    assert overdamped.sum() == (1 if not changes else 3)
+    real_roots = np.count_nonzero(np.linalg.eigvals(state_space(p).A).imag == 0.0)
+    assert 2 * overdamped.sum() == real_roots
+    assert n_overdamped is None or overdamped.sum() == n_overdamped
     # each mode's roots solve the quadratic eigenproblem det(l^2 M + l C + K) = 0
     zeta, dominant = modes.damping_ratios, modes.dominant_coordinates
     for wi, zi in zip(w, zeta):
