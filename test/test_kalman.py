@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import scipy.linalg
+import scipy.integrate
 import scipy.signal
 
 from npts_ros.estimation import AlignedKalman, KalmanConfig, NoiseLevels, design_gain, kalman_batch
@@ -177,3 +178,40 @@ def test_innovation_statistics_of_white_and_coloured_sequences():
     np.testing.assert_allclose(got['lag1_autocorrelation'], [0.8, 0.8], atol=0.02)
     assert got['nis_mean'] == pytest.approx(2.0 / (1 - 0.8 ** 2), rel=0.1)
     assert min(got['outside_95_fraction']) > 0.3
+
+
+@pytest.mark.parametrize('x_p', [0.3, -0.45])
+def test_off_centre_measurement_row_is_the_rigid_body_point_output(x_p):
+    """The filter's rows for an NPTS IMU ``x_p`` ahead of the CoM against rigid-body geometry
+    on scipy's ``lsim`` of the model's states: the point's height is ``q1 - x_p q2`` (REP 103,
+    nose-down pitch lowers a point ahead), ``q1 = z + w1``, ``q2 = theta + w2``, its vertical
+    acceleration the second difference of that, its gyro ``q2'``."""
+    from npts_ros.estimation.kalman import measurement_rows
+    from npts_ros.physics.model import STATE_NAMES
+    fs, n = 4000.0, 16000
+    t = np.arange(n) / fs
+    rng = np.random.default_rng(7)
+    u = np.zeros((n, 3))
+    for f_hz in (0.7, 1.9, 3.1, 5.3, 8.9):
+        a, ph = rng.uniform(0.2, 1.0, 3), rng.uniform(0, 2 * np.pi, 3)
+        u += a * np.sin(2 * np.pi * f_hz * t[:, None] + ph) * np.array([1.0, 0.05, 0.3])
+    system = state_space(P)
+    _, _, x = scipy.signal.lsim((system.A, system.B, np.eye(6), np.zeros((6, 3))), u, t)
+    floor_z = scipy.integrate.cumulative_trapezoid(
+        scipy.integrate.cumulative_trapezoid(u[:, 0], t, initial=0.0), t, initial=0.0)
+    theta = scipy.integrate.cumulative_trapezoid(u[:, 1], t, initial=0.0)
+    q1 = floor_z + x[:, STATE_NAMES.index('npts_rel_z')]
+    q2 = theta + x[:, STATE_NAMES.index('npts_rel_pitch')]
+    height = q1 - x_p * q2
+    vertical = np.gradient(np.gradient(height, t), t)
+    gyro = np.gradient(q2, t)
+    h, j = measurement_rows(system, x_p)
+    rows = x @ h.T + u @ j.T
+    inner = slice(100, n - 100)
+    for got, want in ((rows[:, 0], vertical), (rows[:, 1], gyro)):
+        err = np.sqrt(np.mean((got[inner] - want[inner]) ** 2))
+        assert err < 1e-3 * np.sqrt(np.mean(want[inner] ** 2))
+    # the lever matters: the CoM row is off by far more than the tolerance
+    com = x @ measurement_rows(system, 0.0)[0][0] + u @ measurement_rows(system, 0.0)[1][0]
+    assert np.sqrt(np.mean((com[inner] - vertical[inner]) ** 2)) > 0.01 * np.sqrt(
+        np.mean(vertical[inner] ** 2))
