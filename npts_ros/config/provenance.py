@@ -2,7 +2,7 @@
 Where a run's model parameters came from: the paper, a fit, or values given and assumed.
 
 :func:`parameters_source` is what ``report.html``'s verdict and ``metrics.json``
-``model.parameters_source`` say: ``'paper'`` when the parameters equal the paper's Tables 1-2
+``model.parameters_source`` say: ``'paper'`` when the parameters equal the paper's Tables I and III
 (:data:`~npts_ros.physics.params.PAPER_PARAMETERS`), ``'fitted'`` when the params file is one
 ``python -m npts_ros fit`` wrote (its header comment, :func:`npts_ros.fit.outputs.
 params_header`, starts with :data:`FIT_HEADER`) and its parameters are used unchanged,

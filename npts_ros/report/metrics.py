@@ -323,7 +323,7 @@ class ModelInfo:
     The model's natural frequencies, Hz, and the estimator settings that shape the output.
 
     ``kind`` names the model; ``parameters_source`` where its parameters come from
-    (``'paper'``: the paper's Tables 1-2, ``'fitted'``: a params file ``fit`` wrote,
+    (``'paper'``: the paper's Tables I and III, ``'fitted'``: a params file ``fit`` wrote,
     ``'assumed'``: other values given, neither; :func:`~npts_ros.config.provenance.
     parameters_source`); ``parameters_file`` the params file (None: none given);
     ``surge_moment`` the surge moment in use (``model.surge_moment``).

@@ -22,7 +22,7 @@ from npts_ros.vibration.display import bounds_text, duration_text, figure_text
 
 _ORDER = {'below': 0, 'caution': 1, 'above': 2}
 _PHRASE = {'below': 'below', 'caution': 'within', 'above': 'above', None: 'not judged against'}
-_SOURCES = {'paper': "the paper's (Tables 1-2)", 'fitted': 'fitted to measurements (fit)',
+_SOURCES = {'paper': "the paper's (Tables I and III)", 'fitted': 'fitted to measurements (fit)',
             'assumed': 'assumed: given in a params file, neither the paper\'s nor fitted'}
 
 
