@@ -22,16 +22,13 @@ from scipy import integrate, linalg, signal
 
 from npts_ros.errors import ParameterError
 from npts_ros.imu.gravity import STANDARD_GRAVITY_MPS2
-from npts_ros.sim.halfcar import AMBULANCE_VAN, HalfCar
+from npts_ros.sim.halfcar import AMBULANCE_VAN, HalfCar, drive
 from npts_ros.sim.road import (
     ISO8608_BAND_CYCLES_PER_M,
-    MAX_FRACTION_OF_FS,
-    RUN_IN_S,
     SpeedEvent,
     checked_band,
     class_gd_n0_m3,
     positive_value,
-    speed_profile,
 )
 from npts_ros.sim.road3d import Corner, RoadEvent, path_curvature, two_track_profiles
 from npts_ros.sim.sensor import gravity_in_vehicle_frame
@@ -289,35 +286,23 @@ def synthesize_floor_motion_3d(
     y'' = a_y - e phi'' + x_P (v kappa)' (e = roll_arm_m - d, its height above the roll
     axis), z'' = z_P''.
     """
-    duration = positive_value('duration_s', duration_s)
-    rate = positive_value('fs', fs)
     if road_class is not None:
         class_gd_n0_m3(road_class)
-    low, high = checked_band(band_cycles_per_m)
-    rng = np.random.default_rng(seed)
-    n_run_in = int(np.ceil(RUN_IN_S * rate))
-    n_out = int(round(duration * rate))
-    if n_out < 2:
-        raise ParameterError(f'duration_s: expected >= 2 samples at fs, got {n_out}')
-    t = (np.arange(n_run_in + n_out) - n_run_in) / rate
-    road_seed, surge_seed = rng.spawn(2)
-    speed, acceleration = speed_profile(
-        t, speed_kmh=speed_kmh, events=events, surge_rms_mps2=surge_rms_mps2,
-        seed=surge_seed)
+    checked_band(band_cycles_per_m)
+    trip = drive(duration_s, fs, seed=seed, speed_kmh=speed_kmh, events=events,
+                 surge_rms_mps2=surge_rms_mps2)
+    duration, rate, t, n_run_in = float(duration_s), trip.fs, trip.t_s, trip.n_run_in
+    speed, acceleration = trip.speed_mps, trip.acceleration_mps2
     distance = integrate.cumulative_trapezoid(speed, t, initial=0.0)
     wheelbase = vehicle.pitch_plane.wheelbase_m
     front, rear = distance + wheelbase, distance
     road = np.zeros((t.size, 4))          # fl, fr, rl, rr
     if road_class is not None:
-        high = min(high, MAX_FRACTION_OF_FS * rate / speed.max())
-        if high <= low:
-            raise ParameterError(
-                f'fs: {rate:g} Hz is too low for road content above {low:g} cycles/m at '
-                f'{3.6 * speed.max():.1f} km/h; expected fs > {low * speed.max() / 0.4:g} Hz')
+        low, high = trip.road_band(band_cycles_per_m)
         track = 0.5 * (vehicle.track_front_m + vehicle.track_rear_m)
         left, right = two_track_profiles(
             road_class=road_class, length_m=front[-1] + 1.0, track_m=track,
-            seed=road_seed, band_cycles_per_m=(low, high))
+            seed=trip.road_seed, band_cycles_per_m=(low, high))
         road += np.column_stack([left.at(front), right.at(front), left.at(rear),
                                  right.at(rear)])
     for event in road_events:

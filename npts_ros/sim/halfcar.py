@@ -278,6 +278,66 @@ def simulate_floor_motion(
     )
 
 
+@dataclass(frozen=True)
+class Drive:
+    """
+    The drive a floor-motion synthesis starts from (half car and full car alike).
+
+    ``t_s`` runs from ``-RUN_IN_S`` (``n_run_in`` samples, so the output starts in steady
+    state) over the output's samples at ``fs``; ``speed_mps`` and ``acceleration_mps2`` are
+    :func:`~npts_ros.sim.road.speed_profile`'s. One numpy Generator seeded with ``seed`` is
+    split into ``road_seed`` (the road phases) and the surge noise's seed, in that order, so
+    the whole synthesis is a deterministic function of its arguments.
+    """
+
+    t_s: NDArray[np.float64]
+    n_run_in: int
+    fs: float
+    road_seed: np.random.Generator
+    speed_mps: NDArray[np.float64]
+    acceleration_mps2: NDArray[np.float64]
+
+    def road_band(self, band_cycles_per_m: tuple[float, float]) -> tuple[float, float]:
+        """``band_cycles_per_m`` with its top capped at 0.4 fs / v_max, so the tyre inputs
+        are not aliased at the sample rate (cycles/m).
+
+        :raises ParameterError: the band is invalid, or ``fs`` leaves nothing of it.
+        """
+        low, high = checked_band(band_cycles_per_m)
+        top = float(self.speed_mps.max())
+        high = min(high, MAX_FRACTION_OF_FS * self.fs / top)
+        if high <= low:
+            raise ParameterError(
+                f'fs: {self.fs:g} Hz is too low for road content above {low:g} cycles/m at '
+                f'{3.6 * top:.1f} km/h; expected fs > {low * top / 0.4:g} Hz')
+        return low, high
+
+
+def drive(duration_s: float, fs: float, *, seed: int | np.random.Generator | None,
+          speed_kmh: float, events: Sequence[SpeedEvent] = (),
+          surge_rms_mps2: float = 0.0) -> Drive:
+    """
+    The time grid with its run-in, the seeds and the speed profile of a synthesis (:class:`Drive`).
+
+    :param duration_s: duration of the output (s).
+    :param fs: sample rate (Hz).
+    :raises ParameterError: a duration or rate that is not positive, or under 2 samples.
+    """
+    duration = positive_value('duration_s', duration_s)
+    rate = positive_value('fs', fs)
+    rng = np.random.default_rng(seed)
+    n_run_in = int(np.ceil(RUN_IN_S * rate))
+    n_out = int(round(duration * rate))
+    if n_out < 2:
+        raise ParameterError(f'duration_s: expected >= 2 samples at fs, got {n_out}')
+    t = (np.arange(n_run_in + n_out) - n_run_in) / rate
+    road_seed, surge_seed = rng.spawn(2)
+    speed, acceleration = speed_profile(
+        t, speed_kmh=speed_kmh, events=events, surge_rms_mps2=surge_rms_mps2,
+        seed=surge_seed)
+    return Drive(t, n_run_in, rate, road_seed, speed, acceleration)
+
+
 def synthesize_floor_motion(
     *,
     duration_s: float,
@@ -313,33 +373,19 @@ def synthesize_floor_motion(
     :param band_cycles_per_m: spatial band of the road profile (cycles/m).
     :return: floor motion at ``duration_s * fs`` samples from t = 0, with ``speed_mps``.
     """
-    duration = positive_value('duration_s', duration_s)
-    rate = positive_value('fs', fs)
     class_gd_n0_m3(road_class)
-    low, high = checked_band(band_cycles_per_m)
-    rng = np.random.default_rng(seed)
-    n_run_in = int(np.ceil(RUN_IN_S * rate))
-    n_out = int(round(duration * rate))
-    if n_out < 2:
-        raise ParameterError(f'duration_s: expected >= 2 samples at fs, got {n_out}')
-    t = (np.arange(n_run_in + n_out) - n_run_in) / rate
-    road_seed, surge_seed = rng.spawn(2)
-    speed, acceleration = speed_profile(
-        t, speed_kmh=speed_kmh, events=events, surge_rms_mps2=surge_rms_mps2,
-        seed=surge_seed)
-    high = min(high, MAX_FRACTION_OF_FS * rate / speed.max())
-    if high <= low:
-        raise ParameterError(
-            f'fs: {rate:g} Hz is too low for road content above {low:g} cycles/m at '
-            f'{3.6 * speed.max():.1f} km/h; expected fs > {low * speed.max() / 0.4:g} Hz')
+    trip = drive(duration_s, fs, seed=seed, speed_kmh=speed_kmh, events=events,
+                 surge_rms_mps2=surge_rms_mps2)
+    low, high = trip.road_band(band_cycles_per_m)
+    t, n_run_in, speed = trip.t_s, trip.n_run_in, trip.speed_mps
     distance = integrate.cumulative_trapezoid(speed, t, initial=0.0)
     wheelbase = vehicle.wheelbase_m
     profile = road_profile(
-        road_class=road_class, length_m=distance[-1] + wheelbase + 1.0, seed=road_seed,
+        road_class=road_class, length_m=distance[-1] + wheelbase + 1.0, seed=trip.road_seed,
         band_cycles_per_m=(low, high))
     motion = simulate_floor_motion(
         t, profile.at(distance + wheelbase), profile.at(distance),
-        longitudinal_acc_mps2=acceleration, vehicle=vehicle,
+        longitudinal_acc_mps2=trip.acceleration_mps2, vehicle=vehicle,
         stretcher_x_m=stretcher_x_m, floor_below_cg_m=floor_below_cg_m)
     keep = slice(n_run_in, None)
     return FloorMotion(
